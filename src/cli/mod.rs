@@ -1,0 +1,66 @@
+//! Subcommands of the `homer` binary. Each lives in its own file with its arguments; this file
+//! only dispatches. Errors are `anyhow` with context and end the process with a message, never a
+//! panic.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+mod info;
+mod synth;
+
+#[derive(Parser, Debug)]
+#[command(name = "homer", version, about = "Remove objects from a multi-view capture and rebuild the scene without them")]
+struct Cli {
+    #[command(flatten)]
+    common: CommonArgs,
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// Options every subcommand takes.
+#[derive(Args, Debug, Clone)]
+pub struct CommonArgs {
+    /// TOML configuration (see configs/); sections not given keep their defaults.
+    #[arg(long, global = true)]
+    pub config: Option<PathBuf>,
+    /// Override any configuration field, e.g. `--set synth.views=12` (repeatable).
+    #[arg(long = "set", value_name = "SECTION.FIELD=VALUE", global = true)]
+    pub overrides: Vec<String>,
+    /// More log output (RUST_LOG overrides).
+    #[arg(short, long, global = true)]
+    pub verbose: bool,
+}
+
+impl CommonArgs {
+    /// Loads the configuration, with `extra` overrides (from subcommand flags) applied last.
+    pub fn load_config(&self, extra: &[String]) -> anyhow::Result<homer::config::Config> {
+        let mut all = self.overrides.clone();
+        all.extend_from_slice(extra);
+        Ok(homer::config::load(self.config.as_deref(), &all)?)
+    }
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Generate a procedural removal scene with exact ground truth.
+    Synth(synth::SynthArgs),
+    /// Print what a scene folder contains, as homer loads it.
+    Info(info::InfoArgs),
+}
+
+pub fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    homer::progress::init_logging(cli.common.verbose);
+    let result = match cli.command {
+        Command::Synth(args) => synth::run(&cli.common, args),
+        Command::Info(args) => info::run(&cli.common, args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,14 @@
+//! homer: homography-based multi-view object removal.
+//!
+//! The data flows one way: scene → prompts → masks → inpainted views → field → renders → metrics.
+//! Each stage is a module here; no stage reads a later one, and the binary (`src/main.rs`) only
+//! parses arguments and calls into this library.
+
+pub mod config;
+pub mod eval;
+pub mod fsutil;
+pub mod image;
+pub mod progress;
+pub mod report;
+pub mod scene;
+pub mod synth;

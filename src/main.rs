@@ -1,0 +1,7 @@
+//! The `homer` command line: parses arguments, builds a configuration, calls the library.
+
+mod cli;
+
+fn main() -> std::process::ExitCode {
+    cli::main()
+}
