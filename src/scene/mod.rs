@@ -7,6 +7,17 @@
 //! COLMAP/OpenCV convention, so no later stage needs to know the file format.
 
 pub mod camera;
+pub mod colmap;
+mod error;
+pub mod images;
+pub mod llff;
+mod load;
+pub mod nerfstudio;
+pub mod npy;
+pub mod split;
+mod summary;
+#[cfg(test)]
+mod test_support;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -15,6 +26,12 @@ use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
 pub use camera::{Camera, CameraModel, Pose};
+pub use colmap::{write_colmap_binary, write_colmap_text};
+pub use error::SceneError;
+pub use llff::write_poses_bounds;
+pub use load::{LoadOptions, POSES_BOUNDS_FILE, colmap_cameras, colmap_dir, split_counts};
+pub use split::{SplitFile, SplitRule, write_split_file};
+pub use summary::{CameraSummary, SceneSummary};
 
 /// Whether a view is used for training or held out for evaluation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -1,0 +1,822 @@
+//! `Scene::load`: one scene folder → one `Scene`, whatever produced the folder.
+//!
+//! Pose source, first that exists:
+//! 1. COLMAP `images.bin` / `images.txt` in `sparse/0/` (or `sparse/` itself): poses and cameras
+//!    from COLMAP, binary preferred when both encodings are present. Images COLMAP did not
+//!    register are left out (logged); an image COLMAP names that is not in the folder is an error.
+//! 2. LLFF `poses_bounds.npy`: rows map to the image folder's files in sorted order, one row per
+//!    image. Intrinsics are LLFF's: pinhole f, f, w/2, h/2 from each row's hwf (the full-size
+//!    resolution), scaled to the images. A `cameras.bin|txt` beside it (both real scenes ship one)
+//!    is only cross-checked: the poses were solved with its focal length, and NeRF-style LLFF
+//!    pipelines, whose published numbers homer compares against, drop its distortion; a
+//!    distortion coefficient or focal length that disagrees is logged (`tracing::warn!`) and
+//!    `homer info` prints the file's model, so the choice is never silent.
+//! 3. nerfstudio / instant-ngp `transforms.json` (see `nerfstudio.rs`).
+//!
+//! Then, whatever the source: intrinsics are scaled to the resolution of the images actually
+//! used (after checking the aspect ratio agrees), all images must share one size, splits come
+//! from `split.rs`, masks from `images.rs`, points from COLMAP `points3D` when present.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use super::colmap::{self, ColmapFormat, ColmapModel};
+use super::images::{self, check_mask_size, choose_image_dir, common_size, find_mask, list_images};
+use super::llff::{self, LlffPose};
+use super::nerfstudio::{self, TRANSFORMS_FILE};
+use super::split::{self, SplitRule};
+use super::{Camera, CameraModel, PoseSource, Scene, SceneError, ScenePoint, Split, View};
+use crate::image::{Mask, RgbImage};
+
+pub const POSES_BOUNDS_FILE: &str = "poses_bounds.npy";
+
+/// How to load a scene; `Default` decides everything from the folder's content.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct LoadOptions {
+    /// Image folder under the root (e.g. `images_4`); `None` = first of
+    /// [`images::IMAGE_FOLDER_PREFERENCE`] that exists. For `transforms.json` scenes, `None`
+    /// keeps each frame's `file_path`, a name looks the frames' file names up in that folder.
+    pub image_folder: Option<String>,
+}
+
+impl LoadOptions {
+    pub fn with_image_folder(name: impl Into<String>) -> Self {
+        Self {
+            image_folder: Some(name.into()),
+        }
+    }
+}
+
+/// The COLMAP model folder of a scene: `sparse/0` if it exists, else `sparse` if it holds a
+/// model file.
+pub fn colmap_dir(root: &Path) -> Option<PathBuf> {
+    let sparse0 = root.join("sparse").join("0");
+    if sparse0.is_dir() {
+        return Some(sparse0);
+    }
+    let sparse = root.join("sparse");
+    let has_model = ["cameras", "images", "points3D"].iter().any(|part| {
+        [ColmapFormat::Binary, ColmapFormat::Text]
+            .iter()
+            .any(|&f| colmap::part_path(&sparse, part, f).is_file())
+    });
+    has_model.then_some(sparse)
+}
+
+/// The encoding of a COLMAP part present in `dir` (binary first).
+fn colmap_part_format(dir: &Path, part: &str) -> Option<ColmapFormat> {
+    [ColmapFormat::Binary, ColmapFormat::Text]
+        .into_iter()
+        .find(|&f| colmap::part_path(dir, part, f).is_file())
+}
+
+/// COLMAP cameras shipped with a scene, whatever the pose source (for cross-checks and `info`).
+pub fn colmap_cameras(root: &Path) -> Result<Option<(PathBuf, BTreeMap<u32, Camera>)>, SceneError> {
+    let Some(dir) = colmap_dir(root) else {
+        return Ok(None);
+    };
+    let Some(format) = colmap_part_format(&dir, "cameras") else {
+        return Ok(None);
+    };
+    let path = colmap::part_path(&dir, "cameras", format);
+    let cameras = match format {
+        ColmapFormat::Binary => colmap::binary::read_cameras(&path)?,
+        ColmapFormat::Text => colmap::text::read_cameras(&path)?,
+    };
+    Ok(Some((path, cameras)))
+}
+
+fn colmap_points(dir: Option<&Path>) -> Result<Vec<ScenePoint>, SceneError> {
+    let Some(dir) = dir else {
+        return Ok(Vec::new());
+    };
+    let Some(format) = colmap_part_format(dir, "points3D") else {
+        return Ok(Vec::new());
+    };
+    let path = colmap::part_path(dir, "points3D", format);
+    let points = match format {
+        ColmapFormat::Binary => colmap::binary::read_points3d(&path)?,
+        ColmapFormat::Text => colmap::text::read_points3d(&path)?,
+    };
+    Ok(ColmapModel {
+        points,
+        ..Default::default()
+    }
+    .scene_points())
+}
+
+/// A view before splits, masks and scaling are settled.
+struct PosedImage {
+    name: String,
+    image_path: PathBuf,
+    camera_id: u32,
+    cam_to_world: super::Pose,
+    near_far: Option<(f64, f64)>,
+}
+
+/// What a pose source yields.
+struct Posed {
+    source: PoseSource,
+    image_dir: PathBuf,
+    cameras: BTreeMap<u32, Camera>,
+    images: Vec<PosedImage>,
+    points: Vec<ScenePoint>,
+}
+
+impl Scene {
+    /// Loads the scene in `root` (see the module documentation of `scene::load` for the rules).
+    pub fn load(root: &Path, options: &LoadOptions) -> Result<Scene, SceneError> {
+        if !root.is_dir() {
+            return Err(SceneError::invalid(root, "scene folder does not exist"));
+        }
+        let sparse = colmap_dir(root);
+        let posed = if let Some(format) = sparse
+            .as_deref()
+            .and_then(|dir| colmap_part_format(dir, "images"))
+        {
+            let dir = sparse.as_deref().unwrap_or(root);
+            from_colmap(root, dir, format, options)?
+        } else if root.join(POSES_BOUNDS_FILE).is_file() {
+            from_llff(root, sparse.as_deref(), options)?
+        } else if root.join(TRANSFORMS_FILE).is_file() {
+            from_nerfstudio(root, options)?
+        } else {
+            return Err(SceneError::invalid(
+                root,
+                format!(
+                    "no poses: expected sparse/0/images.bin|txt, {POSES_BOUNDS_FILE} or \
+                     {TRANSFORMS_FILE}"
+                ),
+            ));
+        };
+        finish(root, posed)
+    }
+
+    /// Loads view `index`'s image as RGB `f32`.
+    pub fn load_image(&self, index: usize) -> Result<RgbImage, SceneError> {
+        let view = self.view_at(index)?;
+        Ok(crate::image::load_rgb(&view.image_path)?)
+    }
+
+    /// Loads view `index`'s mask, `None` when the view has none; its size must match the image.
+    pub fn load_mask(&self, index: usize) -> Result<Option<Mask>, SceneError> {
+        let view = self.view_at(index)?;
+        let Some(path) = &view.mask_path else {
+            return Ok(None);
+        };
+        let camera = self.cameras.get(&view.camera_id).ok_or_else(|| {
+            SceneError::invalid(&self.root, format!("view {index} has no camera"))
+        })?;
+        crate::image::load_mask(path, Some((camera.width, camera.height)))
+            .map(Some)
+            .map_err(|e| match e {
+                crate::image::ImageIoError::SizeMismatch {
+                    path,
+                    expected_w,
+                    expected_h,
+                    actual_w,
+                    actual_h,
+                } => SceneError::MaskSize {
+                    path,
+                    expected_w,
+                    expected_h,
+                    actual_w,
+                    actual_h,
+                },
+                other => SceneError::Image(other),
+            })
+    }
+
+    fn view_at(&self, index: usize) -> Result<&View, SceneError> {
+        self.views.get(index).ok_or_else(|| {
+            SceneError::invalid(
+                &self.root,
+                format!(
+                    "view index {index} out of range ({} views)",
+                    self.views.len()
+                ),
+            )
+        })
+    }
+
+    /// Which split rule this scene's folder implies (see `split.rs`).
+    pub fn split_rule(&self) -> SplitRule {
+        if self.root.join(split::SPLIT_FILE).is_file() {
+            SplitRule::SplitFile
+        } else if self
+            .image_dir
+            .join(images::SPINNERF_TEST_MASK_FOLDER)
+            .is_dir()
+        {
+            SplitRule::SpinNerf
+        } else {
+            SplitRule::LlffEvery8
+        }
+    }
+}
+
+fn from_colmap(
+    root: &Path,
+    dir: &Path,
+    format: ColmapFormat,
+    options: &LoadOptions,
+) -> Result<Posed, SceneError> {
+    let image_dir = choose_image_dir(root, options.image_folder.as_deref())?;
+    let model = ColmapModel::read_dir(dir, format)?;
+    let images_file = colmap::part_path(dir, "images", format);
+    let cameras_file = colmap::part_path(dir, "cameras", format);
+    if model.cameras.is_empty() {
+        return Err(SceneError::invalid(
+            &cameras_file,
+            "no cameras (file missing or empty) for the images in images file",
+        ));
+    }
+    let available: std::collections::BTreeSet<String> =
+        list_images(&image_dir)?.into_iter().collect();
+    let mut posed = Vec::with_capacity(model.images.len());
+    for image in &model.images {
+        if !model.cameras.contains_key(&image.camera_id) {
+            return Err(SceneError::UnknownCamera {
+                path: images_file.clone(),
+                image: image.name.clone(),
+                camera_id: image.camera_id,
+            });
+        }
+        let image_path = image_dir.join(&image.name);
+        if !available.contains(&image.name) && !image_path.is_file() {
+            return Err(SceneError::MissingImage {
+                path: images_file.clone(),
+                image: image.name.clone(),
+                image_dir: image_dir.clone(),
+            });
+        }
+        if image.qvec.iter().chain(&image.tvec).any(|v| !v.is_finite())
+            || image.qvec.iter().map(|q| q * q).sum::<f64>() < 1e-12
+        {
+            return Err(SceneError::invalid(
+                &images_file,
+                format!("image `{}` has an invalid pose", image.name),
+            ));
+        }
+        posed.push(PosedImage {
+            name: image.name.clone(),
+            image_path,
+            camera_id: image.camera_id,
+            cam_to_world: image.cam_to_world(),
+            near_far: None,
+        });
+    }
+    let unregistered = available.len().saturating_sub(posed.len());
+    if unregistered > 0 {
+        tracing::warn!(
+            "{}: {unregistered} images in {} are not registered by COLMAP and are left out",
+            images_file.display(),
+            image_dir.display()
+        );
+    }
+    Ok(Posed {
+        source: match format {
+            ColmapFormat::Text => PoseSource::ColmapText,
+            ColmapFormat::Binary => PoseSource::ColmapBinary,
+        },
+        image_dir,
+        cameras: model.cameras.clone(),
+        images: posed,
+        points: model.scene_points(),
+    })
+}
+
+fn from_llff(
+    root: &Path,
+    sparse: Option<&Path>,
+    options: &LoadOptions,
+) -> Result<Posed, SceneError> {
+    let image_dir = choose_image_dir(root, options.image_folder.as_deref())?;
+    let path = root.join(POSES_BOUNDS_FILE);
+    let poses = llff::read_poses_bounds(&path)?;
+    let names = list_images(&image_dir)?;
+    if poses.len() != names.len() {
+        return Err(SceneError::PoseCount {
+            path,
+            poses: poses.len(),
+            images: names.len(),
+            image_dir,
+        });
+    }
+    // One camera per distinct hwf, numbered in order of first use.
+    let mut cameras: BTreeMap<u32, Camera> = BTreeMap::new();
+    let mut images = Vec::with_capacity(poses.len());
+    for (pose, name) in poses.iter().zip(names) {
+        let camera = llff_camera(&path, pose)?;
+        let id = match cameras.values().find(|c| {
+            c.params == camera.params && (c.width, c.height) == (camera.width, camera.height)
+        }) {
+            Some(existing) => existing.id,
+            None => {
+                let id = cameras.len() as u32 + 1;
+                cameras.insert(id, Camera { id, ..camera });
+                id
+            }
+        };
+        images.push(PosedImage {
+            image_path: image_dir.join(&name),
+            name,
+            camera_id: id,
+            cam_to_world: pose.cam_to_world,
+            near_far: Some(pose.near_far),
+        });
+    }
+    cross_check_colmap_cameras(root, &cameras)?;
+    Ok(Posed {
+        source: PoseSource::LlffPosesBounds,
+        image_dir,
+        cameras,
+        images,
+        points: colmap_points(sparse)?,
+    })
+}
+
+fn llff_camera(path: &Path, pose: &LlffPose) -> Result<Camera, SceneError> {
+    let (w, h) = (pose.width.round(), pose.height.round());
+    if w > f64::from(u32::MAX) || h > f64::from(u32::MAX) || w < 1.0 || h < 1.0 {
+        return Err(SceneError::invalid(
+            path,
+            format!("impossible image size {}×{}", pose.width, pose.height),
+        ));
+    }
+    Ok(Camera {
+        id: 0,
+        model: CameraModel::Pinhole,
+        width: w as u32,
+        height: h as u32,
+        params: vec![pose.focal, pose.focal, pose.width / 2.0, pose.height / 2.0],
+    })
+}
+
+/// Logs how the COLMAP cameras beside `poses_bounds.npy` differ from the LLFF intrinsics in use.
+fn cross_check_colmap_cameras(
+    root: &Path,
+    llff_cameras: &BTreeMap<u32, Camera>,
+) -> Result<(), SceneError> {
+    let Some((path, colmap_cameras)) = colmap_cameras(root)? else {
+        return Ok(());
+    };
+    for colmap_camera in colmap_cameras.values() {
+        let distortion = colmap_camera.distortion();
+        if distortion.iter().any(|&k| k != 0.0) {
+            tracing::warn!(
+                "{}: camera {} is {} with distortion {:?}; poses come from {POSES_BOUNDS_FILE}, \
+                 so homer uses LLFF's pinhole intrinsics and ignores the distortion",
+                path.display(),
+                colmap_camera.id,
+                colmap_camera.model.colmap_name(),
+                distortion
+            );
+        }
+        for llff_camera in llff_cameras.values() {
+            let scaled = colmap_camera.scaled_to(llff_camera.width, llff_camera.height);
+            if (scaled.fx() - llff_camera.fx()).abs() > 0.01 * llff_camera.fx() {
+                tracing::warn!(
+                    "{}: camera {} has focal {:.2} px at {}×{}, {POSES_BOUNDS_FILE} says {:.2} px",
+                    path.display(),
+                    colmap_camera.id,
+                    scaled.fx(),
+                    llff_camera.width,
+                    llff_camera.height,
+                    llff_camera.fx()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+fn from_nerfstudio(root: &Path, options: &LoadOptions) -> Result<Posed, SceneError> {
+    let path = root.join(TRANSFORMS_FILE);
+    let mut frames = nerfstudio::read_transforms(&path)?;
+    if frames.is_empty() {
+        return Err(SceneError::invalid(&path, "no frames"));
+    }
+    if let Some(folder) = &options.image_folder {
+        let dir = choose_image_dir(root, Some(folder))?;
+        for frame in &mut frames {
+            frame.image_path = dir.join(&frame.name);
+        }
+    }
+    frames.sort_by(|a, b| a.name.cmp(&b.name));
+    if let Some(pair) = frames.windows(2).find(|w| w[0].name == w[1].name) {
+        return Err(SceneError::invalid(
+            &path,
+            format!("two frames share the image name `{}`", pair[0].name),
+        ));
+    }
+    let image_dir = frames[0]
+        .image_path
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| root.to_path_buf());
+    let mut cameras: BTreeMap<u32, Camera> = BTreeMap::new();
+    let mut images = Vec::with_capacity(frames.len());
+    for frame in frames {
+        if !frame.image_path.is_file() {
+            return Err(SceneError::MissingImage {
+                path: path.clone(),
+                image: frame.name,
+                image_dir: frame
+                    .image_path
+                    .parent()
+                    .map(Path::to_path_buf)
+                    .unwrap_or_default(),
+            });
+        }
+        let id = match cameras.values().find(|c| {
+            c.model == frame.camera.model
+                && c.params == frame.camera.params
+                && (c.width, c.height) == (frame.camera.width, frame.camera.height)
+        }) {
+            Some(existing) => existing.id,
+            None => {
+                let id = cameras.len() as u32 + 1;
+                cameras.insert(
+                    id,
+                    Camera {
+                        id,
+                        ..frame.camera.clone()
+                    },
+                );
+                id
+            }
+        };
+        images.push(PosedImage {
+            name: frame.name,
+            image_path: frame.image_path,
+            camera_id: id,
+            cam_to_world: frame.cam_to_world,
+            near_far: None,
+        });
+    }
+    Ok(Posed {
+        source: PoseSource::Nerfstudio,
+        image_dir,
+        cameras,
+        images,
+        points: colmap_points(colmap_dir(root).as_deref())?,
+    })
+}
+
+/// Whether `image` (w, h) is `camera` (w, h) resized: each side predicted from the other's scale
+/// factor must land within one pixel (downscaled folders round their sizes).
+fn same_aspect(image: (u32, u32), camera: (u32, u32)) -> bool {
+    let (iw, ih) = (f64::from(image.0), f64::from(image.1));
+    let (cw, ch) = (f64::from(camera.0), f64::from(camera.1));
+    (cw * ih / ch - iw).abs() <= 1.0 + 1e-9 && (ch * iw / cw - ih).abs() <= 1.0 + 1e-9
+}
+
+fn finish(root: &Path, mut posed: Posed) -> Result<Scene, SceneError> {
+    posed.images.sort_by(|a, b| a.name.cmp(&b.name));
+    if posed.images.is_empty() {
+        return Err(SceneError::invalid(
+            &posed.image_dir,
+            "the scene has no posed images",
+        ));
+    }
+    let paths: Vec<PathBuf> = posed.images.iter().map(|i| i.image_path.clone()).collect();
+    let size = common_size(&paths)?;
+    let mut cameras = BTreeMap::new();
+    for (id, camera) in &posed.cameras {
+        if !posed.images.iter().any(|i| i.camera_id == *id) {
+            continue;
+        }
+        if !same_aspect(size, (camera.width, camera.height)) {
+            let first = posed.images.iter().find(|i| i.camera_id == *id);
+            return Err(SceneError::AspectMismatch {
+                path: first.map(|i| i.image_path.clone()).unwrap_or_default(),
+                image_w: size.0,
+                image_h: size.1,
+                camera_w: u64::from(camera.width),
+                camera_h: u64::from(camera.height),
+            });
+        }
+        cameras.insert(*id, camera.scaled_to(size.0, size.1));
+    }
+    let names: Vec<String> = posed.images.iter().map(|i| i.name.clone()).collect();
+    let (_, splits) = split::assign_splits(root, &posed.image_dir, &names)?;
+    let mut views = Vec::with_capacity(posed.images.len());
+    for (image, split) in posed.images.into_iter().zip(splits) {
+        let mask_path = find_mask(&posed.image_dir, &image.name);
+        if let Some(mask) = &mask_path {
+            check_mask_size(mask, size)?;
+        }
+        views.push(View {
+            name: image.name,
+            image_path: image.image_path,
+            camera_id: image.camera_id,
+            cam_to_world: image.cam_to_world,
+            mask_path,
+            split,
+            near_far: image.near_far,
+        });
+    }
+    Ok(Scene {
+        root: root.to_path_buf(),
+        image_dir: posed.image_dir,
+        pose_source: posed.source,
+        cameras,
+        views,
+        points: posed.points,
+    })
+}
+
+/// `Split` counts, for summaries.
+pub fn split_counts(scene: &Scene) -> (usize, usize) {
+    let test = scene
+        .views
+        .iter()
+        .filter(|v| v.split == Split::Test)
+        .count();
+    (scene.views.len() - test, test)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::test_support::{ring_pose, sample_scene};
+    use crate::scene::{write_colmap_binary, write_colmap_text, write_poses_bounds};
+
+    fn write_png(path: &Path, w: u32, h: u32) {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        ::image::RgbImage::from_fn(w, h, |x, y| {
+            ::image::Rgb([(x * 20) as u8, (y * 20) as u8, 9])
+        })
+        .save(path)
+        .unwrap();
+    }
+
+    /// A scene folder: `n` 8×6 images in `folder`, poses written by `write`, cameras at 16×12.
+    fn scene_dir(n: usize, folder: &str) -> (tempfile::TempDir, Scene) {
+        let dir = tempfile::tempdir().unwrap();
+        let mut scene = sample_scene(n);
+        scene
+            .cameras
+            .insert(1, Camera::pinhole(1, 16, 12, 20.0, 21.0, 8.0, 6.0));
+        for view in &scene.views {
+            write_png(&dir.path().join(folder).join(&view.name), 8, 6);
+        }
+        (dir, scene)
+    }
+
+    fn assert_poses_match(loaded: &Scene, written: &Scene) {
+        assert_eq!(loaded.views.len(), written.views.len());
+        for (a, b) in loaded.views.iter().zip(&written.views) {
+            assert_eq!(a.name, b.name);
+            assert!((a.cam_to_world.rotation - b.cam_to_world.rotation).norm() < 1e-12);
+            assert!((a.cam_to_world.translation - b.cam_to_world.translation).norm() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn colmap_text_and_binary_scenes_load_with_scaled_intrinsics() {
+        let (dir, scene) = scene_dir(10, "images");
+        let sparse = dir.path().join("sparse/0");
+        write_colmap_text(&sparse, &scene).unwrap();
+        let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
+        assert_eq!(loaded.pose_source, PoseSource::ColmapText);
+        assert_poses_match(&loaded, &scene);
+        let cam = &loaded.cameras[&1];
+        assert_eq!((cam.width, cam.height), (8, 6));
+        assert_eq!(
+            (cam.fx(), cam.fy(), cam.cx(), cam.cy()),
+            (10.0, 10.5, 4.0, 3.0)
+        );
+        assert_eq!(loaded.points, scene.points);
+        assert_eq!(loaded.split_rule(), SplitRule::LlffEvery8);
+        assert_eq!(split_counts(&loaded), (8, 2));
+        assert_eq!(loaded.load_image(3).unwrap().dimensions(), (8, 6));
+        assert!(loaded.load_mask(3).unwrap().is_none());
+        assert!(
+            loaded
+                .load_image(10)
+                .unwrap_err()
+                .to_string()
+                .contains("out of range")
+        );
+
+        write_colmap_binary(&sparse, &scene).unwrap();
+        let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
+        assert_eq!(loaded.pose_source, PoseSource::ColmapBinary);
+        assert_poses_match(&loaded, &scene);
+    }
+
+    #[test]
+    fn colmap_directly_under_sparse_and_unregistered_images_are_skipped() {
+        let (dir, mut scene) = scene_dir(4, "images");
+        write_png(&dir.path().join("images/zz_unregistered.png"), 8, 6);
+        scene.views.remove(1);
+        write_colmap_binary(&dir.path().join("sparse"), &scene).unwrap();
+        let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
+        assert_eq!(loaded.views.len(), 3);
+        assert!(loaded.view_by_name("zz_unregistered.png").is_none());
+    }
+
+    #[test]
+    fn colmap_errors_name_the_file_and_problem() {
+        let (dir, scene) = scene_dir(3, "images");
+        let sparse = dir.path().join("sparse/0");
+        write_colmap_text(&sparse, &scene).unwrap();
+        let images_txt = sparse.join("images.txt");
+        let original = std::fs::read_to_string(&images_txt).unwrap();
+
+        std::fs::write(&images_txt, original.replace("view_001.png", "missing.png")).unwrap();
+        let err = Scene::load(dir.path(), &LoadOptions::default()).unwrap_err();
+        assert!(
+            matches!(err, SceneError::MissingImage { ref image, .. } if image == "missing.png")
+        );
+        assert!(err.to_string().contains("images.txt"), "{err}");
+
+        let bad_camera: String = original
+            .lines()
+            .map(|l| {
+                if l.ends_with("view_002.png") {
+                    let mut t: Vec<&str> = l.split(' ').collect();
+                    t[8] = "7";
+                    t.join(" ")
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        std::fs::write(&images_txt, bad_camera + "\n").unwrap();
+        let err = Scene::load(dir.path(), &LoadOptions::default()).unwrap_err();
+        assert!(
+            matches!(err, SceneError::UnknownCamera { camera_id: 7, .. }),
+            "{err}"
+        );
+        assert!(err.to_string().contains("images.txt"), "{err}");
+
+        std::fs::write(&images_txt, &original).unwrap();
+        std::fs::write(sparse.join("cameras.txt"), "1 PINHOLE 16 12 20 21 8\n").unwrap();
+        let err = Scene::load(dir.path(), &LoadOptions::default()).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                SceneError::ParamCount {
+                    expected: 4,
+                    found: 3,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(err.to_string().contains("cameras.txt"), "{err}");
+
+        std::fs::write(sparse.join("cameras.txt"), "1 PINHOLE 16 12 20 21 8 abc\n").unwrap();
+        let err = Scene::load(dir.path(), &LoadOptions::default()).unwrap_err();
+        assert!(err.to_string().contains("cameras.txt, line 1") && err.to_string().contains("abc"));
+
+        std::fs::write(sparse.join("cameras.txt"), "1 PINHOLE 16 10 20 21 8 6\n").unwrap();
+        let err = Scene::load(dir.path(), &LoadOptions::default()).unwrap_err();
+        assert!(matches!(err, SceneError::AspectMismatch { .. }), "{err}");
+    }
+
+    #[test]
+    fn llff_scene_maps_rows_to_sorted_names_and_scales_hwf() {
+        let (dir, mut scene) = scene_dir(9, "images_8");
+        // LLFF hwf at the "full" resolution, 8× the images.
+        scene
+            .cameras
+            .insert(1, Camera::pinhole(1, 64, 48, 80.0, 80.0, 32.0, 24.0));
+        write_poses_bounds(&dir.path().join(POSES_BOUNDS_FILE), &scene).unwrap();
+        // A COLMAP camera with distortion beside it is only cross-checked.
+        let mut cameras = BTreeMap::new();
+        cameras.insert(
+            1,
+            Camera {
+                id: 1,
+                model: CameraModel::SimpleRadial,
+                width: 64,
+                height: 48,
+                params: vec![80.0, 32.0, 24.0, 0.01],
+            },
+        );
+        colmap::binary::write_cameras(&dir.path().join("sparse/0/cameras.bin"), &cameras).unwrap();
+        let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
+        assert_eq!(loaded.pose_source, PoseSource::LlffPosesBounds);
+        assert_poses_match(&loaded, &scene);
+        let cam = &loaded.cameras[&1];
+        assert_eq!(cam.model, CameraModel::Pinhole);
+        assert_eq!((cam.width, cam.height), (8, 6));
+        assert_eq!(
+            (cam.fx(), cam.fy(), cam.cx(), cam.cy()),
+            (10.0, 10.0, 4.0, 3.0)
+        );
+        assert_eq!(loaded.views[0].near_far, scene.views[0].near_far);
+        assert!(loaded.points.is_empty());
+
+        // One image too many.
+        write_png(&dir.path().join("images_8/extra.png"), 8, 6);
+        let err = Scene::load(dir.path(), &LoadOptions::default()).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                SceneError::PoseCount {
+                    poses: 9,
+                    images: 10,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(err.to_string().contains("poses_bounds.npy"), "{err}");
+    }
+
+    #[test]
+    fn mixed_sizes_masks_and_folder_choice() {
+        let (dir, scene) = scene_dir(3, "images_4");
+        write_colmap_text(&dir.path().join("sparse/0"), &scene).unwrap();
+        // images/ at another size must be ignored in favour of images_4.
+        for view in &scene.views {
+            write_png(&dir.path().join("images").join(&view.name), 16, 12);
+        }
+        let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
+        assert_eq!(loaded.image_dir, dir.path().join("images_4"));
+        assert_eq!(loaded.cameras[&1].width, 8);
+        let full = Scene::load(dir.path(), &LoadOptions::with_image_folder("images")).unwrap();
+        assert_eq!((full.cameras[&1].fx(), full.cameras[&1].width), (20.0, 16));
+        let err = Scene::load(dir.path(), &LoadOptions::with_image_folder("images_2")).unwrap_err();
+        assert!(err.to_string().contains("images_2"), "{err}");
+
+        // A mask beside one image, another of the wrong size.
+        let label = dir.path().join("images_4/label");
+        let mask = crate::image::Mask::from_fn(8, 6, |x, _| x < 3);
+        crate::image::save_mask(&mask, &label.join("view_000.png")).unwrap();
+        let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
+        assert_eq!(loaded.views[0].mask_path, Some(label.join("view_000.png")));
+        assert_eq!(loaded.load_mask(0).unwrap(), Some(mask));
+        assert_eq!(loaded.summary().views_with_masks, 1);
+        write_png(&label.join("view_001.png"), 4, 3);
+        let err = Scene::load(dir.path(), &LoadOptions::default()).unwrap_err();
+        assert!(matches!(err, SceneError::MaskSize { .. }), "{err}");
+        assert!(err.to_string().contains("view_001.png"), "{err}");
+        std::fs::remove_file(label.join("view_001.png")).unwrap();
+
+        write_png(&dir.path().join("images_4/view_002.png"), 8, 7);
+        let err = Scene::load(dir.path(), &LoadOptions::default()).unwrap_err();
+        assert!(matches!(err, SceneError::MixedImageSizes { .. }), "{err}");
+        assert!(err.to_string().contains("view_002.png"), "{err}");
+    }
+
+    #[test]
+    fn nerfstudio_scene_loads_in_opencv_convention() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut frames = Vec::new();
+        let mut expected = Vec::new();
+        for i in (0..4).rev() {
+            let name = format!("frame_{i:05}.png");
+            write_png(&dir.path().join("images").join(&name), 8, 6);
+            let pose = ring_pose(i, 4);
+            // OpenCV → OpenGL: negate the y and z axes.
+            let r = pose.rotation;
+            let t = pose.translation;
+            let row = |k: usize| [r[(k, 0)], -r[(k, 1)], -r[(k, 2)], t[k]];
+            frames.push(serde_json::json!({
+                "file_path": format!("images/{name}"),
+                "transform_matrix": [row(0), row(1), row(2), [0.0, 0.0, 0.0, 1.0]],
+            }));
+            expected.push((name, pose));
+        }
+        let json = serde_json::json!({
+            "fl_x": 20.0, "fl_y": 20.0, "cx": 8.0, "cy": 6.0, "w": 16, "h": 12, "frames": frames,
+        });
+        std::fs::write(dir.path().join(TRANSFORMS_FILE), json.to_string()).unwrap();
+        let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
+        assert_eq!(loaded.pose_source, PoseSource::Nerfstudio);
+        assert_eq!(loaded.image_dir, dir.path().join("images"));
+        expected.sort_by(|a, b| a.0.cmp(&b.0));
+        for (view, (name, pose)) in loaded.views.iter().zip(&expected) {
+            assert_eq!(&view.name, name);
+            assert!((view.cam_to_world.rotation - pose.rotation).norm() < 1e-12);
+        }
+        assert_eq!(loaded.cameras.len(), 1);
+        assert_eq!(loaded.cameras[&1].fx(), 10.0);
+    }
+
+    #[test]
+    fn a_folder_without_poses_is_a_clear_error() {
+        let (dir, _) = scene_dir(2, "images");
+        let err = Scene::load(dir.path(), &LoadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("no poses") && err.contains("poses_bounds.npy"),
+            "{err}"
+        );
+        let err = Scene::load(&dir.path().join("nope"), &LoadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("nope") && err.contains("does not exist"),
+            "{err}"
+        );
+    }
+}
