@@ -111,3 +111,58 @@ fn refuses_a_non_empty_folder() {
     std::fs::create_dir(&empty).unwrap();
     write(&scene, &empty).unwrap();
 }
+
+/// What `Scene::load` reads back must be what was generated: poses, pinhole intrinsics at image
+/// resolution (the files hold them at 4×), split, masks and points, through COLMAP text and,
+/// with `sparse/` removed, through `poses_bounds.npy`.
+#[test]
+fn scene_load_reproduces_the_generated_scene() {
+    use homer::scene::{LoadOptions, PoseSource, Scene};
+    let tmp = tempfile::tempdir().unwrap();
+    let generated = generate(&config(5)).unwrap();
+    let out = tmp.path().join("scene");
+    write(&generated, &out).unwrap();
+    let truth = &generated.scene;
+    let camera = &truth.cameras[&1];
+
+    let colmap = Scene::load(&out, &LoadOptions::default()).unwrap();
+    assert_eq!(colmap.pose_source, PoseSource::ColmapText);
+    assert_eq!(colmap.points.len(), truth.points.len());
+    std::fs::remove_dir_all(out.join("sparse")).unwrap();
+    let llff = Scene::load(&out, &LoadOptions::default()).unwrap();
+    assert_eq!(llff.pose_source, PoseSource::LlffPosesBounds);
+
+    for loaded in [&colmap, &llff] {
+        assert_eq!(loaded.views.len(), truth.views.len());
+        for (got, want) in loaded.views.iter().zip(&truth.views) {
+            assert_eq!(got.name, want.name);
+            assert_eq!(got.split, want.split, "{}", got.name);
+            let (r, t) = (&got.cam_to_world, &want.cam_to_world);
+            assert!((r.rotation - t.rotation).abs().max() < 1e-6, "{}", got.name);
+            assert!(
+                (r.translation - t.translation).norm() < 1e-6,
+                "{}",
+                got.name
+            );
+            let cam = loaded.camera(got);
+            assert_eq!((cam.width, cam.height), (48, 32));
+            for (a, b) in [
+                (cam.fx(), camera.fx()),
+                (cam.fy(), camera.fy()),
+                (cam.cx(), camera.cx()),
+                (cam.cy(), camera.cy()),
+            ] {
+                assert!((a - b).abs() < 1e-6, "{}: {a} vs {b}", got.name);
+            }
+        }
+        for (i, view) in generated.views.iter().enumerate() {
+            let mask = loaded.load_mask(i).unwrap();
+            match view.split {
+                Split::Train => assert_eq!(mask.as_ref(), Some(&view.union_mask), "{}", view.name),
+                Split::Test => assert!(mask.is_none(), "{}", view.name),
+            }
+            let image = loaded.load_image(i).unwrap();
+            assert_eq!(image.dimensions(), (48, 32));
+        }
+    }
+}

@@ -85,8 +85,8 @@ pub enum SynthError {
     Write(#[from] crate::fsutil::WriteError),
     #[error(transparent)]
     Image(#[from] crate::image::ImageIoError),
-    #[error("cannot write the scene files: {0}")]
-    SceneFiles(String),
+    #[error(transparent)]
+    Scene(#[from] crate::scene::SceneError),
 }
 
 /// Everything generated for one view, in memory.

@@ -31,12 +31,6 @@ pub const IMAGE_DIR: &str = "images_4";
 pub const POSE_RESOLUTION_FACTOR: u32 = 4;
 
 #[derive(Serialize)]
-struct SplitFile<'a> {
-    train: Vec<&'a str>,
-    test: Vec<&'a str>,
-}
-
-#[derive(Serialize)]
 struct ViewRecord<'a> {
     name: &'a str,
     split: Split,
@@ -100,19 +94,10 @@ pub fn write(scene: &SynthScene, out: &Path) -> Result<(), SynthError> {
 
     write_pose_files(scene, out)?;
 
-    let names = |split| {
-        scene
-            .views
-            .iter()
-            .filter(move |v| v.split == split)
-            .map(|v| v.name.as_str())
-            .collect()
-    };
-    let split = SplitFile {
-        train: names(Split::Train),
-        test: names(Split::Test),
-    };
-    fsutil::write_json_atomic(&out.join("split.json"), &split)?;
+    crate::scene::write_split_file(
+        &out.join(crate::scene::split::SPLIT_FILE),
+        scene.views.iter().map(|v| (v.name.as_str(), v.split)),
+    )?;
     let record = SynthRecord {
         config: &scene.config,
         objects: &scene.objects,
@@ -132,9 +117,17 @@ pub fn write(scene: &SynthScene, out: &Path) -> Result<(), SynthError> {
     Ok(())
 }
 
-/// The scene's poses and full-resolution intrinsics, written by the scene module's writers.
-fn write_pose_files(_scene: &SynthScene, _out: &Path) -> Result<(), SynthError> {
-    // Filled in once the COLMAP/LLFF writers land (homer::scene::write_colmap_text,
-    // write_poses_bounds); until then the folder has images, masks and split only.
+/// The scene's poses with intrinsics at [`POSE_RESOLUTION_FACTOR`]× the image size, as COLMAP
+/// text (with the sparse points) and LLFF `poses_bounds.npy`, through the scene module's writers.
+fn write_pose_files(scene: &SynthScene, out: &Path) -> Result<(), SynthError> {
+    let mut full_size = scene.scene.clone();
+    for camera in full_size.cameras.values_mut() {
+        *camera = camera.scaled_to(
+            camera.width * POSE_RESOLUTION_FACTOR,
+            camera.height * POSE_RESOLUTION_FACTOR,
+        );
+    }
+    crate::scene::write_colmap_text(&out.join("sparse").join("0"), &full_size)?;
+    crate::scene::write_poses_bounds(&out.join(crate::scene::POSES_BOUNDS_FILE), &full_size)?;
     Ok(())
 }
