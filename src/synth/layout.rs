@@ -61,23 +61,32 @@ const PALETTE: [[f64; 3]; 6] = [
 /// count so that rejection sampling finds room; `None` when it still does not after many tries.
 pub fn place_objects(count: usize, rng: &mut Pcg64) -> Option<Vec<SynthObject>> {
     let spread_x = (0.6 + 0.45 * count as f64).min(2.2);
-    let depth = (0.8 + 0.5 * count as f64).min(3.0);
+    let depth = (0.8 + 0.5 * count as f64).min(3.5);
+    // Few objects are drawn large (SPIn-NeRF's objects cover a good part of the view); many are
+    // drawn smaller so they still fit side by side.
+    let scale = match count {
+        0..=2 => 1.5,
+        3..=4 => 1.2,
+        5..=8 => 0.9,
+        _ => 0.75,
+    };
     let first_kind = rng.random_range(0..3usize);
     let mut objects: Vec<SynthObject> = Vec::with_capacity(count);
     for index in 0..count {
+        let mut size = |lo: f64, hi: f64| scale * rng.random_range(lo..hi);
         let shape = match (first_kind + index) % 3 {
             0 => Shape::Box {
-                half_x: rng.random_range(0.25..0.42),
-                half_z: rng.random_range(0.25..0.42),
-                height: rng.random_range(0.5..1.0),
+                half_x: size(0.25, 0.42),
+                half_z: size(0.25, 0.42),
+                height: size(0.5, 1.0),
                 yaw: rng.random_range(0.0..std::f64::consts::FRAC_PI_2),
             },
             1 => Shape::Sphere {
-                radius: rng.random_range(0.32..0.5),
+                radius: size(0.32, 0.5),
             },
             _ => Shape::Cylinder {
-                radius: rng.random_range(0.22..0.4),
-                height: rng.random_range(0.6..1.2),
+                radius: size(0.22, 0.4),
+                height: size(0.6, 1.2),
             },
         };
         let r = shape.footprint_radius();
@@ -148,6 +157,19 @@ mod tests {
                     let d = (a.base[0] - b.base[0]).hypot(a.base[2] - b.base[2]);
                     assert!(d > a.shape.footprint_radius() + b.shape.footprint_radius());
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn up_to_twelve_objects_always_find_room() {
+        for count in [1, 6, 12] {
+            for seed in 0..30 {
+                let mut rng = Pcg64::seed_from_u64(seed);
+                assert!(
+                    place_objects(count, &mut rng).is_some(),
+                    "{count} objects, seed {seed}"
+                );
             }
         }
     }

@@ -427,6 +427,24 @@ mod tests {
         }
     }
 
+    /// The path is a small forward-facing arc: masks of views adjacent by name overlap strongly,
+    /// which is what homography-based propagation between neighbours relies on.
+    #[test]
+    fn adjacent_training_views_see_the_objects_almost_alike() {
+        let config = SynthConfig {
+            views: 12,
+            test_views: 4,
+            ..small(2, 2)
+        };
+        let s = generate(&config).unwrap();
+        let train: Vec<&SynthView> = s.views.iter().filter(|v| v.split == Split::Train).collect();
+        for pair in train.windows(2) {
+            let iou = pair[0].union_mask.iou(&pair[1].union_mask);
+            assert!(iou > 0.6, "{} → {}: IoU {iou}", pair[0].name, pair[1].name);
+            assert!(iou < 1.0, "the camera moves");
+        }
+    }
+
     #[test]
     fn sparse_points_lie_on_surfaces() {
         let s = generate(&small(2, 8)).unwrap();

@@ -47,6 +47,29 @@ pub fn value_noise(p: Vector3<f64>, seed: u64) -> f64 {
     lerp(lerp(x00, x10, sy), lerp(x01, x11, sy), sz)
 }
 
+/// Bilinear value noise in [0, 1) on a plane (half the lattice look-ups of `value_noise`, for
+/// the ground and the wall, which fill most pixels).
+pub fn value_noise_2d(x: f64, y: f64, seed: u64) -> f64 {
+    let (bx, by) = (x.floor(), y.floor());
+    let (sx, sy) = (smooth(x - bx), smooth(y - by));
+    let (ix, iy) = (bx as i64, by as i64);
+    let v = |dx: i64, dy: i64| lattice_value(ix + dx, iy + dy, 0, seed);
+    let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
+    lerp(lerp(v(0, 0), v(1, 0), sx), lerp(v(0, 1), v(1, 1), sx), sy)
+}
+
+/// `fractal_noise` on a plane, with `value_noise_2d` layers.
+pub fn fractal_noise_2d(x: f64, y: f64, frequency: f64, octaves: u32, seed: u64) -> f64 {
+    let (mut sum, mut norm, mut amp, mut freq) = (0.0, 0.0, 1.0, frequency);
+    for o in 0..octaves {
+        sum += amp * value_noise_2d(x * freq, y * freq, seed.wrapping_add(o as u64 * 0x51_7CC1));
+        norm += amp;
+        amp *= 0.5;
+        freq *= 2.0;
+    }
+    sum / norm
+}
+
 /// Fractal sum of `octaves` value-noise layers starting at `frequency` (cycles per unit),
 /// doubling frequency and halving amplitude each octave; normalised to [0, 1).
 pub fn fractal_noise(p: Vector3<f64>, frequency: f64, octaves: u32, seed: u64) -> f64 {
@@ -68,8 +91,8 @@ pub fn ground(p: Vector3<f64>, seed: u64) -> Colour {
     } else {
         Colour::new(0.36, 0.40, 0.30)
     };
-    let coarse = fractal_noise(p, 1.5, 3, seed ^ 0xA1);
-    let fine = fractal_noise(p, 12.0, 3, seed ^ 0xA2);
+    let coarse = fractal_noise_2d(p.x, p.z, 1.5, 3, seed ^ 0xA1);
+    let fine = fractal_noise_2d(p.x, p.z, 12.0, 3, seed ^ 0xA2);
     base * (0.55 + 0.5 * coarse) + Colour::repeat(0.25 * (fine - 0.5))
 }
 
@@ -86,7 +109,7 @@ pub fn brick_wall(p: Vector3<f64>, seed: u64) -> Colour {
         };
     let col = shifted.floor();
     let (fx, fy) = ((shifted - col) * bw, (p.y / bh - row) * bh);
-    let fine = fractal_noise(p, 16.0, 3, seed ^ 0xB2);
+    let fine = fractal_noise_2d(p.x, p.y, 16.0, 3, seed ^ 0xB2);
     if fx < mortar || fy < mortar {
         return Colour::repeat(0.78 + 0.15 * (fine - 0.5));
     }
