@@ -107,6 +107,9 @@ pub struct SynthView {
 
 /// A generated scene: the `Scene` (cameras at image resolution, poses, splits, sparse points) and
 /// per view the images and masks, in the same order as `scene.views` (sorted by name).
+///
+/// The in-memory `scene` names its files relative to the folder [`write`] creates (root empty,
+/// `images_4/<name>`); to read images from disk, `write` the scene and `Scene::load` the folder.
 #[derive(Clone, Debug)]
 pub struct SynthScene {
     pub config: SynthConfig,
