@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# The test command (README): set-up, then the whole suite in the one (optimised dev) profile.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh
+source scripts/env.sh
+cargo test --locked "$@"
