@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use homer::scene::{LoadOptions, Scene, colmap_cameras};
+use homer::scene::{LoadOptions, Scene, ShippedCameras, colmap_cameras};
 
 use super::CommonArgs;
 
@@ -40,7 +40,9 @@ pub fn run(_common: &CommonArgs, args: InfoArgs) -> anyhow::Result<()> {
     };
     if args.json {
         let mut value = serde_json::to_value(&summary).context("encoding the summary")?;
-        if let (Some((path, cameras)), Some(obj)) = (&shipped, value.as_object_mut()) {
+        if let (Some(ShippedCameras { path, cameras }), Some(obj)) =
+            (&shipped, value.as_object_mut())
+        {
             obj.insert(
                 "colmap_cameras_unused".into(),
                 serde_json::json!({ "path": path, "cameras": cameras }),
@@ -49,21 +51,12 @@ pub fn run(_common: &CommonArgs, args: InfoArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&value)?);
     } else {
         println!("{summary}");
-        if let Some((path, cameras)) = shipped {
+        if let Some(shipped) = shipped {
             println!(
-                "{} (not used: poses and intrinsics come from poses_bounds.npy):",
-                path.display()
+                "unused       {}: {} (poses and intrinsics come from poses_bounds.npy)",
+                shipped.path.display(),
+                shipped.describe()
             );
-            for c in cameras.values() {
-                println!(
-                    "  camera {} {} {}×{} params={:?}",
-                    c.id,
-                    c.model.colmap_name(),
-                    c.width,
-                    c.height,
-                    c.params
-                );
-            }
         }
     }
     Ok(())

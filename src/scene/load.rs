@@ -70,8 +70,51 @@ fn colmap_part_format(dir: &Path, part: &str) -> Option<ColmapFormat> {
         .find(|&f| colmap::part_path(dir, part, f).is_file())
 }
 
+/// The COLMAP cameras a scene folder ships, and the file they came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShippedCameras {
+    pub path: PathBuf,
+    pub cameras: BTreeMap<u32, Camera>,
+}
+
+impl ShippedCameras {
+    /// One line: count, models, sizes, focal range, largest distortion coefficient.
+    pub fn describe(&self) -> String {
+        let mut models: Vec<&str> = self
+            .cameras
+            .values()
+            .map(|c| c.model.colmap_name())
+            .collect();
+        models.sort_unstable();
+        models.dedup();
+        let mut sizes: Vec<(u32, u32)> =
+            self.cameras.values().map(|c| (c.width, c.height)).collect();
+        sizes.sort_unstable();
+        sizes.dedup();
+        let sizes: Vec<String> = sizes.iter().map(|(w, h)| format!("{w}×{h}")).collect();
+        let (f_min, f_max) = self
+            .cameras
+            .values()
+            .map(Camera::fx)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), f| {
+                (lo.min(f), hi.max(f))
+            });
+        let k_max = self
+            .cameras
+            .values()
+            .flat_map(|c| c.distortion().iter().map(|k| k.abs()))
+            .fold(0.0f64, f64::max);
+        format!(
+            "{} camera(s), {} at {}, focal {f_min:.2}..{f_max:.2} px, largest |distortion| {k_max:.4}",
+            self.cameras.len(),
+            models.join("/"),
+            sizes.join(", ")
+        )
+    }
+}
+
 /// COLMAP cameras shipped with a scene, whatever the pose source (for cross-checks and `info`).
-pub fn colmap_cameras(root: &Path) -> Result<Option<(PathBuf, BTreeMap<u32, Camera>)>, SceneError> {
+pub fn colmap_cameras(root: &Path) -> Result<Option<ShippedCameras>, SceneError> {
     let Some(dir) = colmap_dir(root) else {
         return Ok(None);
     };
@@ -83,7 +126,7 @@ pub fn colmap_cameras(root: &Path) -> Result<Option<(PathBuf, BTreeMap<u32, Came
         ColmapFormat::Binary => colmap::binary::read_cameras(&path)?,
         ColmapFormat::Text => colmap::text::read_cameras(&path)?,
     };
-    Ok(Some((path, cameras)))
+    Ok(Some(ShippedCameras { path, cameras }))
 }
 
 fn colmap_points(dir: Option<&Path>) -> Result<Vec<ScenePoint>, SceneError> {
@@ -358,34 +401,38 @@ fn cross_check_colmap_cameras(
     root: &Path,
     llff_cameras: &BTreeMap<u32, Camera>,
 ) -> Result<(), SceneError> {
-    let Some((path, colmap_cameras)) = colmap_cameras(root)? else {
+    let Some(shipped) = colmap_cameras(root)? else {
         return Ok(());
     };
-    for colmap_camera in colmap_cameras.values() {
-        let distortion = colmap_camera.distortion();
-        if distortion.iter().any(|&k| k != 0.0) {
+    let distorted = shipped
+        .cameras
+        .values()
+        .any(|c| c.distortion().iter().any(|&k| k != 0.0));
+    if distorted {
+        tracing::warn!(
+            "{}: {}; poses come from {POSES_BOUNDS_FILE}, so homer uses LLFF's pinhole \
+             intrinsics and ignores the distortion",
+            shipped.path.display(),
+            shipped.describe()
+        );
+    }
+    for llff_camera in llff_cameras.values() {
+        let disagreeing = shipped
+            .cameras
+            .values()
+            .map(|c| c.scaled_to(llff_camera.width, llff_camera.height).fx())
+            .filter(|f| (f - llff_camera.fx()).abs() > 0.01 * llff_camera.fx())
+            .count();
+        if disagreeing > 0 {
             tracing::warn!(
-                "{}: camera {} is {} with distortion {:?}; poses come from {POSES_BOUNDS_FILE}, \
-                 so homer uses LLFF's pinhole intrinsics and ignores the distortion",
-                path.display(),
-                colmap_camera.id,
-                colmap_camera.model.colmap_name(),
-                distortion
+                "{}: {disagreeing} of {} cameras differ by more than 1 % from the focal length \
+                 {:.2} px that {POSES_BOUNDS_FILE} gives at {}×{}; using {POSES_BOUNDS_FILE}'s",
+                shipped.path.display(),
+                shipped.cameras.len(),
+                llff_camera.fx(),
+                llff_camera.width,
+                llff_camera.height
             );
-        }
-        for llff_camera in llff_cameras.values() {
-            let scaled = colmap_camera.scaled_to(llff_camera.width, llff_camera.height);
-            if (scaled.fx() - llff_camera.fx()).abs() > 0.01 * llff_camera.fx() {
-                tracing::warn!(
-                    "{}: camera {} has focal {:.2} px at {}×{}, {POSES_BOUNDS_FILE} says {:.2} px",
-                    path.display(),
-                    colmap_camera.id,
-                    scaled.fx(),
-                    llff_camera.width,
-                    llff_camera.height,
-                    llff_camera.fx()
-                );
-            }
         }
     }
     Ok(())

@@ -29,7 +29,9 @@ pub use camera::{Camera, CameraModel, Pose};
 pub use colmap::{write_colmap_binary, write_colmap_text};
 pub use error::SceneError;
 pub use llff::write_poses_bounds;
-pub use load::{LoadOptions, POSES_BOUNDS_FILE, colmap_cameras, colmap_dir, split_counts};
+pub use load::{
+    LoadOptions, POSES_BOUNDS_FILE, ShippedCameras, colmap_cameras, colmap_dir, split_counts,
+};
 pub use split::{SplitFile, SplitRule, write_split_file};
 pub use summary::{CameraSummary, SceneSummary};
 

@@ -129,7 +129,7 @@ pub fn read_images(path: &Path) -> Result<Vec<ColmapImage>, SceneError> {
 
 fn parse_points2d(line: &str, path: &Path, line_no: usize) -> Result<Vec<Point2D>, SceneError> {
     let tokens: Vec<&str> = line.split_whitespace().collect();
-    if tokens.len() % 3 != 0 {
+    if !tokens.len().is_multiple_of(3) {
         return Err(parse_error(
             path,
             line_no,
@@ -167,7 +167,7 @@ pub fn read_points3d(path: &Path) -> Result<Vec<ColmapPoint3D>, SceneError> {
             continue;
         }
         let tokens: Vec<&str> = line.split_whitespace().collect();
-        if tokens.len() < 8 || (tokens.len() - 8) % 2 != 0 {
+        if tokens.len() < 8 || !(tokens.len() - 8).is_multiple_of(2) {
             return Err(parse_error(
                 path,
                 line_no,
