@@ -2,7 +2,7 @@
 //! hold the matching 2D observations (about 800k), the size of a mid-sized capture. Prints the
 //! file sizes and min/median over several repetitions, for the binary and the text encoding.
 //!
-//! Run: `cargo bench --bench colmap_load`.
+//! Run: `cargo bench --profile dev --bench colmap_load` (the project builds one profile only).
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};

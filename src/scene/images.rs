@@ -136,3 +136,54 @@ pub fn check_mask_size(path: &Path, expected: (u32, u32)) -> Result<(), SceneErr
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn masks_by_name_then_png_stem_and_sorted_listing() {
+        let dir = tempfile::tempdir().unwrap();
+        let images = dir.path().join("images");
+        std::fs::create_dir_all(images.join(MASK_FOLDER)).unwrap();
+        for name in ["b.JPG", "a.jpg", "c.png", "notes.txt"] {
+            std::fs::write(images.join(name), b"").unwrap();
+        }
+        std::fs::write(images.join(MASK_FOLDER).join("a.png"), b"").unwrap();
+        std::fs::write(images.join(MASK_FOLDER).join("c.png"), b"").unwrap();
+        assert_eq!(
+            list_images(&images).unwrap(),
+            vec!["a.jpg", "b.JPG", "c.png"]
+        );
+        assert_eq!(
+            find_mask(&images, "a.jpg"),
+            Some(images.join("label/a.png"))
+        );
+        assert_eq!(find_mask(&images, "b.JPG"), None);
+        assert_eq!(
+            find_mask(&images, "c.png"),
+            Some(images.join("label/c.png"))
+        );
+    }
+
+    #[test]
+    fn folder_preference_and_missing_folder() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = choose_image_dir(dir.path(), None).unwrap_err().to_string();
+        assert!(
+            err.contains("images_4, images_8, images_2, images"),
+            "{err}"
+        );
+        for name in ["images", "images_2", "images_8"] {
+            std::fs::create_dir_all(dir.path().join(name)).unwrap();
+        }
+        assert_eq!(
+            choose_image_dir(dir.path(), None).unwrap(),
+            dir.path().join("images_8")
+        );
+        assert_eq!(
+            choose_image_dir(dir.path(), Some("images")).unwrap(),
+            dir.path().join("images")
+        );
+    }
+}

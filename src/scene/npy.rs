@@ -303,7 +303,7 @@ mod tests {
         }
         let count = std::cell::Cell::new(0usize);
         let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
-            cases: 3000,
+            cases: 10_000,
             failure_persistence: None,
             ..ProptestConfig::default()
         });

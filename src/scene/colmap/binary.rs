@@ -441,7 +441,7 @@ mod tests {
             proptest::collection::vec(any::<u8>(), 0..400),
             any::<bool>(),
         );
-        runner(3000)
+        runner(10_000)
             .run(&strategy, |(count, body, raw)| {
                 let mut bytes = if raw {
                     Vec::new()
@@ -468,7 +468,7 @@ mod tests {
             0usize..3,
             proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>(), 0u8..3), 1..6),
         );
-        runner(3000)
+        runner(10_000)
             .run(&strategy, |(which, edits)| {
                 let (_, mut bytes, parse) = files[which].clone();
                 for (at, value, kind) in edits {
