@@ -51,6 +51,22 @@ fn llff_fern_loads() {
             view.name
         );
     }
+    // LLFF poses and COLMAP points share COLMAP's world frame: if the (down, right, back) axes
+    // are converted right, nearly every point lies in front of each camera and inside its image.
+    for view in &scene.views {
+        let inside = scene
+            .points
+            .iter()
+            .filter(|p| {
+                let p_cam = view.cam_to_world.world_to_camera(&p.xyz);
+                cam.project_pinhole(&p_cam)
+                    .is_some_and(|(u, v)| (0.0..504.0).contains(&u) && (0.0..378.0).contains(&v))
+            })
+            .count();
+        let fraction = inside as f64 / scene.points.len() as f64;
+        println!("{}: {fraction:.3} of the points project inside", view.name);
+        assert!(fraction > 0.8, "{}: only {fraction:.3} inside", view.name);
+    }
 }
 
 #[test]
