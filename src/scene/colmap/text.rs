@@ -39,7 +39,11 @@ fn parse_error(path: &Path, line: usize, message: impl Into<String>) -> SceneErr
 }
 
 pub fn read_cameras(path: &Path) -> Result<BTreeMap<u32, Camera>, SceneError> {
-    let text = read_text(path)?;
+    parse_cameras(path, &read_text(path)?)
+}
+
+/// Parses `cameras` text; `path` only names the file in errors.
+pub fn parse_cameras(path: &Path, text: &str) -> Result<BTreeMap<u32, Camera>, SceneError> {
     let mut cameras = BTreeMap::new();
     for (index, line) in text.lines().enumerate() {
         let line_no = index + 1;
@@ -88,7 +92,11 @@ pub fn read_cameras(path: &Path) -> Result<BTreeMap<u32, Camera>, SceneError> {
 }
 
 pub fn read_images(path: &Path) -> Result<Vec<ColmapImage>, SceneError> {
-    let text = read_text(path)?;
+    parse_images(path, &read_text(path)?)
+}
+
+/// Parses `images` text; `path` only names the file in errors.
+pub fn parse_images(path: &Path, text: &str) -> Result<Vec<ColmapImage>, SceneError> {
     let mut images = Vec::new();
     let mut lines = text.lines().enumerate();
     while let Some((index, line)) = lines.next() {
@@ -159,7 +167,11 @@ fn parse_points2d(line: &str, path: &Path, line_no: usize) -> Result<Vec<Point2D
 }
 
 pub fn read_points3d(path: &Path) -> Result<Vec<ColmapPoint3D>, SceneError> {
-    let text = read_text(path)?;
+    parse_points3d(path, &read_text(path)?)
+}
+
+/// Parses `points3d` text; `path` only names the file in errors.
+pub fn parse_points3d(path: &Path, text: &str) -> Result<Vec<ColmapPoint3D>, SceneError> {
     let mut points = Vec::new();
     for (index, line) in text.lines().enumerate() {
         let line_no = index + 1;
@@ -294,4 +306,88 @@ pub fn write_points3d(path: &Path, points: &[ColmapPoint3D]) -> Result<(), Scene
         out.push('\n');
     }
     Ok(fsutil::write_atomic(path, out.as_bytes())?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::test_support::sample_model;
+    use proptest::prelude::*;
+
+    #[test]
+    fn mutated_text_files_never_panic() {
+        let dir = tempfile::tempdir().unwrap();
+        let model = sample_model();
+        write_cameras(&dir.path().join("c.txt"), &model.cameras).unwrap();
+        write_images(&dir.path().join("i.txt"), &model.images).unwrap();
+        write_points3d(&dir.path().join("p.txt"), &model.points).unwrap();
+        let files: Vec<Vec<u8>> = ["c.txt", "i.txt", "p.txt"]
+            .iter()
+            .map(|n| std::fs::read(dir.path().join(n)).unwrap())
+            .collect();
+        let path = Path::new("sparse/0/model.txt");
+        let tried = std::cell::Cell::new(0usize);
+        let alphabet = b" \n#-.0123456789eE+xnaifPINHOLE";
+        let strategy = (
+            0usize..3,
+            proptest::collection::vec(
+                (
+                    any::<prop::sample::Index>(),
+                    any::<prop::sample::Index>(),
+                    0u8..3,
+                ),
+                1..8,
+            ),
+        );
+        let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
+            cases: 5_000,
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        });
+        runner
+            .run(&strategy, |(which, edits)| {
+                let mut bytes = files[which].clone();
+                for (at, pick, kind) in edits {
+                    if bytes.is_empty() {
+                        break;
+                    }
+                    let i = at.index(bytes.len());
+                    let c = alphabet[pick.index(alphabet.len())];
+                    match kind {
+                        0 => bytes[i] = c,
+                        1 => bytes.insert(i, c),
+                        _ => {
+                            bytes.remove(i);
+                        }
+                    }
+                }
+                let text = String::from_utf8_lossy(&bytes);
+                match which {
+                    0 => drop(parse_cameras(path, &text)),
+                    1 => drop(parse_images(path, &text)),
+                    _ => drop(parse_points3d(path, &text)),
+                }
+                tried.set(tried.get() + 1);
+                Ok(())
+            })
+            .unwrap();
+        println!("fuzz: {} mutated text inputs tried", tried.get());
+    }
+
+    #[test]
+    fn text_errors_name_file_and_line() {
+        let p = Path::new("sparse/0/images.txt");
+        let err = parse_images(p, "# c\n1 1 0 0 0 0 0 0 1 a.png\n1 2\n").unwrap_err();
+        assert!(err.to_string().contains("images.txt, line 3"), "{err}");
+        let err = parse_images(p, "1 1 0 0 0 0 0 0\n").unwrap_err();
+        assert!(err.to_string().contains("line 1"), "{err}");
+        let p = Path::new("points3D.txt");
+        let err = parse_points3d(p, "1 0 0 0 300 0 0 0.5\n").unwrap_err();
+        assert!(err.to_string().contains("colour `300`"), "{err}");
+        let err = parse_cameras(Path::new("cameras.txt"), "1 FISHEYE_X 4 4 1 2 3\n").unwrap_err();
+        assert!(
+            err.to_string().contains("unknown camera model `FISHEYE_X`"),
+            "{err}"
+        );
+    }
 }
