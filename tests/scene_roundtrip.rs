@@ -91,3 +91,41 @@ fn colmap_and_llff_folders_load_back() {
         assert!(paths.iter().all(|p| p.is_file()));
     }
 }
+
+/// A SPIn-NeRF-shaped folder: `images_4/` with `label/` masks for the training views and a
+/// `test_label/` folder, LLFF poses with hwf at 4× the image size.
+#[test]
+fn spinnerf_layout_splits_first_forty_and_finds_masks() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene = generated_scene(dir.path(), 48);
+    scene
+        .cameras
+        .insert(1, Camera::pinhole(1, 160, 120, 140.0, 140.0, 80.0, 60.0));
+    write_poses_bounds(&dir.path().join("poses_bounds.npy"), &scene).unwrap();
+    let images_4 = dir.path().join("images_4");
+    std::fs::rename(dir.path().join("images"), &images_4).unwrap();
+    std::fs::create_dir_all(images_4.join("test_label")).unwrap();
+    for view in &scene.views[40..] {
+        let mask = homer::image::Mask::from_fn(40, 30, |x, y| x + y < 20);
+        homer::image::save_mask(&mask, &images_4.join("label").join(&view.name)).unwrap();
+    }
+    let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
+    assert_eq!(loaded.image_dir, images_4);
+    assert_eq!(loaded.test_views().count(), 40);
+    assert!(loaded.views[..40].iter().all(|v| v.split == Split::Test));
+    assert!(
+        loaded.views[40..]
+            .iter()
+            .all(|v| v.split == Split::Train && v.mask_path.is_some())
+    );
+    let cam = loaded.camera(&loaded.views[0]);
+    assert_eq!((cam.width, cam.fx(), cam.cx()), (40, 35.0, 20.0));
+    let mask = loaded.load_mask(45).unwrap().unwrap();
+    assert_eq!(
+        mask.count(),
+        (0..40u32)
+            .map(|x| 20u32.saturating_sub(x) as usize)
+            .sum::<usize>()
+    );
+    assert!(loaded.load_mask(0).unwrap().is_none());
+}
