@@ -128,4 +128,12 @@ fn spinnerf_layout_splits_first_forty_and_finds_masks() {
             .sum::<usize>()
     );
     assert!(loaded.load_mask(0).unwrap().is_none());
+    assert_eq!(loaded.test_label_path(0).unwrap(), None);
+    let test_label = images_4.join("test_label").join(&loaded.views[0].name);
+    std::fs::copy(
+        images_4.join("label").join(&loaded.views[45].name),
+        &test_label,
+    )
+    .unwrap();
+    assert_eq!(loaded.test_label_path(0).unwrap(), Some(test_label));
 }

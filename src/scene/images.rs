@@ -113,7 +113,17 @@ pub fn common_size(paths: &[PathBuf]) -> Result<(u32, u32), SceneError> {
 
 /// The mask of image `name` in `image_dir/label/`, if there is one.
 pub fn find_mask(image_dir: &Path, name: &str) -> Option<PathBuf> {
-    let dir = image_dir.join(MASK_FOLDER);
+    find_named(&image_dir.join(MASK_FOLDER), name)
+}
+
+/// SPIn-NeRF's evaluation mask of test image `name` in `image_dir/test_label/`: where the
+/// removed object stood in a photograph taken without it.
+pub fn find_test_label(image_dir: &Path, name: &str) -> Option<PathBuf> {
+    find_named(&image_dir.join(SPINNERF_TEST_MASK_FOLDER), name)
+}
+
+/// `dir/name`, else `dir/<stem>.png`.
+fn find_named(dir: &Path, name: &str) -> Option<PathBuf> {
     let same_name = dir.join(name);
     if same_name.is_file() {
         return Some(same_name);

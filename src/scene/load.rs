@@ -230,6 +230,14 @@ impl Scene {
             })
     }
 
+    /// The SPIn-NeRF evaluation mask (`<image folder>/test_label/`) of view `index`, if any:
+    /// the region the bbox metrics are computed in. Kept apart from `View::mask_path`, which
+    /// marks objects visible in the image.
+    pub fn test_label_path(&self, index: usize) -> Result<Option<PathBuf>, SceneError> {
+        let view = self.view_at(index)?;
+        Ok(images::find_test_label(&self.image_dir, &view.name))
+    }
+
     fn view_at(&self, index: usize) -> Result<&View, SceneError> {
         self.views.get(index).ok_or_else(|| {
             SceneError::invalid(
@@ -846,6 +854,14 @@ mod tests {
         }
         assert_eq!(loaded.cameras.len(), 1);
         assert_eq!(loaded.cameras[&1].fx(), 10.0);
+
+        // A downscaled folder named by the caller replaces each frame's folder.
+        for (name, _) in &expected {
+            write_png(&dir.path().join("images_2").join(name), 4, 3);
+        }
+        let small = Scene::load(dir.path(), &LoadOptions::with_image_folder("images_2")).unwrap();
+        assert_eq!(small.image_dir, dir.path().join("images_2"));
+        assert_eq!((small.cameras[&1].fx(), small.cameras[&1].width), (5.0, 4));
     }
 
     #[test]
