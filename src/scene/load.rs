@@ -4,6 +4,7 @@
 //! 1. COLMAP `images.bin` / `images.txt` in `sparse/0/` (or `sparse/` itself): poses and cameras
 //!    from COLMAP, binary preferred when both encodings are present. Images COLMAP did not
 //!    register are left out (logged); an image COLMAP names that is not in the folder is an error.
+//!    A `poses_bounds.npy` beside it only contributes the near/far bounds.
 //! 2. LLFF `poses_bounds.npy`: rows map to the image folder's files in sorted order, one row per
 //!    image. Intrinsics are LLFF's: pinhole f, f, w/2, h/2 from each row's hwf (the full-size
 //!    resolution), scaled to the images. A `cameras.bin|txt` beside it (both real scenes ship one)
@@ -325,6 +326,7 @@ fn from_colmap(
             image_dir.display()
         );
     }
+    add_llff_bounds(root, &image_dir, &available, &mut posed);
     Ok(Posed {
         source: match format {
             ColmapFormat::Text => PoseSource::ColmapText,
@@ -335,6 +337,48 @@ fn from_colmap(
         images: posed,
         points: model.scene_points(),
     })
+}
+
+/// Near/far bounds for COLMAP-posed views from a `poses_bounds.npy` beside them (homer's
+/// generator writes both; NeRF training wants the bounds). Rows map to the sorted image names
+/// as in LLFF; a file that does not fit is skipped with a warning, since it is not the source of
+/// the poses.
+fn add_llff_bounds(
+    root: &Path,
+    image_dir: &Path,
+    available: &std::collections::BTreeSet<String>,
+    posed: &mut [PosedImage],
+) {
+    let path = root.join(POSES_BOUNDS_FILE);
+    if !path.is_file() {
+        return;
+    }
+    let rows = match llff::read_poses_bounds(&path) {
+        Ok(rows) if rows.len() == available.len() => rows,
+        Ok(rows) => {
+            tracing::warn!(
+                "{}: {} rows for {} images in {}; near/far bounds not used",
+                path.display(),
+                rows.len(),
+                available.len(),
+                image_dir.display()
+            );
+            return;
+        }
+        Err(err) => {
+            tracing::warn!("{err}; near/far bounds not used");
+            return;
+        }
+    };
+    // `available` iterates in sorted order, the order LLFF rows follow.
+    let bounds: BTreeMap<&str, (f64, f64)> = available
+        .iter()
+        .map(String::as_str)
+        .zip(rows.iter().map(|r| r.near_far))
+        .collect();
+    for image in posed {
+        image.near_far = bounds.get(image.name.as_str()).copied();
+    }
 }
 
 fn from_llff(
@@ -660,6 +704,19 @@ mod tests {
         let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
         assert_eq!(loaded.pose_source, PoseSource::ColmapBinary);
         assert_poses_match(&loaded, &scene);
+        assert!(loaded.views.iter().all(|v| v.near_far.is_none()));
+
+        // Bounds from a poses_bounds.npy beside the COLMAP model; poses stay COLMAP's.
+        let mut shifted = scene.clone();
+        for view in &mut shifted.views {
+            view.cam_to_world.translation.x += 1.0;
+            view.near_far = Some((0.25, 9.5));
+        }
+        write_poses_bounds(&dir.path().join(POSES_BOUNDS_FILE), &shifted).unwrap();
+        let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
+        assert_eq!(loaded.pose_source, PoseSource::ColmapBinary);
+        assert_poses_match(&loaded, &scene);
+        assert!(loaded.views.iter().all(|v| v.near_far == Some((0.25, 9.5))));
     }
 
     #[test]
