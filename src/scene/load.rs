@@ -4,6 +4,7 @@
 //! 1. COLMAP `images.bin` / `images.txt` in `sparse/0/` (or `sparse/` itself): poses and cameras
 //!    from COLMAP, binary preferred when both encodings are present. Images COLMAP did not
 //!    register are left out (logged); an image COLMAP names that is not in the folder is an error.
+//!    A `poses_bounds.npy` beside it only contributes the near/far bounds.
 //! 2. LLFF `poses_bounds.npy`: rows map to the image folder's files in sorted order, one row per
 //!    image. Intrinsics are LLFF's: pinhole f, f, w/2, h/2 from each row's hwf (the full-size
 //!    resolution), scaled to the images. A `cameras.bin|txt` beside it (both real scenes ship one)
@@ -230,6 +231,14 @@ impl Scene {
             })
     }
 
+    /// The SPIn-NeRF evaluation mask (`<image folder>/test_label/`) of view `index`, if any:
+    /// the region the bbox metrics are computed in. Kept apart from `View::mask_path`, which
+    /// marks objects visible in the image.
+    pub fn test_label_path(&self, index: usize) -> Result<Option<PathBuf>, SceneError> {
+        let view = self.view_at(index)?;
+        Ok(images::find_test_label(&self.image_dir, &view.name))
+    }
+
     fn view_at(&self, index: usize) -> Result<&View, SceneError> {
         self.views.get(index).ok_or_else(|| {
             SceneError::invalid(
@@ -317,6 +326,7 @@ fn from_colmap(
             image_dir.display()
         );
     }
+    add_llff_bounds(root, &image_dir, &available, &mut posed);
     Ok(Posed {
         source: match format {
             ColmapFormat::Text => PoseSource::ColmapText,
@@ -327,6 +337,48 @@ fn from_colmap(
         images: posed,
         points: model.scene_points(),
     })
+}
+
+/// Near/far bounds for COLMAP-posed views from a `poses_bounds.npy` beside them (homer's
+/// generator writes both; NeRF training wants the bounds). Rows map to the sorted image names
+/// as in LLFF; a file that does not fit is skipped with a warning, since it is not the source of
+/// the poses.
+fn add_llff_bounds(
+    root: &Path,
+    image_dir: &Path,
+    available: &std::collections::BTreeSet<String>,
+    posed: &mut [PosedImage],
+) {
+    let path = root.join(POSES_BOUNDS_FILE);
+    if !path.is_file() {
+        return;
+    }
+    let rows = match llff::read_poses_bounds(&path) {
+        Ok(rows) if rows.len() == available.len() => rows,
+        Ok(rows) => {
+            tracing::warn!(
+                "{}: {} rows for {} images in {}; near/far bounds not used",
+                path.display(),
+                rows.len(),
+                available.len(),
+                image_dir.display()
+            );
+            return;
+        }
+        Err(err) => {
+            tracing::warn!("{err}; near/far bounds not used");
+            return;
+        }
+    };
+    // `available` iterates in sorted order, the order LLFF rows follow.
+    let bounds: BTreeMap<&str, (f64, f64)> = available
+        .iter()
+        .map(String::as_str)
+        .zip(rows.iter().map(|r| r.near_far))
+        .collect();
+    for image in posed {
+        image.near_far = bounds.get(image.name.as_str()).copied();
+    }
 }
 
 fn from_llff(
@@ -652,6 +704,19 @@ mod tests {
         let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
         assert_eq!(loaded.pose_source, PoseSource::ColmapBinary);
         assert_poses_match(&loaded, &scene);
+        assert!(loaded.views.iter().all(|v| v.near_far.is_none()));
+
+        // Bounds from a poses_bounds.npy beside the COLMAP model; poses stay COLMAP's.
+        let mut shifted = scene.clone();
+        for view in &mut shifted.views {
+            view.cam_to_world.translation.x += 1.0;
+            view.near_far = Some((0.25, 9.5));
+        }
+        write_poses_bounds(&dir.path().join(POSES_BOUNDS_FILE), &shifted).unwrap();
+        let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
+        assert_eq!(loaded.pose_source, PoseSource::ColmapBinary);
+        assert_poses_match(&loaded, &scene);
+        assert!(loaded.views.iter().all(|v| v.near_far == Some((0.25, 9.5))));
     }
 
     #[test]
@@ -846,6 +911,14 @@ mod tests {
         }
         assert_eq!(loaded.cameras.len(), 1);
         assert_eq!(loaded.cameras[&1].fx(), 10.0);
+
+        // A downscaled folder named by the caller replaces each frame's folder.
+        for (name, _) in &expected {
+            write_png(&dir.path().join("images_2").join(name), 4, 3);
+        }
+        let small = Scene::load(dir.path(), &LoadOptions::with_image_folder("images_2")).unwrap();
+        assert_eq!(small.image_dir, dir.path().join("images_2"));
+        assert_eq!((small.cameras[&1].fx(), small.cameras[&1].width), (5.0, 4));
     }
 
     #[test]
