@@ -7,7 +7,9 @@
 pub mod config;
 pub mod eval;
 pub mod fsutil;
+pub mod geometry;
 pub mod image;
+pub mod models;
 pub mod progress;
 pub mod report;
 pub mod scene;
