@@ -11,7 +11,7 @@ use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::matcher::{Match, Matcher, MatcherError};
+use super::matcher::{FeatureCache, Match, Matcher, MatcherError};
 use crate::image::RgbImage;
 
 /// Settings of the built-in matcher.
@@ -46,10 +46,11 @@ impl Default for BuiltinMatcherParams {
 }
 
 /// Weight-free corner + BRIEF matcher.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct BuiltinMatcher {
     params: BuiltinMatcherParams,
     pattern: Vec<[(i32, i32); 2]>,
+    cache: FeatureCache<Features>,
 }
 
 /// Radius of the BRIEF patch (31 × 31, as in ORB).
@@ -100,7 +101,11 @@ impl BuiltinMatcher {
             }
         };
         let pattern = (0..DESCRIPTOR_BITS).map(|_| [draw(), draw()]).collect();
-        Self { params, pattern }
+        Self {
+            params,
+            pattern,
+            cache: FeatureCache::new(2),
+        }
     }
 
     pub fn params(&self) -> &BuiltinMatcherParams {
@@ -209,11 +214,12 @@ impl Matcher for BuiltinMatcher {
     }
 
     fn match_pair(&self, a: &RgbImage, b: &RgbImage) -> Result<Vec<Match>, MatcherError> {
+        let describe = |img: &RgbImage| self.detect_and_describe(img);
         let (fa, fb) = rayon::join(
-            || self.detect_and_describe(a),
-            || self.detect_and_describe(b),
+            || self.cache.get_or_compute(a, describe),
+            || self.cache.get_or_compute(b, describe),
         );
-        Ok(self.match_features(&fa?, &fb?))
+        Ok(self.match_features(&*fa?, &*fb?))
     }
 }
 
@@ -249,7 +255,7 @@ fn detect_corners(img: &Gray, budget: usize, cell: u32) -> Vec<(f64, f64)> {
     let mut buckets: Vec<Vec<(f32, i32, i32)>> = vec![Vec::new(); (cols * rows) as usize];
     for y in margin..h - margin {
         for x in margin..w - margin {
-            let r = response.at(x, y);
+            let r = response.data[(y * w + x) as usize];
             if r <= floor {
                 continue;
             }
@@ -257,7 +263,8 @@ fn detect_corners(img: &Gray, budget: usize, cell: u32) -> Vec<(f64, f64)> {
             let mut is_max = true;
             'window: for dy in -2..=2 {
                 for dx in -2..=2 {
-                    let other = response.at(x + dx, y + dy);
+                    // In bounds: the margin is wider than the window.
+                    let other = response.data[((y + dy) * w + x + dx) as usize];
                     if other > r || (other == r && (dy, dx) < (0, 0)) {
                         is_max = false;
                         break 'window;
@@ -379,39 +386,36 @@ impl Gray {
             .collect();
         let sum: f32 = kernel.iter().sum();
         kernel.iter_mut().for_each(|k| *k /= sum);
-        let (w, h) = (self.w as i32, self.h as i32);
-        let mut tmp = vec![0.0f32; self.data.len()];
-        tmp.par_chunks_mut(w as usize)
-            .enumerate()
-            .for_each(|(y, row)| {
-                for (x, out) in row.iter_mut().enumerate() {
-                    *out = kernel
+        let (w, h, r) = (self.w as usize, self.h as usize, radius as usize);
+        // Horizontal pass on an edge-replicated copy of each row, so the inner loop has no
+        // bounds logic; vertical pass as weighted sums of whole rows, which vectorises.
+        let mut horizontal = vec![0.0f32; self.data.len()];
+        horizontal
+            .par_chunks_mut(w)
+            .zip(self.data.par_chunks(w))
+            .for_each(|(out, row)| {
+                let mut padded = Vec::with_capacity(w + 2 * r);
+                padded.extend(std::iter::repeat_n(row[0], r));
+                padded.extend_from_slice(row);
+                padded.extend(std::iter::repeat_n(row[w - 1], r));
+                for (x, o) in out.iter_mut().enumerate() {
+                    *o = padded[x..x + 2 * r + 1]
                         .iter()
-                        .enumerate()
-                        .map(|(k, wt)| wt * self.at(x as i32 + k as i32 - radius, y as i32))
+                        .zip(&kernel)
+                        .map(|(v, k)| v * k)
                         .sum();
                 }
             });
-        let horizontal = Gray {
-            w: self.w,
-            h: self.h,
-            data: tmp,
-        };
         let mut data = vec![0.0f32; self.data.len()];
-        data.par_chunks_mut(w as usize)
-            .enumerate()
-            .for_each(|(y, row)| {
-                for (x, out) in row.iter_mut().enumerate() {
-                    *out = kernel
-                        .iter()
-                        .enumerate()
-                        .map(|(k, wt)| {
-                            wt * horizontal
-                                .at(x as i32, (y as i32 + k as i32 - radius).clamp(0, h - 1))
-                        })
-                        .sum();
+        data.par_chunks_mut(w).enumerate().for_each(|(y, out)| {
+            for (k, wt) in kernel.iter().enumerate() {
+                let yy = (y as i64 + k as i64 - radius as i64).clamp(0, h as i64 - 1) as usize;
+                let src = &horizontal[yy * w..(yy + 1) * w];
+                for (o, v) in out.iter_mut().zip(src) {
+                    *o += wt * v;
                 }
-            });
+            }
+        });
         Self {
             w: self.w,
             h: self.h,
@@ -421,14 +425,16 @@ impl Gray {
 
     /// The smaller eigenvalue of the gradient structure tensor smoothed at `sigma`.
     fn min_eigenvalue(&self, sigma: f64) -> Self {
-        let (w, h) = (self.w as i32, self.h as i32);
         let mut gxx = Vec::with_capacity(self.data.len());
         let mut gyy = Vec::with_capacity(self.data.len());
         let mut gxy = Vec::with_capacity(self.data.len());
-        for y in 0..h {
-            for x in 0..w {
-                let gx = 0.5 * (self.at(x + 1, y) - self.at(x - 1, y));
-                let gy = 0.5 * (self.at(x, y + 1) - self.at(x, y - 1));
+        let (wu, hu) = (self.w as usize, self.h as usize);
+        for y in 0..hu {
+            let (up, down) = (y.saturating_sub(1), (y + 1).min(hu - 1));
+            for x in 0..wu {
+                let (left, right) = (x.saturating_sub(1), (x + 1).min(wu - 1));
+                let gx = 0.5 * (self.data[y * wu + right] - self.data[y * wu + left]);
+                let gy = 0.5 * (self.data[down * wu + x] - self.data[up * wu + x]);
                 gxx.push(gx * gx);
                 gyy.push(gy * gy);
                 gxy.push(gx * gy);
@@ -458,15 +464,16 @@ impl Gray {
     }
 }
 
-#[cfg(test)]
-pub(crate) mod tests {
-    use super::*;
-    use crate::geometry::{Homography, RansacParams, estimate_homography};
-    use crate::image::warp::warp_rgb;
-    use nalgebra::Matrix3;
+/// Test and benchmark inputs, shared so the matcher tests, the benchmark and other modules' tests
+/// use the same pictures.
+#[doc(hidden)]
+pub mod testing {
+    use rand::{Rng, SeedableRng};
+
+    use crate::image::RgbImage;
 
     /// A richly textured test image: overlapping random rectangles and discs on a noisy ramp.
-    pub(crate) fn textured(w: u32, h: u32, seed: u64) -> RgbImage {
+    pub fn textured(w: u32, h: u32, seed: u64) -> RgbImage {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
         let mut img = RgbImage::from_fn(w, h, |x, y| {
             let v = 0.3 + 0.2 * (x as f32 / w as f32) + 0.1 * (y as f32 / h as f32);
@@ -495,6 +502,15 @@ pub(crate) mod tests {
         }
         img
     }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::testing::textured;
+    use super::*;
+    use crate::geometry::{Homography, RansacParams, estimate_homography};
+    use crate::image::warp::warp_rgb;
+    use nalgebra::Matrix3;
 
     pub(crate) fn test_homography() -> Homography {
         Homography::from_matrix(Matrix3::new(
