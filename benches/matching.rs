@@ -14,6 +14,7 @@ use homer::image::warp::warp_rgb;
 use homer::image::{RgbImage, load_rgb};
 use homer::models::matcher::Matcher;
 use homer::models::matcher_builtin::{BuiltinMatcher, testing::textured};
+use homer::models::xfeat::XFeatMatcher;
 use nalgebra::Matrix3;
 
 /// Process CPU time (user + system, all threads) in milliseconds, from /proc (Linux; clock ticks
@@ -161,10 +162,15 @@ fn matchers() -> Vec<Box<dyn Matcher>> {
     out
 }
 
-#[allow(clippy::vec_init_then_push)]
 fn extra_matchers() -> Vec<Box<dyn Matcher>> {
-    let out: Vec<Box<dyn Matcher>> = Vec::new();
-    out
+    let path = XFeatMatcher::default_path(Path::new(env!("CARGO_MANIFEST_DIR")));
+    match XFeatMatcher::load(&path) {
+        Ok(m) => vec![Box::new(m)],
+        Err(e) => {
+            println!("XFeat left out: {e}");
+            Vec::new()
+        }
+    }
 }
 
 fn main() {

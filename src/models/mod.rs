@@ -3,3 +3,4 @@
 
 pub mod matcher;
 pub mod matcher_builtin;
+pub mod xfeat;
