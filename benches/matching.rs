@@ -14,7 +14,7 @@ use homer::image::warp::warp_rgb;
 use homer::image::{RgbImage, load_rgb};
 use homer::models::matcher::Matcher;
 use homer::models::matcher_builtin::{BuiltinMatcher, testing::textured};
-use homer::models::xfeat::XFeatMatcher;
+use homer::models::xfeat::{XFeatMatcher, XFeatParams};
 use nalgebra::Matrix3;
 
 /// Process CPU time (user + system, all threads) in milliseconds, from /proc (Linux; clock ticks
@@ -57,7 +57,7 @@ fn time_pair(
     )
 }
 
-fn synthetic(matchers: &[Box<dyn Matcher>]) {
+fn synthetic(matchers: &[(String, Box<dyn Matcher>)]) {
     let (w, h) = (1008, 567);
     let a = textured(w, h, 1);
     let truth = Homography::from_matrix(Matrix3::new(
@@ -65,7 +65,7 @@ fn synthetic(matchers: &[Box<dyn Matcher>]) {
     ))
     .expect("finite matrix");
     let (b, _) = warp_rgb(&a, &truth, w, h);
-    for m in matchers {
+    for (label, m) in matchers {
         let (ms, cpu, n) = time_pair(m.as_ref(), &a, &b, 5);
         let matches = m.match_pair(&a, &b).unwrap_or_default();
         let within2 = matches
@@ -97,13 +97,13 @@ fn synthetic(matchers: &[Box<dyn Matcher>]) {
         println!(
             "synthetic {w}x{h} {:>14}: {ms:8.1} ms/pair wall ({cpu:7.1} ms CPU), {n:5} matches, {:5.1}% within 2 px, \
              RANSAC {ransac_ms:.1} ms, max corner error {corner_err:.2} px",
-            m.name(),
+            label,
             100.0 * within2 as f64 / matches.len().max(1) as f64
         );
     }
 }
 
-fn real_scene(dir: &Path, matchers: &[Box<dyn Matcher>]) {
+fn real_scene(dir: &Path, matchers: &[(String, Box<dyn Matcher>)]) {
     let mut files: Vec<PathBuf> = match std::fs::read_dir(dir) {
         Ok(entries) => entries
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -123,7 +123,7 @@ fn real_scene(dir: &Path, matchers: &[Box<dyn Matcher>]) {
         println!("{}: fewer than two images", dir.display());
         return;
     }
-    for m in matchers {
+    for (label, m) in matchers {
         let cpu0 = cpu_ms();
         let (mut total_ms, mut matches_sum, mut inlier_ratio_sum, mut rms_sum, mut ok) =
             (0.0, 0usize, 0.0, 0.0, 0usize);
@@ -146,7 +146,7 @@ fn real_scene(dir: &Path, matchers: &[Box<dyn Matcher>]) {
             dir.display(),
             images[0].width(),
             images[0].height(),
-            m.name(),
+            label,
             total_ms / pairs as f64,
             (cpu_ms() - cpu0) / pairs as f64,
             matches_sum as f64 / pairs as f64,
@@ -156,21 +156,26 @@ fn real_scene(dir: &Path, matchers: &[Box<dyn Matcher>]) {
     }
 }
 
-fn matchers() -> Vec<Box<dyn Matcher>> {
-    let mut out: Vec<Box<dyn Matcher>> = vec![Box::new(BuiltinMatcher::default())];
-    out.extend(extra_matchers());
-    out
-}
-
-fn extra_matchers() -> Vec<Box<dyn Matcher>> {
-    let path = XFeatMatcher::default_path(Path::new(env!("CARGO_MANIFEST_DIR")));
-    match XFeatMatcher::load(&path) {
-        Ok(m) => vec![Box::new(m)],
-        Err(e) => {
-            println!("XFeat left out: {e}");
-            Vec::new()
+/// The matchers compared, each with a label naming its settings.
+fn matchers() -> Vec<(String, Box<dyn Matcher>)> {
+    let mut out: Vec<(String, Box<dyn Matcher>)> =
+        vec![("builtin@640".into(), Box::new(BuiltinMatcher::default()))];
+    let weights = XFeatMatcher::default_path(Path::new(env!("CARGO_MANIFEST_DIR")));
+    for side in [640, 1008] {
+        let params = XFeatParams {
+            weights: weights.clone(),
+            max_side: side,
+            ..XFeatParams::default()
+        };
+        match XFeatMatcher::new(&params) {
+            Ok(m) => out.push((format!("xfeat@{side}"), Box::new(m))),
+            Err(e) => {
+                println!("XFeat left out: {e}");
+                break;
+            }
         }
     }
+    out
 }
 
 fn main() {

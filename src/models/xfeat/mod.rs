@@ -30,6 +30,9 @@ pub const DEFAULT_WEIGHTS: &str = ".cache/models/xfeat.pt";
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct XFeatParams {
+    /// The state dict (`scripts/fetch_xfeat.sh` writes it to `DEFAULT_WEIGHTS`); a relative path
+    /// is taken from the working directory.
+    pub weights: PathBuf,
     /// Longest side of the network input (larger images are downscaled).
     pub max_side: u32,
     /// Keypoints kept per image (the reference's `top_k` is 4096).
@@ -43,6 +46,7 @@ pub struct XFeatParams {
 impl Default for XFeatParams {
     fn default() -> Self {
         Self {
+            weights: PathBuf::from(DEFAULT_WEIGHTS),
             max_side: 640,
             max_keypoints: 2048,
             detection_threshold: 0.05,
@@ -81,15 +85,19 @@ impl XFeatMatcher {
     /// Loads the weights with default settings; `MatcherError::WeightsMissing` names the path and
     /// the fetch script when the file is absent.
     pub fn load(path: &Path) -> Result<Self, MatcherError> {
-        Self::load_with(path, XFeatParams::default())
+        Self::new(&XFeatParams {
+            weights: path.to_path_buf(),
+            ..XFeatParams::default()
+        })
     }
 
-    pub fn load_with(path: &Path, params: XFeatParams) -> Result<Self, MatcherError> {
+    /// Loads `params.weights` with the other settings of `params`.
+    pub fn new(params: &XFeatParams) -> Result<Self, MatcherError> {
         let device = Device::flex();
         Ok(Self {
-            network: XFeatNetwork::load(path, &device)?,
+            network: XFeatNetwork::load(&params.weights, &device)?,
             device,
-            params,
+            params: params.clone(),
             cache: FeatureCache::new(2),
         })
     }
@@ -158,9 +166,10 @@ impl XFeatMatcher {
             d.iter_mut().for_each(|v| *v /= norm);
             features.descriptors.extend_from_slice(&d);
             features.scores.push(score);
+            let (ox, oy) = subpixel_offset(&heat, w, h, x, y);
             features.points.push([
-                ((x as f64 + 0.5) / sx) as f32,
-                ((y as f64 + 0.5) / sy) as f32,
+                ((x as f64 + 0.5 + ox) / sx) as f32,
+                ((y as f64 + 0.5 + oy) / sy) as f32,
             ]);
         }
         features
@@ -275,6 +284,33 @@ fn is_local_max(heat: &[f32], w: usize, h: usize, x: usize, y: usize, r: usize) 
         }
     }
     true
+}
+
+/// Sub-pixel peak position from a parabola through the heat at the peak and its neighbours, per
+/// axis (an addition to the reference, whose keypoints are whole pixels): the homography fit
+/// gains from keypoints that are not rounded to the network's input grid.
+fn subpixel_offset(heat: &[f32], w: usize, h: usize, x: usize, y: usize) -> (f64, f64) {
+    let at = |x: usize, y: usize| heat[y * w + x];
+    let offset = |m: f32, c: f32, p: f32| {
+        let denom = m - 2.0 * c + p;
+        if denom < 0.0 {
+            (0.5 * (m - p) / denom).clamp(-0.5, 0.5) as f64
+        } else {
+            0.0
+        }
+    };
+    let c = at(x, y);
+    let ox = if x > 0 && x + 1 < w {
+        offset(at(x - 1, y), c, at(x + 1, y))
+    } else {
+        0.0
+    };
+    let oy = if y > 0 && y + 1 < h {
+        offset(at(x, y - 1), c, at(x, y + 1))
+    } else {
+        0.0
+    };
+    (ox, oy)
 }
 
 /// The reference's sparse-sampling coordinates: a pixel position normalised by (size − 1), then
