@@ -30,6 +30,9 @@ pub struct BuiltinMatcherParams {
     pub ratio: f32,
     /// Largest accepted Hamming distance (of 256 bits).
     pub max_distance: u32,
+    /// Steer the BRIEF tests by each keypoint's intensity-centroid orientation (as ORB does), so
+    /// views rotated about the optical axis still match.
+    pub oriented: bool,
 }
 
 impl Default for BuiltinMatcherParams {
@@ -41,6 +44,7 @@ impl Default for BuiltinMatcherParams {
             grid_cell: 24,
             ratio: 0.85,
             max_distance: 80,
+            oriented: true,
         }
     }
 }
@@ -96,7 +100,8 @@ impl BuiltinMatcher {
                 (r * (std::f64::consts::TAU * v).cos()).round() as i32,
                 (r * (std::f64::consts::TAU * v).sin()).round() as i32,
             );
-            if x.abs() <= PATCH_RADIUS && y.abs() <= PATCH_RADIUS {
+            // Inside the disc, so rotated copies of the pattern stay inside the patch.
+            if x * x + y * y <= PATCH_RADIUS * PATCH_RADIUS {
                 return (x, y);
             }
         };
@@ -176,9 +181,26 @@ impl BuiltinMatcher {
 
     fn describe(&self, smooth: &Gray, x: f64, y: f64) -> Descriptor {
         let (cx, cy) = (x.round() as i32, y.round() as i32);
+        let (cos, sin) = if self.params.oriented {
+            let angle = orientation(smooth, cx, cy);
+            // Quantised to 12° steps like ORB, so nearby angles give identical tests.
+            let step = std::f64::consts::TAU / ORIENTATION_BINS as f64;
+            let angle = (angle / step).round() * step;
+            (angle.cos(), angle.sin())
+        } else {
+            (1.0, 0.0)
+        };
+        let rotate = |(px, py): (i32, i32)| {
+            let (px, py) = (px as f64, py as f64);
+            (
+                cx + (cos * px - sin * py).round() as i32,
+                cy + (sin * px + cos * py).round() as i32,
+            )
+        };
         let mut d = [0u64; DESCRIPTOR_BITS / 64];
-        for (bit, [(x1, y1), (x2, y2)]) in self.pattern.iter().enumerate() {
-            if smooth.at(cx + x1, cy + y1) < smooth.at(cx + x2, cy + y2) {
+        for (bit, &[p1, p2]) in self.pattern.iter().enumerate() {
+            let ((x1, y1), (x2, y2)) = (rotate(p1), rotate(p2));
+            if smooth.at(x1, y1) < smooth.at(x2, y2) {
                 d[bit / 64] |= 1 << (bit % 64);
             }
         }
@@ -221,6 +243,25 @@ impl Matcher for BuiltinMatcher {
         );
         Ok(self.match_features(&*fa?, &*fb?))
     }
+}
+
+/// Orientation quantisation of the steered descriptor.
+const ORIENTATION_BINS: usize = 30;
+
+/// Angle of the intensity centroid of the disc of radius `PATCH_RADIUS` around (cx, cy),
+/// measured from the centre (Rosin's moment orientation, as in ORB).
+fn orientation(img: &Gray, cx: i32, cy: i32) -> f64 {
+    let (mut m10, mut m01) = (0.0f64, 0.0f64);
+    let r = PATCH_RADIUS;
+    for dy in -r..=r {
+        let half = ((r * r - dy * dy) as f64).sqrt() as i32;
+        for dx in -half..=half {
+            let v = img.at(cx + dx, cy + dy) as f64;
+            m10 += dx as f64 * v;
+            m01 += dy as f64 * v;
+        }
+    }
+    m01.atan2(m10)
 }
 
 /// For each query: (index of the nearest target, its distance, the second-nearest distance).
@@ -552,6 +593,50 @@ pub(crate) mod tests {
             assert!(
                 (u - p).hypot(v - q) < 1.0,
                 "corner ({x}, {y}) off by {}",
+                (u - p).hypot(v - q)
+            );
+        }
+    }
+
+    #[test]
+    fn oriented_descriptors_survive_in_plane_rotation() {
+        let (w, h) = (640u32, 400u32);
+        let a = textured(w, h, 11);
+        // 25° about the image centre.
+        let (c, s) = (25f64.to_radians().cos(), 25f64.to_radians().sin());
+        let (cx, cy) = (w as f64 / 2.0, h as f64 / 2.0);
+        let rot = Homography::from_matrix(Matrix3::new(
+            c,
+            -s,
+            cx - c * cx + s * cy,
+            s,
+            c,
+            cy - s * cx - c * cy,
+            0.0,
+            0.0,
+            1.0,
+        ))
+        .unwrap();
+        let (b, _) = warp_rgb(&a, &rot, w, h);
+        let matches = BuiltinMatcher::default().match_pair(&a, &b).unwrap();
+        let fit = estimate_homography(&matches, &RansacParams::default()).unwrap();
+        assert!(
+            fit.num_inliers >= 50,
+            "{} inliers of {}",
+            fit.num_inliers,
+            matches.len()
+        );
+        for (x, y) in [
+            (100.0, 100.0),
+            (540.0, 100.0),
+            (100.0, 300.0),
+            (540.0, 300.0),
+        ] {
+            let (u, v) = fit.h.apply(x, y).unwrap();
+            let (p, q) = rot.apply(x, y).unwrap();
+            assert!(
+                (u - p).hypot(v - q) < 1.0,
+                "({x}, {y}) off by {}",
                 (u - p).hypot(v - q)
             );
         }
