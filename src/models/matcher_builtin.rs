@@ -2,9 +2,10 @@
 //!
 //! Shi–Tomasi corners on a small image pyramid, kept spatially spread by a grid (a homography fit
 //! is only as good as the area its matches cover), refined to sub-pixel by a parabola through the
-//! corner response, described by 256-bit BRIEF tests on a smoothed patch, and matched by mutual
-//! nearest neighbour in Hamming distance with Lowe's ratio test. No rotation invariance: HoMM
-//! matches adjacent views of one capture, where in-plane rotation is small. Work happens on a copy
+//! corner response, described by 256-bit BRIEF tests on a smoothed patch — steered by the
+//! intensity-centroid orientation as in ORB (`oriented`, on by default: DTU-like orbits rotate
+//! the view between neighbours; forward-facing captures lose a few matches to it) — and matched
+//! by mutual nearest neighbour in Hamming distance with Lowe's ratio test. Work happens on a copy
 //! downscaled to `max_side`; coordinates are reported at the input resolution.
 
 use rand::{Rng, SeedableRng};
