@@ -9,9 +9,11 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use homer::geometry::{Homography, RansacParams, estimate_homography};
-use homer::image::warp::warp_rgb;
-use homer::image::{RgbImage, load_rgb};
+use homer::geometry::{
+    Homography, RansacParams, ShapeContextParams, estimate_homography, shape_context_distance,
+};
+use homer::image::warp::{warp_mask, warp_rgb};
+use homer::image::{Mask, RgbImage, load_rgb};
 use homer::models::matcher::Matcher;
 use homer::models::matcher_builtin::{BuiltinMatcher, testing::textured};
 use homer::models::xfeat::{XFeatMatcher, XFeatParams};
@@ -178,7 +180,54 @@ fn matchers() -> Vec<(String, Box<dyn Matcher>)> {
     out
 }
 
+/// The other per-view geometry of HoMM at 1008×567: warps and the shape-context distance.
+fn geometry_costs() {
+    let (w, h) = (1008, 567);
+    let img = textured(w, h, 2);
+    let hom = Homography::from_matrix(Matrix3::new(
+        0.98, 0.02, 18.0, -0.015, 0.99, 7.0, 5e-5, -2e-5, 1.0,
+    ))
+    .expect("finite matrix");
+    let ellipse = |cx: f64, cy: f64, rx: f64, ry: f64| {
+        Mask::from_fn(w, h, |x, y| {
+            ((x as f64 + 0.5 - cx) / rx).powi(2) + ((y as f64 + 0.5 - cy) / ry).powi(2) <= 1.0
+        })
+    };
+    let (a, b) = (
+        ellipse(500.0, 280.0, 160.0, 90.0),
+        ellipse(520.0, 290.0, 150.0, 100.0),
+    );
+    let repeats = 10;
+    let time = |f: &dyn Fn()| {
+        f();
+        let (start, cpu0) = (Instant::now(), cpu_ms());
+        for _ in 0..repeats {
+            f();
+        }
+        (
+            start.elapsed().as_secs_f64() * 1000.0 / repeats as f64,
+            (cpu_ms() - cpu0) / repeats as f64,
+        )
+    };
+    let (rgb_ms, rgb_cpu) = time(&|| {
+        std::hint::black_box(warp_rgb(&img, &hom, w, h));
+    });
+    let (mask_ms, mask_cpu) = time(&|| {
+        std::hint::black_box(warp_mask(&a, &hom, w, h));
+    });
+    let params = ShapeContextParams::default();
+    let (sc_ms, sc_cpu) = time(&|| {
+        std::hint::black_box(shape_context_distance(&a, &b, &params));
+    });
+    println!(
+        "geometry {w}x{h}: warp_rgb {rgb_ms:.1} ms ({rgb_cpu:.1} CPU), warp_mask {mask_ms:.1} ms \
+         ({mask_cpu:.1} CPU), shape_context_distance ({} points) {sc_ms:.1} ms ({sc_cpu:.1} CPU)",
+        params.points
+    );
+}
+
 fn main() {
+    geometry_costs();
     let args: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| !a.starts_with("--"))
