@@ -90,9 +90,7 @@ impl Homography {
     /// Ratio of the smallest to the largest singular value: 0 for a map that collapses the plane
     /// onto a line or point, 1 for a similarity in normalised units.
     pub fn conditioning(&self) -> f64 {
-        let sv = self.m.singular_values();
-        let max = sv.max();
-        if max > 0.0 { sv.min() / max } else { 0.0 }
+        matrix_conditioning(&self.m)
     }
 }
 
@@ -100,6 +98,13 @@ impl Default for Homography {
     fn default() -> Self {
         Self::identity()
     }
+}
+
+/// Smallest over largest singular value of a 3×3 matrix (0 for the zero matrix).
+pub(crate) fn matrix_conditioning(m: &Matrix3<f64>) -> f64 {
+    let sv = m.singular_values();
+    let max = sv.max();
+    if max > 0.0 { sv.min() / max } else { 0.0 }
 }
 
 /// A similarity that moves a point set's centroid to the origin and its mean distance from it
@@ -224,6 +229,19 @@ mod tests {
                 .matrix()
                 .relative_eq(&Matrix3::identity(), 1e-9, 1e-9)
         );
+    }
+
+    #[test]
+    fn from_matrix_rejects_unusable_matrices_and_fixes_scale() {
+        assert!(Homography::from_matrix(Matrix3::zeros()).is_none());
+        let mut m = Matrix3::identity();
+        m[(0, 1)] = f64::NAN;
+        assert!(Homography::from_matrix(m).is_none());
+        // Scale and sign do not change the map, so they do not change the stored matrix.
+        let h = example();
+        let rescaled = Homography::from_matrix(h.matrix() * -7.0).unwrap();
+        assert!(rescaled.matrix().relative_eq(&h.matrix(), 1e-12, 1e-12));
+        assert!((Homography::identity().conditioning() - 1.0).abs() < 1e-12);
     }
 
     #[test]

@@ -12,7 +12,9 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
-use super::homography::{Homography, dlt_normalised, hartley_normalisation, transform_points};
+use super::homography::{
+    Homography, dlt_normalised, hartley_normalisation, matrix_conditioning, transform_points,
+};
 use crate::models::matcher::Match;
 
 /// RANSAC settings (config section values of the HoMM stage).
@@ -151,7 +153,7 @@ pub fn estimate_homography(
             degenerate_samples += 1;
             continue;
         };
-        if conditioning(&hn) < MIN_CONDITIONING {
+        if matrix_conditioning(&hn) < MIN_CONDITIONING {
             singular_samples += 1;
             continue;
         }
@@ -182,7 +184,7 @@ pub fn estimate_homography(
         let Some(hn) = dlt_normalised(&ia, &ib) else {
             break;
         };
-        if conditioning(&hn) < MIN_CONDITIONING {
+        if matrix_conditioning(&hn) < MIN_CONDITIONING {
             return Err(HomographyError::NearSingular);
         }
         let Some(refit) = to_pixels(&hn) else { break };
@@ -214,12 +216,6 @@ pub fn estimate_homography(
         num_inliers,
         rms_px: (sum2 / num_inliers as f64).sqrt(),
     })
-}
-
-fn conditioning(hn: &Matrix3<f64>) -> f64 {
-    let sv = hn.singular_values();
-    let max = sv.max();
-    if max > 0.0 { sv.min() / max } else { 0.0 }
 }
 
 /// Squared transfer error in image B; infinite when A's point maps to infinity.
