@@ -1,4 +1,4 @@
-//! Built-in matcher + RANSAC between adjacent views of a generated scene: the homography must
+//! Each matcher (built-in, XFeat) + RANSAC between adjacent views of a generated scene: the homography must
 //! explain the next view far better than no motion does, which is what HoMM's mask warping needs.
 
 use homer::geometry::{Homography, RansacParams, estimate_homography};
@@ -6,7 +6,9 @@ use homer::image::RgbImage;
 use homer::image::warp::warp_rgb;
 use homer::models::matcher::Matcher;
 use homer::models::matcher_builtin::BuiltinMatcher;
+use homer::models::xfeat::XFeatMatcher;
 use homer::synth::{SynthConfig, generate};
+use std::path::Path;
 
 /// Fraction of the pixels covered by the warp where `prev` warped by `h` matches `next` to within
 /// `tolerance` (mean absolute colour difference): the share of the view the homography explains.
@@ -28,8 +30,7 @@ fn explained_fraction(prev: &RgbImage, next: &RgbImage, h: &Homography, toleranc
     good as f64 / n as f64
 }
 
-#[test]
-fn builtin_homographies_explain_adjacent_generated_views() {
+fn check_adjacent_generated_views(matcher: &dyn Matcher) {
     let scene = generate(&SynthConfig {
         views: 5,
         test_views: 0,
@@ -40,13 +41,13 @@ fn builtin_homographies_explain_adjacent_generated_views() {
         ..SynthConfig::default()
     })
     .expect("scene generation");
-    let matcher = BuiltinMatcher::default();
     for pair in scene.views.windows(2) {
         let (a, b) = (&pair[0].ground_truth, &pair[1].ground_truth);
         let matches = matcher.match_pair(a, b).expect("matching");
         let fit = estimate_homography(&matches, &RansacParams::default()).unwrap_or_else(|e| {
             panic!(
-                "{} → {}: {e} ({} matches)",
+                "{}: {} → {}: {e} ({} matches)",
+                matcher.name(),
                 pair[0].name,
                 pair[1].name,
                 matches.len()
@@ -64,9 +65,26 @@ fn builtin_homographies_explain_adjacent_generated_views() {
         // and far more than assuming no motion.
         assert!(
             fitted > 0.45 && fitted > still + 0.2,
-            "{} → {}: homography explains {fitted:.3} of the view, no motion {still:.3}",
+            "{}: {} → {}: homography explains {fitted:.3} of the view, no motion {still:.3}",
+            matcher.name(),
             pair[0].name,
             pair[1].name
         );
     }
+}
+
+#[test]
+fn builtin_homographies_explain_adjacent_generated_views() {
+    check_adjacent_generated_views(&BuiltinMatcher::default());
+}
+
+#[test]
+fn xfeat_homographies_explain_adjacent_generated_views() {
+    let path = XFeatMatcher::default_path(Path::new(env!("CARGO_MANIFEST_DIR")));
+    assert!(
+        path.is_file(),
+        "XFeat weights missing at {}: run scripts/fetch_xfeat.sh first",
+        path.display()
+    );
+    check_adjacent_generated_views(&XFeatMatcher::load(&path).expect("XFeat weights load"));
 }
