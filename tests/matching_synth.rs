@@ -1,5 +1,6 @@
-//! Each matcher (built-in, XFeat) + RANSAC between adjacent views of a generated scene: the homography must
-//! explain the next view far better than no motion does, which is what HoMM's mask warping needs.
+//! Each matcher (built-in, XFeat) + RANSAC between adjacent views of a generated scene: the
+//! homography must explain the next view far better than no motion does, which is what HoMM's
+//! mask warping needs.
 
 use homer::geometry::{Homography, RansacParams, estimate_homography};
 use homer::image::RgbImage;
