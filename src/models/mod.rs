@@ -1,0 +1,12 @@
+//! Learned (or learned-replacing) parts behind traits: segmenters, matchers, inpainters.
+//!
+//! Each trait has a built-in implementation that needs no weights and, where an ONNX export is
+//! supplied, one running it through ONNX Runtime (`onnx`).
+
+// pub mod loftr;
+pub mod onnx;
+#[doc(hidden)]
+pub mod onnx_testing;
+pub mod sam2;
+pub mod segment_builtin;
+pub mod segmenter;
