@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize, de::DeserializeOwned};
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     pub synth: crate::synth::SynthConfig,
+    pub homm: crate::homm::HommConfig,
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -8,6 +8,7 @@ pub mod config;
 pub mod eval;
 pub mod fsutil;
 pub mod geometry;
+pub mod homm;
 pub mod image;
 pub mod models;
 pub mod progress;

@@ -1,0 +1,560 @@
+//! `propagate_masks`: the HoMM loop over views (see the module documentation of `homm`).
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use super::anchor;
+use super::{
+    HommConfig, HommError, HomographyStatus, MaskPropagation, ObjectStatus, Prompts, ViewStatus,
+};
+use crate::geometry::{Homography, estimate_homography};
+use crate::image::warp::warp_mask;
+use crate::image::{Mask, RgbImage};
+use crate::models::matcher::Matcher;
+use crate::models::segmenter::Segmenter;
+
+/// One pair's fit: the homography (if good enough) and how it went.
+struct PairFit {
+    h: Option<Homography>,
+    status: HomographyStatus,
+    ms: f64,
+}
+
+fn fit_pair(a: &RgbImage, b: &RgbImage, matcher: &dyn Matcher, config: &HommConfig) -> PairFit {
+    let start = Instant::now();
+    let failed = |reason: String| (None, reason);
+    let (h, detail) = match matcher.match_pair(a, b) {
+        Err(e) => failed(format!("matching failed: {e}")),
+        Ok(matches) => match estimate_homography(&matches, &config.ransac) {
+            Err(e) => failed(format!(
+                "homography failed ({} matches): {e}",
+                matches.len()
+            )),
+            Ok(fit) if fit.num_inliers < config.min_inliers => failed(format!(
+                "only {} inliers of {} matches (min_inliers {})",
+                fit.num_inliers,
+                matches.len(),
+                config.min_inliers
+            )),
+            Ok(fit) => (
+                Some((fit.h, matches.len(), fit.num_inliers, fit.rms_px)),
+                String::new(),
+            ),
+        },
+    };
+    let ms = start.elapsed().as_secs_f64() * 1e3;
+    match h {
+        Some((h, matches, inliers, rms_px)) => PairFit {
+            h: Some(h),
+            status: HomographyStatus::Estimated {
+                matches,
+                inliers,
+                rms_px,
+            },
+            ms,
+        },
+        None => PairFit {
+            h: None,
+            status: HomographyStatus::Fallback {
+                reason: detail,
+                used: String::new(),
+            },
+            ms,
+        },
+    }
+}
+
+/// The homography used for pair `i` (view i → i+1): its own, else the nearest good pair's, else
+/// the identity; with the description of the replacement.
+fn pair_or_fallback(fits: &[PairFit], i: usize) -> (Homography, Option<String>) {
+    if let Some(h) = &fits[i].h {
+        return (h.clone(), None);
+    }
+    let nearest = (1..fits.len()).find_map(|d| {
+        [
+            i.checked_sub(d),
+            i.checked_add(d).filter(|&j| j < fits.len()),
+        ]
+        .into_iter()
+        .flatten()
+        .find_map(|j| fits[j].h.clone().map(|h| (j, h)))
+    });
+    match nearest {
+        Some((j, h)) => (h, Some(format!("homography of pair {j}→{}", j + 1))),
+        None => (
+            Homography::identity(),
+            Some("identity (no pair fitted)".into()),
+        ),
+    }
+}
+
+/// Per-object propagation state: the object's mask on a canvas extended beyond the frame (so the
+/// part that leaves the frame is remembered and comes back with the homography chain), as of the
+/// last view where it was seen, and the homography composed from that view to the current one.
+struct Track {
+    last_seen: Mask,
+    since: Homography,
+    lost: bool,
+}
+
+/// The frame inside the extended canvas: `pad` pixels on every side.
+#[derive(Clone, Copy)]
+struct Canvas {
+    w: u32,
+    h: u32,
+    pad: u32,
+}
+
+impl Canvas {
+    fn new(w: u32, h: u32) -> Self {
+        Self {
+            w,
+            h,
+            pad: w.max(h) / 2,
+        }
+    }
+    fn size(&self) -> (u32, u32) {
+        (self.w + 2 * self.pad, self.h + 2 * self.pad)
+    }
+    /// `h` (frame coordinates) expressed in canvas coordinates.
+    fn lift(&self, h: &Homography) -> Homography {
+        let p = self.pad as f64;
+        Homography::translation(-p, -p)
+            .compose(h)
+            .compose(&Homography::translation(p, p))
+    }
+    fn extend(&self, m: &Mask) -> Mask {
+        let p = self.pad as i64;
+        let (cw, ch) = self.size();
+        Mask::from_fn(cw, ch, |x, y| m.get(x as i64 - p, y as i64 - p))
+    }
+    fn crop(&self, m: &Mask) -> Mask {
+        let p = self.pad as i64;
+        Mask::from_fn(self.w, self.h, |x, y| m.get(x as i64 + p, y as i64 + p))
+    }
+    /// `outside` with its frame part replaced by `frame`.
+    fn replace_frame(&self, outside: &Mask, frame: &Mask) -> Mask {
+        let (p, (cw, ch)) = (self.pad, self.size());
+        Mask::from_fn(cw, ch, |x, y| {
+            let inside = x >= p && y >= p && x < p + self.w && y < p + self.h;
+            if inside {
+                frame.get(x as i64 - p as i64, y as i64 - p as i64)
+            } else {
+                outside.get(x as i64, y as i64)
+            }
+        })
+    }
+}
+
+/// Propagates the prompted objects from the source view to every view; see `homm`.
+pub fn propagate_masks(
+    images: &[RgbImage],
+    view_names: &[String],
+    prompts: &Prompts,
+    matcher: &dyn Matcher,
+    segmenter: &dyn Segmenter,
+    config: &HommConfig,
+) -> Result<MaskPropagation, HommError> {
+    let n = images.len();
+    if n == 0 {
+        return Err(HommError::NoViews);
+    }
+    if view_names.len() != n {
+        return Err(HommError::NameCount {
+            names: view_names.len(),
+            images: n,
+        });
+    }
+    let (w, h) = images[0].dimensions();
+    for (img, name) in images.iter().zip(view_names) {
+        if img.dimensions() != (w, h) {
+            return Err(HommError::SizeMismatch {
+                view: name.clone(),
+                got: img.dimensions(),
+                expected: (w, h),
+            });
+        }
+    }
+    let source = view_names
+        .iter()
+        .position(|v| v == &prompts.view)
+        .ok_or_else(|| HommError::UnknownSourceView {
+            view: prompts.view.clone(),
+            first: view_names[0].clone(),
+        })?;
+    prompts.validate(&format!("prompts for {}", prompts.view), Some((w, h)))?;
+    let seg_err = |i: usize| {
+        let view = view_names[i].clone();
+        move |source| HommError::Segment { view, source }
+    };
+
+    let bar = crate::progress::bar((2 * n - 1) as u64, "HoMM");
+    let fits: Vec<PairFit> = (0..n.saturating_sub(1))
+        .into_par_iter()
+        .map(|i| {
+            let f = fit_pair(&images[i], &images[i + 1], matcher, config);
+            bar.inc(1);
+            f
+        })
+        .collect();
+    for (i, f) in fits.iter().enumerate() {
+        if let HomographyStatus::Fallback { reason, .. } = &f.status {
+            tracing::warn!("pair {} → {}: {reason}", view_names[i], view_names[i + 1]);
+        }
+    }
+
+    let k = prompts.objects.len();
+    let mut object_masks: Vec<Vec<Mask>> = vec![Vec::new(); n];
+    let mut status: Vec<Option<ViewStatus>> = vec![None; n];
+
+    // The source view, from the user's prompts.
+    let start = Instant::now();
+    let prepared = segmenter
+        .prepare(&images[source])
+        .map_err(seg_err(source))?;
+    let mut source_status = Vec::with_capacity(k);
+    for obj in 0..k {
+        let m = prepared
+            .segment(&prompts.segment_prompt(obj, w, h))
+            .map_err(seg_err(source))?;
+        let (m, fallback) = if m.is_empty() {
+            (prompts.marked_region(obj, w, h), true)
+        } else {
+            (m, false)
+        };
+        source_status.push(ObjectStatus::Source {
+            pixels: m.count(),
+            fallback,
+        });
+        object_masks[source].push(m);
+    }
+    drop(prepared);
+    status[source] = Some(ViewStatus {
+        view: view_names[source].clone(),
+        homography: HomographyStatus::Source,
+        objects: source_status,
+        matching_ms: 0.0,
+        segmentation_ms: start.elapsed().as_secs_f64() * 1e3,
+    });
+    bar.inc(1);
+
+    // Outward in both directions; each direction starts again from the source masks.
+    let forward: Vec<usize> = (source + 1..n).collect();
+    let backward: Vec<usize> = (0..source).rev().collect();
+    let canvas = Canvas::new(w, h);
+    let (cw, ch) = canvas.size();
+    for order in [forward, backward] {
+        let mut tracks: Vec<Track> = object_masks[source]
+            .iter()
+            .map(|m| Track {
+                last_seen: canvas.extend(m),
+                since: Homography::identity(),
+                lost: false,
+            })
+            .collect();
+        for &view in &order {
+            // The step from the previous view of this direction into `view`.
+            let (pair, forward_step) = if view > source {
+                (view - 1, true)
+            } else {
+                (view, false)
+            };
+            let (h_pair, fallback) = pair_or_fallback(&fits, pair);
+            let step = if forward_step {
+                Some(h_pair)
+            } else {
+                h_pair.inverse()
+            };
+            let (step, homography_status) = match (step, fallback) {
+                (Some(s), None) => (s, fits[pair].status.clone()),
+                (Some(s), Some(used)) => (s, with_used(&fits[pair].status, used)),
+                (None, _) => (
+                    Homography::identity(),
+                    with_used(
+                        &HomographyStatus::Fallback {
+                            reason: "homography not invertible".into(),
+                            used: String::new(),
+                        },
+                        "identity".into(),
+                    ),
+                ),
+            };
+            let start = Instant::now();
+            let prepared = segmenter.prepare(&images[view]).map_err(seg_err(view))?;
+            let mut objects = Vec::with_capacity(k);
+            for track in tracks.iter_mut() {
+                track.since = track.since.compose(&step);
+                let coarse_canvas = warp_mask(&track.last_seen, &canvas.lift(&track.since), cw, ch);
+                let coarse = canvas.crop(&coarse_canvas);
+                if coarse.count() < config.min_coarse_pixels {
+                    track.lost = true;
+                    objects.push(ObjectStatus::NotVisible);
+                    object_masks[view].push(Mask::new(w, h));
+                    continue;
+                }
+                let refined = anchor::refine(prepared.as_ref(), &coarse, &[], &config.anchor)
+                    .map_err(seg_err(view))?;
+                let (mask, st) = match refined {
+                    Some(r) if r.iou_coarse >= config.min_refined_iou && !r.mask.is_empty() => {
+                        let st = ObjectStatus::Refined {
+                            pixels: r.mask.count(),
+                            iou_coarse: r.iou_coarse,
+                            radius_px: r.radius_px,
+                            radius_rel: r.radius_rel,
+                            cost: r.cost,
+                            reacquired: track.lost,
+                        };
+                        (r.mask, st)
+                    }
+                    other => {
+                        let iou = other.map_or(0.0, |r| r.iou_coarse);
+                        let st = ObjectStatus::CoarseFallback {
+                            pixels: coarse.count(),
+                            iou_coarse: iou,
+                        };
+                        (coarse, st)
+                    }
+                };
+                track.last_seen = canvas.replace_frame(&coarse_canvas, &mask);
+                track.since = Homography::identity();
+                track.lost = false;
+                objects.push(st);
+                object_masks[view].push(mask);
+            }
+            status[view] = Some(ViewStatus {
+                view: view_names[view].clone(),
+                homography: homography_status,
+                objects,
+                matching_ms: fits[pair].ms,
+                segmentation_ms: start.elapsed().as_secs_f64() * 1e3,
+            });
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+
+    let union_masks = object_masks
+        .iter()
+        .map(|ms| ms.iter().fold(Mask::new(w, h), |acc, m| acc.union(m)))
+        .collect();
+    Ok(MaskPropagation {
+        view_names: view_names.to_vec(),
+        source_index: source,
+        object_masks,
+        union_masks,
+        pair_homographies: fits.into_iter().map(|f| f.h).collect(),
+        view_status: status
+            .into_iter()
+            .map(|s| s.expect("every view is visited once"))
+            .collect(),
+    })
+}
+
+fn with_used(status: &HomographyStatus, used: String) -> HomographyStatus {
+    match status {
+        HomographyStatus::Fallback { reason, .. } => HomographyStatus::Fallback {
+            reason: reason.clone(),
+            used,
+        },
+        other => other.clone(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::homm::ObjectPrompt;
+    use crate::models::matcher_builtin::BuiltinMatcher;
+    use crate::models::segment_builtin::BuiltinSegmenter;
+
+    fn hash(x: i64, y: i64) -> f32 {
+        let mut h = (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ (y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+        h ^= h >> 29;
+        h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        h ^= h >> 32;
+        (h & 0xffff) as f32 / 65535.0
+    }
+
+    /// A view of a textured wall seen through a camera panned by `pan` pixels, with a disk
+    /// standing in front of it (world x `disk_x`, moving at `parallax` × the wall's speed).
+    fn view(pan: f64, disk_x: f64, parallax: f64, w: u32, h: u32) -> (RgbImage, Mask) {
+        let (cx, cy, r) = (disk_x - pan * parallax, 70.0, 26.0);
+        let truth = Mask::from_fn(w, h, |x, y| {
+            (x as f64 + 0.5 - cx).hypot(y as f64 + 0.5 - cy) <= r
+        });
+        let img = RgbImage::from_fn(w, h, |x, y| {
+            if truth.get(x as i64, y as i64) {
+                let t = 0.05 * hash(x as i64, y as i64);
+                return image::Rgb([0.85 + t, 0.2, 0.15]);
+            }
+            // Blocks of 6 px in wall coordinates: corners the matcher can find.
+            let (wx, wy) = ((x as f64 + pan).floor() as i64, y as i64);
+            let v = hash(wx.div_euclid(6), wy.div_euclid(6));
+            image::Rgb([0.2 + 0.5 * v, 0.3 + 0.4 * v, 0.6 - 0.3 * v])
+        });
+        (img, truth)
+    }
+
+    fn prompts_for(name: &str, truth: &Mask) -> Prompts {
+        let b = truth.bounding_box().unwrap();
+        let (cx, cy) = truth.centroid().unwrap();
+        Prompts {
+            view: name.into(),
+            objects: vec![ObjectPrompt {
+                bbox: Some([
+                    b.x0 as f64,
+                    b.y0 as f64,
+                    b.x1 as f64 + 1.0,
+                    b.y1 as f64 + 1.0,
+                ]),
+                polygon: vec![],
+                points: vec![[cx + 0.5, cy + 0.5]],
+            }],
+            keep_points: vec![],
+        }
+    }
+
+    #[test]
+    fn disk_with_parallax_is_tracked_both_ways_from_the_source() {
+        let (w, h) = (200, 140);
+        let pans = [0.0, 6.0, 12.0, 18.0, 24.0, 30.0];
+        let views: Vec<_> = pans.iter().map(|&p| view(p, 100.0, 1.3, w, h)).collect();
+        let names: Vec<String> = (0..pans.len()).map(|i| format!("v{i}.png")).collect();
+        let images: Vec<RgbImage> = views.iter().map(|v| v.0.clone()).collect();
+        let prompts = prompts_for(&names[2], &views[2].1);
+        let r = propagate_masks(
+            &images,
+            &names,
+            &prompts,
+            &BuiltinMatcher::default(),
+            &BuiltinSegmenter::default(),
+            &HommConfig::default(),
+        )
+        .unwrap();
+        assert_eq!(r.source_index, 2);
+        for (i, (_, truth)) in views.iter().enumerate() {
+            let iou = r.object_masks[i][0].iou(truth);
+            // The wall's homography alone would leave the disk 1.8 px off per view.
+            assert!(
+                iou > 0.9,
+                "view {i}: iou {iou:.3}, status {:?}",
+                r.view_status[i]
+            );
+            assert_eq!(r.union_masks[i], r.object_masks[i][0]);
+        }
+        // Pair homographies move the wall by the pan step.
+        let hm = r.pair_homographies[0].unwrap();
+        let (x, _) = hm.apply(100.0, 70.0).unwrap();
+        assert!((x - 94.0).abs() < 1.0, "{x}");
+        assert!(matches!(
+            r.view_status[2].homography,
+            HomographyStatus::Source
+        ));
+    }
+
+    #[test]
+    fn object_leaving_and_returning_is_reacquired() {
+        let (w, h) = (200, 140);
+        // The camera pans right until the disk leaves the frame, then comes back.
+        let pans = [0.0, 40.0, 80.0, 120.0, 160.0, 120.0, 80.0, 40.0];
+        let views: Vec<_> = pans.iter().map(|&p| view(p, 60.0, 1.0, w, h)).collect();
+        let names: Vec<String> = (0..pans.len()).map(|i| format!("v{i}.png")).collect();
+        let images: Vec<RgbImage> = views.iter().map(|v| v.0.clone()).collect();
+        let prompts = prompts_for(&names[0], &views[0].1);
+        let r = propagate_masks(
+            &images,
+            &names,
+            &prompts,
+            &BuiltinMatcher::default(),
+            &BuiltinSegmenter::default(),
+            &HommConfig::default(),
+        )
+        .unwrap();
+        let visible: Vec<bool> = views.iter().map(|v| v.1.count() > 40).collect();
+        assert!(
+            visible.iter().any(|v| !v),
+            "the disk must leave the frame in this test"
+        );
+        let mut reacquired = false;
+        for (i, (_, truth)) in views.iter().enumerate() {
+            let status = &r.view_status[i].objects[0];
+            if !visible[i] {
+                assert!(r.object_masks[i][0].count() <= 40, "view {i}: {status:?}");
+                continue;
+            }
+            reacquired |= matches!(
+                status,
+                ObjectStatus::Refined {
+                    reacquired: true,
+                    ..
+                }
+            );
+            let iou = r.object_masks[i][0].iou(truth);
+            assert!(iou > 0.8, "view {i}: iou {iou:.3}, {status:?}");
+        }
+        assert!(reacquired, "{:?}", r.view_status);
+    }
+
+    #[test]
+    fn failed_homography_falls_back_and_is_flagged() {
+        let (w, h) = (200, 140);
+        let pans = [0.0, 5.0, 10.0];
+        let mut views: Vec<_> = pans.iter().map(|&p| view(p, 100.0, 1.0, w, h)).collect();
+        // A featureless middle view: no matches, so both of its pairs fail.
+        views[1].0 = RgbImage::from_pixel(w, h, image::Rgb([0.5, 0.5, 0.5]));
+        let names: Vec<String> = (0..3).map(|i| format!("v{i}.png")).collect();
+        let images: Vec<RgbImage> = views.iter().map(|v| v.0.clone()).collect();
+        let prompts = prompts_for(&names[0], &views[0].1);
+        let r = propagate_masks(
+            &images,
+            &names,
+            &prompts,
+            &BuiltinMatcher::default(),
+            &BuiltinSegmenter::default(),
+            &HommConfig::default(),
+        )
+        .unwrap();
+        assert!(r.pair_homographies.iter().all(Option::is_none));
+        assert!(!r.view_status[1].is_ok() && !r.view_status[2].is_ok());
+        assert!(
+            matches!(&r.view_status[2].homography, HomographyStatus::Fallback { used, .. } if used.contains("identity"))
+        );
+        // Identity fallback on a 5 px pan: the disk is still found near where it was.
+        assert!(r.object_masks[2][0].iou(&views[2].1) > 0.7);
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let img = RgbImage::new(50, 40);
+        let prompts = Prompts {
+            view: "nope.png".into(),
+            objects: vec![ObjectPrompt {
+                points: vec![[10.0, 10.0]],
+                ..Default::default()
+            }],
+            keep_points: vec![],
+        };
+        let run = |images: &[RgbImage], names: &[String]| {
+            propagate_masks(
+                images,
+                names,
+                &prompts,
+                &BuiltinMatcher::default(),
+                &BuiltinSegmenter::default(),
+                &HommConfig::default(),
+            )
+        };
+        assert!(matches!(run(&[], &[]), Err(HommError::NoViews)));
+        assert!(matches!(
+            run(&[img.clone()], &["a.png".into()]),
+            Err(HommError::UnknownSourceView { .. })
+        ));
+        let other = RgbImage::new(60, 40);
+        assert!(matches!(
+            run(&[img, other], &["nope.png".into(), "b.png".into()]),
+            Err(HommError::SizeMismatch { .. })
+        ));
+    }
+}
