@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 mod info;
+mod masks;
 mod synth;
 
 #[derive(Parser, Debug)]
@@ -51,6 +52,8 @@ enum Command {
     Synth(synth::SynthArgs),
     /// Print what a scene folder contains, as homer loads it.
     Info(info::InfoArgs),
+    /// Propagate object masks from prompts on one view to every view (HoMM).
+    Masks(masks::MasksArgs),
 }
 
 pub fn main() -> std::process::ExitCode {
@@ -59,6 +62,7 @@ pub fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Synth(args) => synth::run(&cli.common, args),
         Command::Info(args) => info::run(&cli.common, args),
+        Command::Masks(args) => masks::run(&cli.common, args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

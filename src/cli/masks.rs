@@ -1,0 +1,188 @@
+//! `homer masks`: HoMM mask propagation from prompts on one view to every view of a scene.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use clap::Args;
+
+use homer::homm::{self, HommConfig, MatcherKind, Prompts, SegmenterKind};
+use homer::models::matcher::Matcher;
+use homer::models::onnx::SessionOptions;
+use homer::models::segmenter::Segmenter;
+use homer::scene::{Scene, Split};
+
+#[derive(Args, Debug)]
+pub struct MasksArgs {
+    /// Scene folder (COLMAP, LLFF or transforms.json).
+    #[arg(long)]
+    pub scene: PathBuf,
+    /// Prompt file (JSON; see `homer::homm::prompts` for the format).
+    #[arg(long)]
+    pub prompts: PathBuf,
+    /// Output folder; masks go to OUT/masks/.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Image folder under the scene (e.g. images_4); default: the loader's choice.
+    #[arg(long)]
+    pub images: Option<String>,
+    /// Propagate through test views too (by default only training views, which hold the
+    /// objects, when the scene has a split).
+    #[arg(long)]
+    pub all_views: bool,
+}
+
+/// `<image name>.png`: the view's file name with its extension replaced, so masks line up with
+/// images by name whatever the image format.
+pub fn mask_file_name(view_name: &str) -> String {
+    let file = Path::new(view_name)
+        .file_name()
+        .map(PathBuf::from)
+        .unwrap_or_else(|| view_name.into());
+    file.with_extension("png").to_string_lossy().into_owned()
+}
+
+pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
+    let config = common.load_config(&[])?;
+    let cfg: &HommConfig = &config.homm;
+    let mut report = homer::report::RunReport::new("masks", &config);
+    let options = homer::scene::LoadOptions {
+        image_folder: args.images.clone(),
+    };
+    let scene = Scene::load(&args.scene, &options)
+        .with_context(|| format!("loading scene {}", args.scene.display()))?;
+    let prompts = Prompts::load(&args.prompts)?;
+    let has_split = scene.views.iter().any(|v| v.split == Split::Train)
+        && scene.views.iter().any(|v| v.split == Split::Test);
+    let indices: Vec<usize> = (0..scene.views.len())
+        .filter(|&i| {
+            args.all_views
+                || !has_split
+                || scene.views[i].split == Split::Train
+                || scene.views[i].name == prompts.view
+        })
+        .collect();
+    if indices.is_empty() {
+        bail!("scene {} has no views", args.scene.display());
+    }
+    let names: Vec<String> = indices
+        .iter()
+        .map(|&i| scene.views[i].name.clone())
+        .collect();
+    if !names.contains(&prompts.view) {
+        bail!(
+            "{}: view {} is not among the scene's {} views (e.g. {})",
+            args.prompts.display(),
+            prompts.view,
+            names.len(),
+            names[0]
+        );
+    }
+    let images = report.stage("load_images", || {
+        indices
+            .iter()
+            .map(|&i| {
+                scene
+                    .load_image(i)
+                    .with_context(|| format!("loading image of view {}", scene.views[i].name))
+            })
+            .collect::<anyhow::Result<Vec<_>>>()
+    })?;
+    let session = SessionOptions {
+        library: cfg.onnx_library.clone(),
+        threads: 0,
+    };
+    let matcher = make_matcher(cfg, &session)?;
+    let segmenter = make_segmenter(cfg, &session)?;
+    tracing::info!(
+        "{} views, matcher {}, segmenter {}",
+        names.len(),
+        matcher.name(),
+        segmenter.name()
+    );
+    let result = report.stage("propagate", || {
+        homm::propagate_masks(
+            &images,
+            &names,
+            &prompts,
+            matcher.as_ref(),
+            segmenter.as_ref(),
+            cfg,
+        )
+    })?;
+
+    let masks_dir = args.out.join("masks");
+    report.stage("write", || -> anyhow::Result<()> {
+        let union_dir = masks_dir.join("union");
+        homer::fsutil::ensure_dir(&union_dir)?;
+        for (v, name) in result.view_names.iter().enumerate() {
+            let file = mask_file_name(name);
+            homer::image::save_mask(&result.union_masks[v], &union_dir.join(&file))?;
+            for (k, m) in result.object_masks[v].iter().enumerate() {
+                let dir = masks_dir.join(format!("object_{k}"));
+                homer::fsutil::ensure_dir(&dir)?;
+                homer::image::save_mask(m, &dir.join(&file))?;
+            }
+        }
+        let summary = serde_json::json!({
+            "source_view": result.view_names[result.source_index],
+            "matcher": matcher.name(),
+            "segmenter": segmenter.name(),
+            "views": result.view_status,
+            "pairs": result.pair_homographies.iter().map(|h| h.as_ref().map(|h| {
+                let m = h.matrix();
+                (0..3).map(|r| (0..3).map(|c| m[(r, c)]).collect::<Vec<f64>>()).collect::<Vec<_>>()
+            })).collect::<Vec<_>>(),
+        });
+        homer::fsutil::write_json_atomic(&masks_dir.join("summary.json"), &summary)?;
+        Ok(())
+    })?;
+    let flagged = result.view_status.iter().filter(|s| !s.is_ok()).count();
+    report.metric("views", result.view_names.len());
+    report.metric("flagged_views", flagged);
+    let per_view: f64 = result
+        .view_status
+        .iter()
+        .map(|s| s.matching_ms + s.segmentation_ms)
+        .sum::<f64>()
+        / result.view_status.len() as f64;
+    report.metric("mean_ms_per_view", per_view);
+    report.write(&masks_dir.join("run.json"))?;
+    println!(
+        "{} views → {} ({} flagged, {:.0} ms/view)",
+        result.view_names.len(),
+        masks_dir.display(),
+        flagged,
+        per_view
+    );
+    Ok(())
+}
+
+fn make_matcher(cfg: &HommConfig, session: &SessionOptions) -> anyhow::Result<Box<dyn Matcher>> {
+    Ok(match cfg.matcher {
+        MatcherKind::Builtin => Box::new(homer::models::matcher_builtin::BuiltinMatcher::new(
+            cfg.builtin_matcher.clone(),
+        )),
+        MatcherKind::Xfeat => bail!(
+            "homm.matcher = \"xfeat\" is not available in this build; use \"builtin\" or \"loftr\""
+        ),
+        MatcherKind::Loftr => Box::new(
+            homer::models::loftr::LoftrMatcher::open(&cfg.loftr, session)
+                .context("opening the LoFTR export (homm.loftr.model)")?,
+        ),
+    })
+}
+
+fn make_segmenter(
+    cfg: &HommConfig,
+    session: &SessionOptions,
+) -> anyhow::Result<Box<dyn Segmenter>> {
+    Ok(match cfg.segmenter {
+        SegmenterKind::Builtin => Box::new(homer::models::segment_builtin::BuiltinSegmenter::new(
+            cfg.builtin.clone(),
+        )),
+        SegmenterKind::Sam2 => Box::new(
+            homer::models::sam2::Sam2Segmenter::open(&cfg.sam2, session)
+                .context("opening the SAM2 export (homm.sam2.encoder / homm.sam2.decoder)")?,
+        ),
+    })
+}
