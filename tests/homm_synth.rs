@@ -9,36 +9,10 @@
 //! the failure mode a mean hides.
 
 use homer::homm::{HommConfig, ObjectPrompt, Prompts, propagate_masks};
-use homer::image::Mask;
 use homer::models::matcher_builtin::BuiltinMatcher;
 use homer::models::segment_builtin::BuiltinSegmenter;
 use homer::scene::Split;
 use homer::synth::{SynthConfig, generate};
-
-/// A user-like prompt for `mask`: its box and up to three interior points far from the edge.
-pub fn prompt_from_mask(mask: &Mask) -> Option<ObjectPrompt> {
-    let b = mask.bounding_box()?;
-    let inner = mask.eroded(2);
-    let source = if inner.is_empty() { mask } else { &inner };
-    let (cx, cy) = source.centroid()?;
-    let mut points = Vec::new();
-    for (dx, dy) in [(0.0, 0.0), (-0.2, 0.0), (0.2, 0.0)] {
-        let (x, y) = (cx + dx * b.width() as f64, cy + dy * b.height() as f64);
-        if source.get(x.round() as i64, y.round() as i64) {
-            points.push([x + 0.5, y + 0.5]);
-        }
-    }
-    Some(ObjectPrompt {
-        bbox: Some([
-            b.x0 as f64,
-            b.y0 as f64,
-            b.x1 as f64 + 1.0,
-            b.y1 as f64 + 1.0,
-        ]),
-        polygon: Vec::new(),
-        points,
-    })
-}
 
 fn run_scene(objects: u32, seed: u64) -> (f64, f64) {
     let synth = generate(&SynthConfig {
@@ -62,7 +36,7 @@ fn run_scene(objects: u32, seed: u64) -> (f64, f64) {
         objects: views[source]
             .object_masks
             .iter()
-            .map(|m| prompt_from_mask(m).expect("object visible in the source view"))
+            .map(|m| ObjectPrompt::from_mask(m).expect("object visible in the source view"))
             .collect(),
         keep_points: Vec::new(),
     };

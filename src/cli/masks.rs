@@ -17,8 +17,16 @@ pub struct MasksArgs {
     #[arg(long)]
     pub scene: PathBuf,
     /// Prompt file (JSON; see `homer::homm::prompts` for the format).
+    #[arg(long, required_unless_present = "prompt_from_mask")]
+    pub prompts: Option<PathBuf>,
+    /// Instead of a prompt file: prompt one object on view NAME from that view's mask in the
+    /// scene (its box and a few interior points, as a user would click). For evaluations.
+    #[arg(long, value_name = "NAME", conflicts_with = "prompts")]
+    pub prompt_from_mask: Option<String>,
+    /// Compare the propagated union masks with the scene's own masks (where views have one):
+    /// per-view IoU in summary.json, mean and worst printed (the source view excluded).
     #[arg(long)]
-    pub prompts: PathBuf,
+    pub evaluate: bool,
     /// Output folder; masks go to OUT/masks/.
     #[arg(long)]
     pub out: PathBuf,
@@ -50,7 +58,11 @@ pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
     };
     let scene = Scene::load(&args.scene, &options)
         .with_context(|| format!("loading scene {}", args.scene.display()))?;
-    let prompts = Prompts::load(&args.prompts)?;
+    let prompts = match (&args.prompts, &args.prompt_from_mask) {
+        (Some(path), _) => Prompts::load(path)?,
+        (None, Some(view)) => prompts_from_scene_mask(&scene, view)?,
+        (None, None) => bail!("give --prompts FILE or --prompt-from-mask VIEW"),
+    };
     let has_split = scene.views.iter().any(|v| v.split == Split::Train)
         && scene.views.iter().any(|v| v.split == Split::Test);
     let indices: Vec<usize> = (0..scene.views.len())
@@ -71,7 +83,10 @@ pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
     if !names.contains(&prompts.view) {
         bail!(
             "{}: view {} is not among the scene's {} views (e.g. {})",
-            args.prompts.display(),
+            args.prompts
+                .as_deref()
+                .unwrap_or(Path::new("--prompt-from-mask"))
+                .display(),
             prompts.view,
             names.len(),
             names[0]
@@ -110,6 +125,11 @@ pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
         )
     })?;
 
+    let evaluation = if args.evaluate {
+        Some(evaluate(&scene, &indices, &result)?)
+    } else {
+        None
+    };
     let masks_dir = args.out.join("masks");
     report.stage("write", || -> anyhow::Result<()> {
         let union_dir = masks_dir.join("union");
@@ -123,7 +143,9 @@ pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
                 homer::image::save_mask(m, &dir.join(&file))?;
             }
         }
+        homer::fsutil::write_json_atomic(&masks_dir.join("prompts.json"), &prompts)?;
         let summary = serde_json::json!({
+            "evaluation": evaluation,
             "source_view": result.view_names[result.source_index],
             "matcher": matcher.name(),
             "segmenter": segmenter.name(),
@@ -146,6 +168,17 @@ pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
         .sum::<f64>()
         / result.view_status.len() as f64;
     report.metric("mean_ms_per_view", per_view);
+    if let Some(e) = &evaluation {
+        report.metric("iou_mean", e.mean);
+        report.metric("iou_worst", e.worst);
+        println!(
+            "IoU against the scene masks over {} views (source excluded): mean {:.4}, worst {:.4} ({})",
+            e.per_view.len(),
+            e.mean,
+            e.worst,
+            e.worst_view
+        );
+    }
     report.write(&masks_dir.join("run.json"))?;
     println!(
         "{} views → {} ({} flagged, {:.0} ms/view)",
@@ -184,5 +217,66 @@ fn make_segmenter(
             homer::models::sam2::Sam2Segmenter::open(&cfg.sam2, session)
                 .context("opening the SAM2 export (homm.sam2.encoder / homm.sam2.decoder)")?,
         ),
+    })
+}
+
+fn prompts_from_scene_mask(scene: &Scene, view: &str) -> anyhow::Result<Prompts> {
+    let index = scene
+        .views
+        .iter()
+        .position(|v| v.name == view)
+        .with_context(|| format!("--prompt-from-mask: no view named {view}"))?;
+    let mask = scene
+        .load_mask(index)?
+        .with_context(|| format!("--prompt-from-mask: view {view} has no mask in the scene"))?;
+    let object = homm::ObjectPrompt::from_mask(&mask)
+        .with_context(|| format!("--prompt-from-mask: the mask of {view} is empty"))?;
+    Ok(Prompts {
+        view: view.to_string(),
+        objects: vec![object],
+        keep_points: Vec::new(),
+    })
+}
+
+#[derive(serde::Serialize)]
+struct Evaluation {
+    mean: f64,
+    worst: f64,
+    worst_view: String,
+    per_view: Vec<(String, f64)>,
+}
+
+/// IoU of each non-source view's union mask against the scene's mask of that view.
+fn evaluate(
+    scene: &Scene,
+    indices: &[usize],
+    result: &homm::MaskPropagation,
+) -> anyhow::Result<Evaluation> {
+    let mut per_view = Vec::new();
+    for (v, &i) in indices.iter().enumerate() {
+        if v == result.source_index {
+            continue;
+        }
+        if let Some(truth) = scene.load_mask(i)? {
+            per_view.push((
+                result.view_names[v].clone(),
+                result.union_masks[v].iou(&truth),
+            ));
+        }
+    }
+    if per_view.is_empty() {
+        bail!("--evaluate: the scene has no masks for the propagated views");
+    }
+    let mean = per_view.iter().map(|p| p.1).sum::<f64>() / per_view.len() as f64;
+    let (worst_view, worst) = per_view
+        .iter()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .cloned()
+        .unwrap_or_default();
+    Ok(Evaluation {
+        mean,
+        worst,
+        worst_view,
+        per_view,
     })
 }

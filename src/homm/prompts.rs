@@ -183,6 +183,34 @@ impl Prompts {
     }
 }
 
+impl ObjectPrompt {
+    /// What a user would click for an object given as a mask: its box and up to three interior
+    /// points (the centroid and two points left and right of it, a fifth of the box width away,
+    /// each kept only if it lies two pixels inside the mask). `None` for an empty mask.
+    pub fn from_mask(mask: &Mask) -> Option<Self> {
+        let b = mask.bounding_box()?;
+        let inner = mask.eroded(2);
+        let source = if inner.is_empty() { mask } else { &inner };
+        let (cx, cy) = source.centroid()?;
+        let points = [0.0, -0.2, 0.2]
+            .iter()
+            .map(|dx| (cx + dx * b.width() as f64, cy))
+            .filter(|&(x, y)| source.get(x.round() as i64, y.round() as i64))
+            .map(|(x, y)| [x + 0.5, y + 0.5])
+            .collect();
+        Some(Self {
+            bbox: Some([
+                b.x0 as f64,
+                b.y0 as f64,
+                b.x1 as f64 + 1.0,
+                b.y1 as f64 + 1.0,
+            ]),
+            polygon: Vec::new(),
+            points,
+        })
+    }
+}
+
 /// Pixels whose centre lies inside the polygon (even-odd rule).
 pub fn rasterize_polygon(poly: &[[f64; 2]], w: u32, h: u32) -> Mask {
     Mask::from_fn(w, h, |x, y| {
@@ -220,6 +248,16 @@ mod tests {
         let n = sp.coarse.unwrap().count();
         assert!((40..=55).contains(&n), "{n}");
         assert_eq!(p.segment_prompt(0, 64, 64).negative, vec![[50.0, 50.0]]);
+    }
+
+    #[test]
+    fn prompt_from_mask_boxes_the_mask_and_clicks_inside() {
+        let m = Mask::from_fn(60, 40, |x, y| (10..50).contains(&x) && (5..30).contains(&y));
+        let o = ObjectPrompt::from_mask(&m).unwrap();
+        assert_eq!(o.bbox, Some([10.0, 5.0, 50.0, 30.0]));
+        assert_eq!(o.points.len(), 3);
+        assert!(o.points.iter().all(|p| m.get(p[0] as i64, p[1] as i64)));
+        assert!(ObjectPrompt::from_mask(&Mask::new(5, 5)).is_none());
     }
 
     #[test]

@@ -83,6 +83,8 @@ struct Prepared<'a> {
     pixels: Vec<[f32; 3]>,
     /// exp(−β‖ΔI‖²) to the right, down, down-right and down-left neighbours.
     contrast: Vec<[f32; 4]>,
+    /// The last prompt's shared part, keyed by a hash of what it depends on.
+    cache: std::sync::Mutex<Option<(u64, std::sync::Arc<Base>)>>,
 }
 
 impl Segmenter for BuiltinSegmenter {
@@ -112,6 +114,7 @@ impl Segmenter for BuiltinSegmenter {
             scale: ws as f64 / w as f64,
             pixels,
             contrast,
+            cache: std::sync::Mutex::new(None),
         }))
     }
 }
@@ -250,9 +253,13 @@ impl Prepared<'_> {
             x1 = x1.max(x);
             y1 = y1.max(y);
         };
-        for p in &prompt.positive {
-            let (x, y) = self.to_work(*p);
-            grow(x, y);
+        // With a coarse mask the ROI ignores the points, so that prompts differing only in their
+        // points (the anchor-circle search) share one ROI and its colour models.
+        if coarse.is_none() {
+            for p in &prompt.positive {
+                let (x, y) = self.to_work(*p);
+                grow(x, y);
+            }
         }
         if let Some(b) = prompt.bbox {
             let (a, c) = (self.to_work([b[0], b[1]]), self.to_work([b[2], b[3]]));
@@ -325,10 +332,84 @@ impl PreparedImage for Prepared<'_> {
     }
 }
 
+/// What a prompt's cut shares with every other prompt that has the same coarse mask, box and
+/// negative points: the anchor-circle search changes only the positive points, so this is
+/// computed once per view and object.
+struct Base {
+    roi: Roi,
+    /// Seeds from the box, the ROI border and the negative points.
+    seeds: Vec<Seed>,
+    signed: Option<Vec<f64>>,
+    band: f64,
+    coarse_roi: Option<Vec<bool>>,
+    /// Quantised (foreground cost, background cost) per ROI pixel, before seeds.
+    unary: Vec<(i64, i64)>,
+}
+
 impl Prepared<'_> {
-    /// Seeds, colour models and the cut, all inside `roi`; returns the foreground labels of the
-    /// ROI's pixels (row-major).
-    fn cut(&self, prompt: &SegmentPrompt, coarse: Option<&[bool]>, roi: Roi) -> Vec<bool> {
+    fn stamp(&self, seeds: &mut [Seed], roi: Roi, p: [f32; 2], seed: Seed) {
+        let r = self.config.seed_radius as isize;
+        let (rw, rh) = (roi.width(), roi.height());
+        let (px, py) = self.to_work(p);
+        let (cx, cy) = (px.floor() as isize, py.floor() as isize);
+        for dy in -r..=r {
+            for dx in -r..=r {
+                if dx * dx + dy * dy > r * r {
+                    continue;
+                }
+                let (x, y) = (cx + dx - roi.x0 as isize, cy + dy - roi.y0 as isize);
+                if x >= 0 && y >= 0 && (x as usize) < rw && (y as usize) < rh {
+                    seeds[y as usize * rw + x as usize] = seed;
+                }
+            }
+        }
+    }
+
+    fn cache_key(prompt: &SegmentPrompt, coarse: Option<&[bool]>, roi: Roi) -> u64 {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        coarse.hash(&mut h);
+        (roi.x0, roi.y0, roi.x1, roi.y1).hash(&mut h);
+        prompt.bbox.map(|b| b.map(f32::to_bits)).hash(&mut h);
+        for p in &prompt.negative {
+            p.map(f32::to_bits).hash(&mut h);
+        }
+        // Without a coarse mask the positive points shape the colour models too.
+        if coarse.is_none() {
+            for p in &prompt.positive {
+                p.map(f32::to_bits).hash(&mut h);
+            }
+        }
+        h.finish()
+    }
+
+    fn base(
+        &self,
+        prompt: &SegmentPrompt,
+        coarse: Option<&[bool]>,
+        roi: Roi,
+    ) -> Option<std::sync::Arc<Base>> {
+        let key = Self::cache_key(prompt, coarse, roi);
+        if let Some((k, b)) = self
+            .cache
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .as_ref()
+            && *k == key
+        {
+            return Some(b.clone());
+        }
+        let base = std::sync::Arc::new(self.compute_base(prompt, coarse, roi)?);
+        *self.cache.lock().unwrap_or_else(|e| e.into_inner()) = Some((key, base.clone()));
+        Some(base)
+    }
+
+    fn compute_base(
+        &self,
+        prompt: &SegmentPrompt,
+        coarse: Option<&[bool]>,
+        roi: Roi,
+    ) -> Option<Base> {
         let cfg = self.config;
         let (ws, hs) = self.size;
         let (rw, rh) = (roi.width(), roi.height());
@@ -371,27 +452,8 @@ impl Prepared<'_> {
                 *s = Seed::Bg;
             }
         }
-        let r = cfg.seed_radius as isize;
-        let mut stamp = |p: [f32; 2], seed: Seed| {
-            let (px, py) = self.to_work(p);
-            let (cx, cy) = (px.floor() as isize, py.floor() as isize);
-            for dy in -r..=r {
-                for dx in -r..=r {
-                    if dx * dx + dy * dy > r * r {
-                        continue;
-                    }
-                    let (x, y) = (cx + dx - roi.x0 as isize, cy + dy - roi.y0 as isize);
-                    if x >= 0 && y >= 0 && (x as usize) < rw && (y as usize) < rh {
-                        seeds[y as usize * rw + x as usize] = seed;
-                    }
-                }
-            }
-        };
         for &p in &prompt.negative {
-            stamp(p, Seed::Bg);
-        }
-        for &p in &prompt.positive {
-            stamp(p, Seed::Fg);
+            self.stamp(&mut seeds, roi, p, Seed::Bg);
         }
 
         // First guess of the labels, for fitting the colour models.
@@ -421,44 +483,143 @@ impl Prepared<'_> {
                 }
             }
         }
+        let positives: &[[f32; 2]] = if coarse.is_some() {
+            &[]
+        } else {
+            &prompt.positive
+        };
+        let (fg, bg) = self.fit_models(
+            &labels,
+            &seeds,
+            signed.as_deref(),
+            band,
+            roi,
+            positives,
+            &prompt.negative,
+        )?;
+        let unary = self.unaries(&fg, &bg, signed.as_deref(), band, roi);
+        Some(Base {
+            roi,
+            seeds,
+            signed,
+            band,
+            coarse_roi,
+            unary,
+        })
+    }
 
-        for _ in 0..=cfg.refits {
-            // Fit on confident pixels only: the band around the coarse boundary is where the
-            // guess is most likely wrong.
-            let confident = |i: usize, fg: bool| match &signed {
-                Some(sd) if seeds[i] == Seed::None => {
-                    if fg {
-                        sd[i] >= band * 0.5
-                    } else {
-                        sd[i] <= -band * 0.5
-                    }
+    /// Colour models from the current labels, on confident pixels only: the band around the
+    /// coarse boundary is where the guess is most likely wrong.
+    #[allow(clippy::too_many_arguments)]
+    fn fit_models(
+        &self,
+        labels: &[bool],
+        seeds: &[Seed],
+        signed: Option<&[f64]>,
+        band: f64,
+        roi: Roi,
+        positive: &[[f32; 2]],
+        negative: &[[f32; 2]],
+    ) -> Option<(ColourModel, ColourModel)> {
+        let (ws, _) = self.size;
+        let rw = roi.width();
+        let global = |i: usize| (roi.y0 + i / rw) * ws + roi.x0 + i % rw;
+        let confident = |i: usize, fg: bool| match signed {
+            Some(sd) if seeds[i] == Seed::None => {
+                if fg {
+                    sd[i] >= band * 0.5
+                } else {
+                    sd[i] <= -band * 0.5
                 }
-                _ => true,
-            };
-            let fg_samples: Vec<[f32; 3]> = (0..n)
-                .filter(|&i| labels[i] && confident(i, true))
-                .map(|i| self.pixels[global(i)])
-                .collect();
-            let mut bg_samples: Vec<[f32; 3]> = (0..n)
-                .filter(|&i| !labels[i] && confident(i, false))
-                .map(|i| self.pixels[global(i)])
-                .collect();
-            let mut fg_samples = fg_samples;
-            // A few prompt points would be lost among thousands of region samples; their
-            // neighbourhoods are replicated to a fixed share so that a point on a colour the region
-            // does not show still teaches the model that colour.
-            self.add_point_samples(&mut fg_samples, &prompt.positive);
-            self.add_point_samples(&mut bg_samples, &prompt.negative);
-            let (Some(fg), Some(bg)) = (
-                ColourModel::fit(&fg_samples, cfg.components),
-                ColourModel::fit(&bg_samples, cfg.components),
+            }
+            _ => true,
+        };
+        let mut fg_samples: Vec<[f32; 3]> = (0..labels.len())
+            .filter(|&i| labels[i] && confident(i, true))
+            .map(|i| self.pixels[global(i)])
+            .collect();
+        let mut bg_samples: Vec<[f32; 3]> = (0..labels.len())
+            .filter(|&i| !labels[i] && confident(i, false))
+            .map(|i| self.pixels[global(i)])
+            .collect();
+        // A few prompt points would be lost among thousands of region samples; their
+        // neighbourhoods are replicated to a fixed share so that a point on a colour the region
+        // does not show still teaches the model that colour.
+        self.add_point_samples(&mut fg_samples, positive);
+        self.add_point_samples(&mut bg_samples, negative);
+        let k = self.config.components;
+        Some((
+            ColourModel::fit(&fg_samples, k)?,
+            ColourModel::fit(&bg_samples, k)?,
+        ))
+    }
+
+    /// Seeds, colour models and the cut, all inside `roi`; returns the foreground labels of the
+    /// ROI's pixels (row-major).
+    fn cut(&self, prompt: &SegmentPrompt, coarse: Option<&[bool]>, roi: Roi) -> Vec<bool> {
+        let Some(base) = self.base(prompt, coarse, roi) else {
+            return vec![false; roi.width() * roi.height()];
+        };
+        let mut seeds = base.seeds.clone();
+        for &p in &prompt.positive {
+            self.stamp(&mut seeds, roi, p, Seed::Fg);
+        }
+        let mut labels = self.solve(&base.unary, &seeds, roi);
+        let positives: &[[f32; 2]] = if coarse.is_some() {
+            &[]
+        } else {
+            &prompt.positive
+        };
+        for _ in 0..self.config.refits {
+            let Some((fg, bg)) = self.fit_models(
+                &labels,
+                &seeds,
+                base.signed.as_deref(),
+                base.band,
+                roi,
+                positives,
+                &prompt.negative,
             ) else {
                 break;
             };
-            labels = self.solve(&fg, &bg, &seeds, signed.as_deref(), band, roi);
+            let unary = self.unaries(&fg, &bg, base.signed.as_deref(), base.band, roi);
+            labels = self.solve(&unary, &seeds, roi);
         }
-        keep_supported_components(&mut labels, rw, rh, &seeds, coarse_roi.as_deref());
+        debug_assert_eq!(base.roi.width(), roi.width());
+        keep_supported_components(
+            &mut labels,
+            roi.width(),
+            roi.height(),
+            &seeds,
+            base.coarse_roi.as_deref(),
+        );
         labels
+    }
+
+    fn unaries(
+        &self,
+        fg: &ColourModel,
+        bg: &ColourModel,
+        signed: Option<&[f64]>,
+        band: f64,
+        roi: Roi,
+    ) -> Vec<(i64, i64)> {
+        let (ws, _) = self.size;
+        let rw = roi.width();
+        let q = |v: f64| (v * ENERGY_SCALE).round() as i64;
+        (0..rw * roi.height())
+            .map(|i| {
+                let c = self.pixels[(roi.y0 + i / rw) * ws + roi.x0 + i % rw];
+                let (mut cf, mut cb) = (fg.neg_log_likelihood(c), bg.neg_log_likelihood(c));
+                if let Some(sd) = signed {
+                    let t = (0.5 + sd[i] / (2.0 * band)).clamp(0.0, 1.0);
+                    cf += self.config.coarse_prior * (1.0 - t);
+                    cb += self.config.coarse_prior * t;
+                }
+                let m = cf.min(cb);
+                (q(cf - m), q(cb - m))
+            })
+            .collect()
     }
 
     fn add_point_samples(&self, samples: &mut Vec<[f32; 3]>, points: &[[f32; 2]]) {
@@ -491,39 +652,20 @@ impl Prepared<'_> {
         }
     }
 
-    fn solve(
-        &self,
-        fg: &ColourModel,
-        bg: &ColourModel,
-        seeds: &[Seed],
-        signed: Option<&[f64]>,
-        band: f64,
-        roi: Roi,
-    ) -> Vec<bool> {
+    fn solve(&self, unary: &[(i64, i64)], seeds: &[Seed], roi: Roi) -> Vec<bool> {
         let cfg = self.config;
         let (ws, _) = self.size;
         let (rw, rh) = (roi.width(), roi.height());
         let n = rw * rh;
         let mut g = Graph::new(n);
-        let q = |v: f64| (v * ENERGY_SCALE).round() as i64;
         for i in 0..n {
             let (x, y) = (roi.x0 + i % rw, roi.y0 + i / rw);
-            let c = self.pixels[y * ws + x];
             // Source side = object: the source capacity is paid when the pixel goes to the
             // background, so it carries the background label's cost.
             let (cost_fg, cost_bg) = match seeds[i] {
                 Seed::Fg => (0, HARD),
                 Seed::Bg => (HARD, 0),
-                Seed::None => {
-                    let (mut cf, mut cb) = (fg.neg_log_likelihood(c), bg.neg_log_likelihood(c));
-                    if let Some(sd) = signed {
-                        let t = (0.5 + sd[i] / (2.0 * band)).clamp(0.0, 1.0);
-                        cf += cfg.coarse_prior * (1.0 - t);
-                        cb += cfg.coarse_prior * t;
-                    }
-                    let m = cf.min(cb);
-                    (q(cf - m), q(cb - m))
-                }
+                Seed::None => unary[i],
             };
             g.add_terminal(i, cost_bg, cost_fg);
             for (k, &(dx, dy, _)) in NEIGHBOURS.iter().enumerate() {
@@ -539,6 +681,7 @@ impl Prepared<'_> {
                 }
             }
         }
+        let _ = rh;
         g.max_flow();
         (0..n).map(|i| g.is_source_side(i)).collect()
     }
