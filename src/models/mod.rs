@@ -13,3 +13,4 @@ pub mod onnx_testing;
 pub mod sam2;
 pub mod segment_builtin;
 pub mod segmenter;
+pub mod xfeat;
