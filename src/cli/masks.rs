@@ -195,8 +195,9 @@ fn make_matcher(cfg: &HommConfig, session: &SessionOptions) -> anyhow::Result<Bo
         MatcherKind::Builtin => Box::new(homer::models::matcher_builtin::BuiltinMatcher::new(
             cfg.builtin_matcher.clone(),
         )),
-        MatcherKind::Xfeat => bail!(
-            "homm.matcher = \"xfeat\" is not available in this build; use \"builtin\" or \"loftr\""
+        MatcherKind::Xfeat => Box::new(
+            homer::models::xfeat::XFeatMatcher::new(&cfg.xfeat)
+                .context("opening XFeat (homm.xfeat.weights; scripts/fetch_xfeat.sh)")?,
         ),
         MatcherKind::Loftr => Box::new(
             homer::models::loftr::LoftrMatcher::open(&cfg.loftr, session)

@@ -72,6 +72,8 @@ pub struct HommConfig {
     pub builtin: BuiltinSegmenterConfig,
     /// The built-in matcher.
     pub builtin_matcher: crate::models::matcher_builtin::BuiltinMatcherParams,
+    /// The XFeat matcher (weights from `scripts/fetch_xfeat.sh`).
+    pub xfeat: crate::models::xfeat::XFeatParams,
     pub sam2: Sam2Config,
     pub loftr: crate::models::loftr::LoftrConfig,
     /// ONNX Runtime library (else `ORT_DYLIB_PATH`, else `.cache/onnxruntime/`).
@@ -90,6 +92,7 @@ impl Default for HommConfig {
             anchor: AnchorConfig::default(),
             builtin: BuiltinSegmenterConfig::default(),
             builtin_matcher: Default::default(),
+            xfeat: Default::default(),
             sam2: Sam2Config::default(),
             loftr: Default::default(),
             onnx_library: None,
