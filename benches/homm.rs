@@ -25,18 +25,38 @@ fn arg<T: std::str::FromStr>(name: &str, default: T) -> T {
 }
 
 fn list(name: &str, default: &str) -> Vec<String> {
-    arg(name, default.to_string()).split(',').map(str::to_string).collect()
+    arg(name, default.to_string())
+        .split(',')
+        .map(str::to_string)
+        .collect()
 }
 
 fn main() {
-    let (width, height, views) = (arg("--width", 1008u32), arg("--height", 567u32), arg("--views", 10u32));
-    let objects: Vec<u32> = list("--objects", "1,3").iter().filter_map(|s| s.parse().ok()).collect();
-    let seeds: Vec<u64> = list("--seeds", "0,1,2").iter().filter_map(|s| s.parse().ok()).collect();
-    let config = HommConfig::default();
+    let (width, height, views) = (
+        arg("--width", 1008u32),
+        arg("--height", 567u32),
+        arg("--views", 10u32),
+    );
+    let objects: Vec<u32> = list("--objects", "1,3")
+        .iter()
+        .filter_map(|s| s.parse().ok())
+        .collect();
+    let seeds: Vec<u64> = list("--seeds", "0,1,2")
+        .iter()
+        .filter_map(|s| s.parse().ok())
+        .collect();
+    let mut config = HommConfig::default();
+    config.builtin.refits = arg("--refits", config.builtin.refits);
+    config.builtin.work_pixels = arg("--work-pixels", config.builtin.work_pixels);
+    config.anchor.grid_steps = arg("--grid", config.anchor.grid_steps);
+    config.anchor.refine_steps = arg("--refine", config.anchor.refine_steps);
+    let verbose = std::env::args().any(|a| a == "--verbose");
     let mut matchers: Vec<Box<dyn Matcher>> = Vec::new();
     for m in list("--matchers", "builtin,xfeat") {
         match m.as_str() {
-            "builtin" => matchers.push(Box::new(BuiltinMatcher::new(config.builtin_matcher.clone()))),
+            "builtin" => matchers.push(Box::new(BuiltinMatcher::new(
+                config.builtin_matcher.clone(),
+            ))),
             "xfeat" => match XFeatMatcher::new(&XFeatParams::default()) {
                 Ok(x) => matchers.push(Box::new(x)),
                 Err(e) => eprintln!("xfeat skipped: {e}"),
@@ -45,8 +65,13 @@ fn main() {
         }
     }
     let segmenter = BuiltinSegmenter::new(config.builtin.clone());
-    println!("HoMM bench: {width}×{height}, {views} views, threads {}", rayon::current_num_threads());
-    println!("matcher   objects seed   mean IoU  worst IoU   match ms/view   segment ms/view   total ms/view");
+    println!(
+        "HoMM bench: {width}×{height}, {views} views, threads {}",
+        rayon::current_num_threads()
+    );
+    println!(
+        "matcher   objects seed   mean IoU  worst IoU  union IoU   match ms/view   segment ms/view   total ms/view"
+    );
     let mut all: Vec<(String, f64, f64)> = Vec::new();
     for &k in &objects {
         for &seed in &seeds {
@@ -84,7 +109,14 @@ fn main() {
             let names: Vec<_> = synth.views.iter().map(|v| v.name.clone()).collect();
             for matcher in &matchers {
                 let start = Instant::now();
-                let r = match propagate_masks(&images, &names, &prompts, matcher.as_ref(), &segmenter, &config) {
+                let r = match propagate_masks(
+                    &images,
+                    &names,
+                    &prompts,
+                    matcher.as_ref(),
+                    &segmenter,
+                    &config,
+                ) {
                     Ok(r) => r,
                     Err(e) => {
                         eprintln!("{} objects {k} seed {seed}: {e}", matcher.name());
@@ -101,13 +133,35 @@ fn main() {
                         ious.push(r.object_masks[v][o].iou(truth));
                     }
                 }
+                if verbose {
+                    for (v, view) in synth.views.iter().enumerate() {
+                        let per: Vec<String> = view
+                            .object_masks
+                            .iter()
+                            .enumerate()
+                            .map(|(o, t)| {
+                                format!("{:.3} ({}px)", r.object_masks[v][o].iou(t), t.count())
+                            })
+                            .collect();
+                        println!(
+                            "  view {v}: {} {:?}",
+                            per.join(" "),
+                            r.view_status[v].objects
+                        );
+                    }
+                }
+                let union_ious: Vec<f64> = (0..synth.views.len())
+                    .filter(|&v| v != source)
+                    .map(|v| r.union_masks[v].iou(&synth.views[v].union_mask))
+                    .collect();
+                let union_mean = union_ious.iter().sum::<f64>() / union_ious.len().max(1) as f64;
                 let mean = ious.iter().sum::<f64>() / ious.len().max(1) as f64;
                 let worst = ious.iter().cloned().fold(1.0, f64::min);
                 let n = r.view_status.len() as f64;
                 let matching = r.view_status.iter().map(|s| s.matching_ms).sum::<f64>() / n;
                 let segmentation = r.view_status.iter().map(|s| s.segmentation_ms).sum::<f64>() / n;
                 println!(
-                    "{:<9} {k:>7} {seed:>4}   {mean:>8.4}  {worst:>9.4}   {matching:>13.0}   {segmentation:>15.0}   {total:>13.0}",
+                    "{:<9} {k:>7} {seed:>4}   {mean:>8.4}  {worst:>9.4}  {union_mean:>9.4}   {matching:>13.0}   {segmentation:>15.0}   {total:>13.0}",
                     matcher.name()
                 );
                 all.push((matcher.name().to_string(), mean, worst));
@@ -119,7 +173,11 @@ fn main() {
         if !rows.is_empty() {
             let mean = rows.iter().map(|r| r.1).sum::<f64>() / rows.len() as f64;
             let worst = rows.iter().map(|r| r.2).fold(1.0, f64::min);
-            println!("{}: mean IoU over {} scenes {mean:.4}, worst view {worst:.4}", m.name(), rows.len());
+            println!(
+                "{}: mean IoU over {} scenes {mean:.4}, worst view {worst:.4}",
+                m.name(),
+                rows.len()
+            );
         }
     }
 }

@@ -69,7 +69,7 @@ fn fit_pair(a: &RgbImage, b: &RgbImage, matcher: &dyn Matcher, config: &HommConf
 /// the identity; with the description of the replacement.
 fn pair_or_fallback(fits: &[PairFit], i: usize) -> (Homography, Option<String>) {
     if let Some(h) = &fits[i].h {
-        return (h.clone(), None);
+        return (*h, None);
     }
     let nearest = (1..fits.len()).find_map(|d| {
         [
@@ -78,7 +78,7 @@ fn pair_or_fallback(fits: &[PairFit], i: usize) -> (Homography, Option<String>) 
         ]
         .into_iter()
         .flatten()
-        .find_map(|j| fits[j].h.clone().map(|h| (j, h)))
+        .find_map(|j| fits[j].h.map(|h| (j, h)))
     });
     match nearest {
         Some((j, h)) => (h, Some(format!("homography of pair {j}→{}", j + 1))),
@@ -215,9 +215,17 @@ pub fn propagate_masks(
         .map_err(seg_err(source))?;
     let mut source_status = Vec::with_capacity(k);
     for obj in 0..k {
-        let m = prepared
-            .segment(&prompts.segment_prompt(obj, w, h))
-            .map_err(seg_err(source))?;
+        let mut prompt = prompts.segment_prompt(obj, w, h);
+        // The other objects' points lie on other objects: they tell this object where it ends,
+        // which matters where a box overlaps a neighbour.
+        for (other, o) in prompts.objects.iter().enumerate() {
+            if other != obj {
+                prompt
+                    .negative
+                    .extend(o.points.iter().map(|p| [p[0] as f32, p[1] as f32]));
+            }
+        }
+        let m = prepared.segment(&prompt).map_err(seg_err(source))?;
         let (m, fallback) = if m.is_empty() {
             (prompts.marked_region(obj, w, h), true)
         } else {
@@ -548,7 +556,7 @@ mod tests {
         };
         assert!(matches!(run(&[], &[]), Err(HommError::NoViews)));
         assert!(matches!(
-            run(&[img.clone()], &["a.png".into()]),
+            run(std::slice::from_ref(&img), &["a.png".into()]),
             Err(HommError::UnknownSourceView { .. })
         ));
         let other = RgbImage::new(60, 40);

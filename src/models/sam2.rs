@@ -371,6 +371,6 @@ mod tests {
         let white = RgbImage::from_pixel(200, 100, image::Rgb([1.0, 1.0, 1.0]));
         let v = encoder_input(&white);
         assert!((v[100 * SIDE + 100] - (1.0 - 0.485) / 0.229).abs() < 1e-4);
-        assert_eq!(v[100 * SIDE + 100 + 0], v[511 * SIDE + 1023]);
+        assert_eq!(v[100 * SIDE + 100], v[511 * SIDE + 1023]);
     }
 }

@@ -103,7 +103,7 @@ impl Graph {
         let n = self.num_nodes();
         let mut active: VecDeque<u32> = VecDeque::new();
         let mut queued = vec![false; n];
-        for i in 0..n {
+        for (i, q) in queued.iter_mut().enumerate() {
             if self.terminal[i] != 0 {
                 self.tree[i] = if self.terminal[i] > 0 {
                     Tree::Source
@@ -113,7 +113,7 @@ impl Graph {
                 self.parent[i] = TERMINAL;
                 self.dist[i] = 1;
                 active.push_back(i as u32);
-                queued[i] = true;
+                *q = true;
             }
         }
         let mut time = 0u32;
