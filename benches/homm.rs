@@ -1,10 +1,11 @@
 //! HoMM benchmark: time per view (matching, segmentation) and mask IoU against ground truth on
 //! generated scenes, for the built-in matcher and XFeat (when its weights are present).
 //!
-//! `cargo bench --bench homm -- [--width 1008] [--height 567] [--views 10] [--objects 1,3]
+//! `cargo bench --profile dev --bench homm -- [--width 1008] [--height 567] [--views 10] [--objects 1,3]
 //! [--seeds 0,1,2] [--matchers builtin,xfeat]`. Prompts come from the source view's exact masks
 //! (box + interior points), the source view is the middle one, and IoU is taken over the other
-//! views. Scene generation is not timed.
+//! views. Scene generation is not timed. Also `--refits`, `--work-pixels`, `--grid`, `--refine`
+//! (segmenter / radius-search overrides) and `--verbose` (per-view IoU and status).
 
 use std::time::Instant;
 
