@@ -1,6 +1,16 @@
 //! Learned (and built-in stand-in) components behind small traits, so the pipeline stages never
 //! know which implementation they run: matchers, segmenters, inpainters.
+//!
+//! Each trait has a built-in implementation that needs no weights and, where an ONNX export is
+//! supplied, one running it through ONNX Runtime (`onnx`).
 
+pub mod loftr;
 pub mod matcher;
 pub mod matcher_builtin;
+pub mod onnx;
+#[doc(hidden)]
+pub mod onnx_testing;
+pub mod sam2;
+pub mod segment_builtin;
+pub mod segmenter;
 pub mod xfeat;
