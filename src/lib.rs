@@ -8,6 +8,7 @@ pub mod config;
 pub mod eval;
 pub mod fsutil;
 pub mod image;
+pub mod inpaint;
 pub mod progress;
 pub mod report;
 pub mod scene;

@@ -1,0 +1,127 @@
+//! Inpainting across views: filling the pixels of removed objects in every view.
+//!
+//! Layers, each in its own file:
+//! - [`Inpainter`]: one image + mask → image, with the built-in exemplar method
+//!   ([`patchmatch`], the default, no weights) and LaMa through ONNX ([`lama`]).
+//! - [`blend`]: seam-free pasting of fills that come from elsewhere.
+//! - [`views`]: the multi-view fill — source view (sequential per object or merged), real
+//!   background seen in other views, warping-based propagation with key views, the inpainter
+//!   for what is left — and the per-view report of where each pixel came from.
+//!
+//! Pixels outside the masks are never changed by any of them.
+
+pub mod blend;
+pub mod harmonic;
+pub mod patchmatch;
+
+use serde::{Deserialize, Serialize};
+
+use crate::image::{Mask, RgbImage};
+pub use patchmatch::{PatchMatchConfig, PatchMatchInpainter};
+
+/// Fills the masked pixels of an image.
+pub trait Inpainter: Send + Sync {
+    fn name(&self) -> &str;
+    /// Returns `image` with the pixels under `mask` replaced; every other pixel is returned
+    /// unchanged. `image` and `mask` must have the same size.
+    fn inpaint(&self, image: &RgbImage, mask: &Mask) -> Result<RgbImage, InpaintError>;
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum InpaintError {
+    #[error("image is {image_w}×{image_h} but its mask is {mask_w}×{mask_h}")]
+    SizeMismatch {
+        image_w: u32,
+        image_h: u32,
+        mask_w: u32,
+        mask_h: u32,
+    },
+    #[error("inpainting model: {0}")]
+    Model(String),
+    #[error("inpainting input: {0}")]
+    Input(String),
+}
+
+pub(crate) fn check_sizes(image: &RgbImage, mask: &Mask) -> Result<(), InpaintError> {
+    if image.dimensions() != mask.dimensions() {
+        return Err(InpaintError::SizeMismatch {
+            image_w: image.width(),
+            image_h: image.height(),
+            mask_w: mask.width(),
+            mask_h: mask.height(),
+        });
+    }
+    Ok(())
+}
+
+/// Which inpainter invents the pixels no view saw.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InpainterKind {
+    #[default]
+    Patchmatch,
+    Lama,
+}
+
+/// How the source view's objects are removed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SourceMode {
+    /// Object i is inpainted on the result of object i − 1 (the paper's way).
+    #[default]
+    Sequential,
+    /// One pass on the union of the objects' masks.
+    Merged,
+}
+
+/// How views other than the source are filled.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Propagation {
+    /// Warp the previous view's inpainted pixels into this view's mask, inpaint the rest.
+    #[default]
+    Warp,
+    /// Every view inpainted on its own (the baseline).
+    PerView,
+}
+
+/// Config section `[inpaint]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InpaintConfig {
+    pub method: InpainterKind,
+    /// LaMa ONNX export (required when `method = "lama"`).
+    pub lama_model: Option<std::path::PathBuf>,
+    pub source_mode: SourceMode,
+    pub propagation: Propagation,
+    /// With `propagation = "warp"`, every n-th view from the source is inpainted afresh so that
+    /// warping error does not accumulate.
+    pub key_view_every: usize,
+    /// Fill masked pixels with real background seen unmasked in other views before inventing.
+    pub background_from_views: bool,
+    /// A background source is used only if its mean absolute colour error on the ring around the
+    /// mask is at most this (colours in [0, 1]).
+    pub background_max_ring_error: f32,
+    /// Width of the ring around the mask used to judge alignment and to blend seams, in pixels.
+    pub ring_px: u32,
+    /// Pixels of another view's object mask, dilated by this, are never used as background.
+    pub background_mask_margin_px: u32,
+    pub patchmatch: PatchMatchConfig,
+}
+
+impl Default for InpaintConfig {
+    fn default() -> Self {
+        Self {
+            method: InpainterKind::default(),
+            lama_model: None,
+            source_mode: SourceMode::default(),
+            propagation: Propagation::default(),
+            key_view_every: 10,
+            background_from_views: true,
+            background_max_ring_error: 0.08,
+            ring_px: 4,
+            background_mask_margin_px: 2,
+            patchmatch: PatchMatchConfig::default(),
+        }
+    }
+}
