@@ -9,6 +9,7 @@ pub mod eval;
 pub mod fsutil;
 pub mod image;
 pub mod inpaint;
+pub mod models;
 pub mod progress;
 pub mod report;
 pub mod scene;
