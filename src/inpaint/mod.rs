@@ -12,11 +12,13 @@
 
 pub mod blend;
 pub mod harmonic;
+pub mod lama;
 pub mod patchmatch;
 
 use serde::{Deserialize, Serialize};
 
 use crate::image::{Mask, RgbImage};
+pub use lama::LamaInpainter;
 pub use patchmatch::{PatchMatchConfig, PatchMatchInpainter};
 
 /// Fills the masked pixels of an image.
@@ -92,6 +94,8 @@ pub struct InpaintConfig {
     pub method: InpainterKind,
     /// LaMa ONNX export (required when `method = "lama"`).
     pub lama_model: Option<std::path::PathBuf>,
+    /// LaMa's input side when the export's size is dynamic (a static size is read from it).
+    pub lama_size: u32,
     pub source_mode: SourceMode,
     pub propagation: Propagation,
     /// With `propagation = "warp"`, every n-th view from the source is inpainted afresh so that
@@ -114,6 +118,7 @@ impl Default for InpaintConfig {
         Self {
             method: InpainterKind::default(),
             lama_model: None,
+            lama_size: 512,
             source_mode: SourceMode::default(),
             propagation: Propagation::default(),
             key_view_every: 10,
@@ -122,6 +127,33 @@ impl Default for InpaintConfig {
             ring_px: 4,
             background_mask_margin_px: 2,
             patchmatch: PatchMatchConfig::default(),
+        }
+    }
+}
+
+/// The inpainter the configuration asks for. LaMa without `lama_model`, or with a file that
+/// does not load, is an error naming the problem, never a silent fall-back to the built-in one.
+pub fn build_inpainter(
+    config: &InpaintConfig,
+    onnx: &crate::models::onnx::SessionOptions,
+) -> Result<Box<dyn Inpainter>, InpaintError> {
+    match config.method {
+        InpainterKind::Patchmatch => Ok(Box::new(PatchMatchInpainter::new(
+            config.patchmatch.clone(),
+        ))),
+        InpainterKind::Lama => {
+            let path = config.lama_model.as_ref().ok_or_else(|| {
+                InpaintError::Model(
+                    "inpaint.method = \"lama\" needs inpaint.lama_model = \"path/to/lama.onnx\" (no LaMa weights ship with homer)"
+                        .to_string(),
+                )
+            })?;
+            Ok(Box::new(LamaInpainter::load(
+                path,
+                onnx,
+                config.lama_size,
+                config.ring_px,
+            )?))
         }
     }
 }
