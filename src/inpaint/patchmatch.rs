@@ -13,6 +13,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg32;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::harmonic::{Cell, harmonic_fill};
@@ -42,7 +43,7 @@ impl Default for PatchMatchConfig {
     fn default() -> Self {
         Self {
             patch_radius: 3,
-            coarse_em_iterations: 8,
+            coarse_em_iterations: 6,
             fine_em_iterations: 2,
             search_iterations: 2,
             context: 1.0,
@@ -404,17 +405,26 @@ fn patch_distance(rgb: &[f32], w: usize, r: usize, t: usize, s: usize, limit: f3
 }
 
 fn refresh_distances(level: &Level, roles: &Roles, field: &mut Field, r: usize) {
-    for (k, &t) in roles.targets.iter().enumerate() {
-        field.dist[k] = patch_distance(
-            &level.rgb,
-            level.w,
-            r,
-            t as usize,
-            field.source[k] as usize,
-            f32::INFINITY,
-        );
-    }
+    field
+        .dist
+        .par_iter_mut()
+        .zip(field.source.par_iter())
+        .zip(roles.targets.par_iter())
+        .for_each(|((d, &s), &t)| {
+            *d = patch_distance(
+                &level.rgb,
+                level.w,
+                r,
+                t as usize,
+                s as usize,
+                f32::INFINITY,
+            );
+        });
 }
+
+/// Targets per parallel band of the search. Within a band the scan is sequential, so matches
+/// propagate as in the original algorithm; across bands a pass reads the previous pass's values.
+const BAND: usize = 1024;
 
 fn search(
     level: &Level,
@@ -426,65 +436,85 @@ fn search(
 ) {
     let (w, h) = (level.w as isize, level.h as isize);
     let (lo, hi_x, hi_y) = (r as isize, w - 1 - r as isize, h - 1 - r as isize);
-    let n = roles.targets.len();
     for pass in 0..passes {
         let step: isize = if pass % 2 == 0 { 1 } else { -1 };
-        for j in 0..n {
-            let k = if step > 0 { j } else { n - 1 - j };
-            let t = roles.targets[k] as usize;
-            let (x, y) = ((t % level.w) as isize, (t / level.w) as isize);
-            let mut best = field.source[k] as usize;
-            let mut best_d = field.dist[k];
-            let try_source = |sx: isize, sy: isize, best: &mut usize, best_d: &mut f32| {
-                if sx < lo || sy < lo || sx > hi_x || sy > hi_y {
-                    return;
+        let snapshot = field.source.clone();
+        // One seed per band, drawn in order, keeps the result independent of thread timing.
+        let seeds: Vec<u64> = (0..snapshot.len().div_ceil(BAND))
+            .map(|_| rng.random())
+            .collect();
+        field
+            .source
+            .par_chunks_mut(BAND)
+            .zip(field.dist.par_chunks_mut(BAND))
+            .zip(roles.targets.par_chunks(BAND))
+            .zip(seeds.par_iter())
+            .enumerate()
+            .for_each(|(band, (((sources, dists), targets), &seed))| {
+                let mut rng = Pcg32::seed_from_u64(seed);
+                let base = band * BAND;
+                let len = sources.len();
+                for j in 0..len {
+                    let local = if step > 0 { j } else { len - 1 - j };
+                    let t = targets[local] as usize;
+                    let (x, y) = ((t % level.w) as isize, (t / level.w) as isize);
+                    let mut best = sources[local] as usize;
+                    let mut best_d = dists[local];
+                    let try_source = |sx: isize, sy: isize, best: &mut usize, best_d: &mut f32| {
+                        if sx < lo || sy < lo || sx > hi_x || sy > hi_y {
+                            return;
+                        }
+                        let s = (sy * w + sx) as usize;
+                        if s == *best || !roles.valid_source[s] {
+                            return;
+                        }
+                        let d = patch_distance(&level.rgb, level.w, r, t, s, *best_d);
+                        if d < *best_d {
+                            *best_d = d;
+                            *best = s;
+                        }
+                    };
+                    // Propagation: a neighbour's match, shifted by one, is a good guess for
+                    // coherent regions.
+                    for (nx, ny) in [(x - step, y), (x, y - step)] {
+                        if nx < 0 || ny < 0 || nx >= w || ny >= h {
+                            continue;
+                        }
+                        let slot = roles.target_slot[(ny * w + nx) as usize];
+                        if slot == NO_SLOT {
+                            continue;
+                        }
+                        let slot = slot as usize;
+                        let ns = if (base..base + len).contains(&slot) {
+                            sources[slot - base]
+                        } else {
+                            snapshot[slot]
+                        } as isize;
+                        let (sx, sy) = (ns % w + (x - nx), ns / w + (y - ny));
+                        try_source(sx, sy, &mut best, &mut best_d);
+                    }
+                    // Random search in windows halving around the current best.
+                    let mut radius = w.max(h) as i64;
+                    while radius >= 1 {
+                        let (bx, by) = ((best as isize) % w, (best as isize) / w);
+                        let sx = (bx + rng.random_range(-radius..=radius) as isize).clamp(lo, hi_x);
+                        let sy = (by + rng.random_range(-radius..=radius) as isize).clamp(lo, hi_y);
+                        try_source(sx, sy, &mut best, &mut best_d);
+                        radius /= 2;
+                    }
+                    sources[local] = best as u32;
+                    dists[local] = best_d;
                 }
-                let s = (sy * w + sx) as usize;
-                if s == *best || !roles.valid_source[s] {
-                    return;
-                }
-                let d = patch_distance(&level.rgb, level.w, r, t, s, *best_d);
-                if d < *best_d {
-                    *best_d = d;
-                    *best = s;
-                }
-            };
-            // Propagation: a neighbour's match, shifted by one, is a good guess for coherent
-            // regions.
-            for (nx, ny) in [(x - step, y), (x, y - step)] {
-                if nx < 0 || ny < 0 || nx >= w || ny >= h {
-                    continue;
-                }
-                let slot = roles.target_slot[(ny * w + nx) as usize];
-                if slot == NO_SLOT {
-                    continue;
-                }
-                let ns = field.source[slot as usize] as isize;
-                let (sx, sy) = (ns % w + (x - nx), ns / w + (y - ny));
-                try_source(sx, sy, &mut best, &mut best_d);
-            }
-            // Random search in windows halving around the current best.
-            let mut radius = w.max(h);
-            while radius >= 1 {
-                let (bx, by) = ((best as isize) % w, (best as isize) / w);
-                let sx = (bx + rng.random_range(-(radius as i64)..=radius as i64) as isize)
-                    .clamp(lo, hi_x);
-                let sy = (by + rng.random_range(-(radius as i64)..=radius as i64) as isize)
-                    .clamp(lo, hi_y);
-                try_source(sx, sy, &mut best, &mut best_d);
-                radius /= 2;
-            }
-            field.source[k] = best as u32;
-            field.dist[k] = best_d;
-        }
+            });
     }
 }
 
 /// Sets each hole pixel to the weighted mean of what the patches covering it propose. Weights
 /// fall with the match distance, scaled by the 75th percentile so that the poor matches of a
-/// round count less without the good ones depending on the image's contrast.
+/// round count less without the good ones depending on the image's contrast. Gathered per pixel
+/// (rows in parallel) rather than scattered per patch, so no two threads write one pixel.
 fn vote(level: &mut Level, roles: &Roles, field: &Field, r: usize) {
-    let w = level.w;
+    let (w, h) = (level.w, level.h);
     let mut sorted: Vec<f32> = field
         .dist
         .iter()
@@ -498,32 +528,44 @@ fn vote(level: &mut Level, roles: &Roles, field: &Field, r: usize) {
         let (_, v, _) = sorted.select_nth_unstable_by(q, f32::total_cmp);
         v.max(1e-6)
     };
-    let mut acc = vec![0.0f32; 4 * w * level.h];
-    for (k, &t) in roles.targets.iter().enumerate() {
-        let weight = (-field.dist[k] / (2.0 * scale)).exp().max(1e-8);
-        let (t, s) = (t as usize, field.source[k] as usize);
-        for dy in 0..2 * r + 1 {
-            for dx in 0..2 * r + 1 {
-                let p = t + dy * w + dx - r * w - r;
-                if !level.hole[p] {
-                    continue;
+    let weights: Vec<f32> = field
+        .dist
+        .iter()
+        .map(|d| (-d / (2.0 * scale)).exp().max(1e-8))
+        .collect();
+    let src = &level.rgb;
+    let mut out = src.clone();
+    out.par_chunks_mut(3 * w).enumerate().for_each(|(y, row)| {
+        for x in 0..w {
+            let p = y * w + x;
+            if !level.hole[p] {
+                continue;
+            }
+            let (mut acc, mut total) = ([0.0f32; 3], 0.0f32);
+            // Patch centres t = p − offset; only interior centres are targets.
+            for ty in y.saturating_sub(r)..(y + r + 1).min(h) {
+                for tx in x.saturating_sub(r)..(x + r + 1).min(w) {
+                    let slot = roles.target_slot[ty * w + tx];
+                    if slot == NO_SLOT {
+                        continue;
+                    }
+                    let s = field.source[slot as usize] as usize;
+                    let q = s + y * w + x - (ty * w + tx);
+                    let wt = weights[slot as usize];
+                    for c in 0..3 {
+                        acc[c] += wt * src[3 * q + c];
+                    }
+                    total += wt;
                 }
-                let q = s + dy * w + dx - r * w - r;
+            }
+            if total > 0.0 {
                 for c in 0..3 {
-                    acc[4 * p + c] += weight * level.rgb[3 * q + c];
+                    row[3 * x + c] = acc[c] / total;
                 }
-                acc[4 * p + 3] += weight;
             }
         }
-    }
-    for p in 0..w * level.h {
-        let weight = acc[4 * p + 3];
-        if level.hole[p] && weight > 0.0 {
-            for c in 0..3 {
-                level.rgb[3 * p + c] = acc[4 * p + c] / weight;
-            }
-        }
-    }
+    });
+    level.rgb = out;
 }
 
 #[cfg(test)]
