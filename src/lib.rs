@@ -7,6 +7,7 @@
 pub mod config;
 pub mod eval;
 pub mod fsutil;
+pub mod geometry;
 pub mod image;
 pub mod inpaint;
 pub mod models;

@@ -4,9 +4,12 @@
 //! supplied, one running it through ONNX Runtime (`onnx`).
 
 // pub mod loftr;
+pub mod matcher;
+pub mod matcher_builtin;
 pub mod onnx;
 #[doc(hidden)]
 pub mod onnx_testing;
 pub mod sam2;
 pub mod segment_builtin;
 pub mod segmenter;
+pub mod xfeat;
