@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize, de::DeserializeOwned};
 pub struct Config {
     pub synth: crate::synth::SynthConfig,
     pub inpaint: crate::inpaint::InpaintConfig,
+    pub homm: crate::homm::HommConfig,
 }
 
 #[derive(Debug, thiserror::Error)]

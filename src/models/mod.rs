@@ -1,9 +1,10 @@
-//! Learned (or learned-replacing) parts behind traits: segmenters, matchers, inpainters.
+//! Learned (and built-in stand-in) components behind small traits, so the pipeline stages never
+//! know which implementation they run: matchers, segmenters, inpainters.
 //!
 //! Each trait has a built-in implementation that needs no weights and, where an ONNX export is
 //! supplied, one running it through ONNX Runtime (`onnx`).
 
-// pub mod loftr;
+pub mod loftr;
 pub mod matcher;
 pub mod matcher_builtin;
 pub mod onnx;
