@@ -14,12 +14,16 @@ pub mod blend;
 pub mod harmonic;
 pub mod lama;
 pub mod patchmatch;
+#[doc(hidden)]
+pub mod testing;
+pub mod views;
 
 use serde::{Deserialize, Serialize};
 
 use crate::image::{Mask, RgbImage};
 pub use lama::LamaInpainter;
 pub use patchmatch::{PatchMatchConfig, PatchMatchInpainter};
+pub use views::{FillRole, MultiViewFill, ViewFillReport, ViewSet, fill_views};
 
 /// Fills the masked pixels of an image.
 pub trait Inpainter: Send + Sync {

@@ -1,0 +1,374 @@
+//! The multi-view fill: every view's masked pixels, filled in the order that wastes least.
+//!
+//! For each view, cheapest-to-trust first:
+//! 1. **Real background from other views** (beyond the paper, switch `background_from_views`):
+//!    another view whose unmasked pixels land in this view's mask through the composed pair
+//!    homographies shows what really was behind the object. Candidates are judged by how well
+//!    they agree with this view on a ring just outside the mask (a misaligned or differently
+//!    exposed view disagrees there), the best-agreeing ones fill first. Candidates are the views
+//!    1, 2, 4, 8, … steps away on both sides: near views are best aligned, far ones see behind
+//!    the object from further aside, and the doubling keeps the number of warps logarithmic.
+//! 2. **Warping-based propagation** (the paper, `propagation = "warp"`): the previous view's
+//!    inpainted result, warped through the pair homography, fills what is still empty, so the
+//!    invented content is consistent from view to view. Views go outward from the source view in
+//!    both directions; every `key_view_every` views one is inpainted afresh instead, so warping
+//!    error does not accumulate.
+//! 3. **The inpainter** invents what is left. In the source view and key views the objects are
+//!    removed one after another (`source_mode = "sequential"`) or in one pass (`"merged"`).
+//!
+//! Pasted pixels go through [`seamless_paste`](super::blend::seamless_paste) so no seam shows.
+//! Each view reports how many of its masked pixels came from where.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::blend::seamless_paste;
+use super::{InpaintConfig, InpaintError, Inpainter, Propagation, SourceMode};
+use crate::geometry::Homography;
+use crate::image::warp::{warp_mask, warp_rgb};
+use crate::image::{Mask, RgbImage};
+
+/// What the multi-view fill consumes: the views in order with their masks and the homographies
+/// between neighbours (the fields of HoMM's `MaskPropagation`, borrowed).
+#[derive(Clone, Copy, Debug)]
+pub struct ViewSet<'a> {
+    pub images: &'a [RgbImage],
+    pub view_names: &'a [String],
+    pub source_index: usize,
+    /// `[view][object]`.
+    pub object_masks: &'a [Vec<Mask>],
+    /// `[view]`: the pixels to fill.
+    pub union_masks: &'a [Mask],
+    /// `[i]`: view i → view i + 1.
+    pub pair_homographies: &'a [Option<Homography>],
+}
+
+/// How a view's content was produced.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FillRole {
+    /// The view the user prompted; inpainted afresh.
+    Source,
+    /// Inpainted afresh to stop warping error from accumulating (or because the homography
+    /// from the previous view is missing).
+    Key,
+    /// Filled by warping the previous view's result.
+    Propagated,
+    /// Inpainted on its own (`propagation = "per_view"`).
+    Independent,
+}
+
+/// Where one view's masked pixels came from.
+#[derive(Clone, Debug, Serialize)]
+pub struct ViewFillReport {
+    pub view: String,
+    pub role: FillRole,
+    pub mask_px: usize,
+    /// Real background from other views, with the views used and how many pixels each gave.
+    pub from_background_px: usize,
+    pub background_sources: Vec<(String, usize)>,
+    /// Warped from the previous view's result.
+    pub from_previous_px: usize,
+    pub previous_view: Option<String>,
+    /// Invented by the inpainter.
+    pub invented_px: usize,
+    pub fraction_invented: f64,
+    pub seconds: f64,
+}
+
+/// The filled views and their reports, in the input order.
+#[derive(Clone, Debug)]
+pub struct MultiViewFill {
+    pub images: Vec<RgbImage>,
+    pub reports: Vec<ViewFillReport>,
+}
+
+impl ViewSet<'_> {
+    fn check(&self) -> Result<(), InpaintError> {
+        let n = self.images.len();
+        let bad = |what: String| Err(InpaintError::Input(what));
+        if self.view_names.len() != n || self.union_masks.len() != n || self.object_masks.len() != n
+        {
+            return bad(format!(
+                "{n} images but {} names, {} union masks, {} object-mask lists",
+                self.view_names.len(),
+                self.union_masks.len(),
+                self.object_masks.len()
+            ));
+        }
+        if n > 0 && self.pair_homographies.len() != n - 1 {
+            return bad(format!(
+                "{n} views need {} pair homographies, got {}",
+                n - 1,
+                self.pair_homographies.len()
+            ));
+        }
+        if n > 0 && self.source_index >= n {
+            return bad(format!("source view {} of {n}", self.source_index));
+        }
+        for (i, image) in self.images.iter().enumerate() {
+            let name = &self.view_names[i];
+            let masks = std::iter::once(&self.union_masks[i]).chain(&self.object_masks[i]);
+            for mask in masks {
+                if mask.dimensions() != image.dimensions() {
+                    return bad(format!(
+                        "view {name}: image {:?} but mask {:?}",
+                        image.dimensions(),
+                        mask.dimensions()
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The homography from view `a` to view `b`, composed along the chain of neighbours;
+    /// `None` when a link is missing or not invertible.
+    pub fn chain(&self, a: usize, b: usize) -> Option<Homography> {
+        if a == b {
+            return Some(Homography::identity());
+        }
+        let (lo, hi) = (a.min(b), a.max(b));
+        let mut h = Homography::identity();
+        for link in &self.pair_homographies[lo..hi] {
+            h = h.compose(link.as_ref()?);
+        }
+        if a < b { Some(h) } else { h.inverse() }
+    }
+}
+
+/// Fills every view; see the module header for the order. Views are processed outward from the
+/// source view.
+pub fn fill_views(
+    set: &ViewSet,
+    inpainter: &dyn Inpainter,
+    config: &InpaintConfig,
+) -> Result<MultiViewFill, InpaintError> {
+    set.check()?;
+    let n = set.images.len();
+    let mut images: Vec<Option<RgbImage>> = vec![None; n];
+    let mut reports: Vec<Option<ViewFillReport>> = vec![None; n];
+    let s = set.source_index;
+    let order: Vec<(usize, Option<usize>)> = std::iter::once((s, None))
+        .chain((s + 1..n).map(|v| (v, Some(v - 1))))
+        .chain((0..s).rev().map(|v| (v, Some(v + 1))))
+        .collect();
+    let bar = crate::progress::bar(n as u64, "inpaint");
+    for (v, previous) in order {
+        let start = Instant::now();
+        let distance = v.abs_diff(s);
+        let is_key = config.key_view_every > 0 && distance % config.key_view_every == 0;
+        let warp_from = match (config.propagation, previous) {
+            (Propagation::Warp, Some(p)) if !is_key => {
+                let h = set.chain(p, v);
+                if h.is_none() {
+                    tracing::warn!(
+                        view = %set.view_names[v],
+                        "no homography from the previous view; inpainting it afresh"
+                    );
+                }
+                h.map(|h| (p, h))
+            }
+            _ => None,
+        };
+        let role = match (v == s, config.propagation, &warp_from) {
+            (true, _, _) => FillRole::Source,
+            (false, Propagation::PerView, _) => FillRole::Independent,
+            (false, Propagation::Warp, Some(_)) => FillRole::Propagated,
+            (false, Propagation::Warp, None) => FillRole::Key,
+        };
+        let previous_image = warp_from.map(|(p, h)| {
+            (
+                p,
+                h,
+                images[p]
+                    .as_ref()
+                    .expect("views are filled outward, so the previous one is done"),
+            )
+        });
+        let (image, mut report) = fill_one(set, v, role, previous_image, inpainter, config)?;
+        report.seconds = start.elapsed().as_secs_f64();
+        tracing::debug!(view = %report.view, role = ?report.role, invented = report.invented_px, "filled");
+        images[v] = Some(image);
+        reports[v] = Some(report);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(MultiViewFill {
+        images: images.into_iter().flatten().collect(),
+        reports: reports.into_iter().flatten().collect(),
+    })
+}
+
+fn fill_one(
+    set: &ViewSet,
+    v: usize,
+    role: FillRole,
+    previous: Option<(usize, Homography, &RgbImage)>,
+    inpainter: &dyn Inpainter,
+    config: &InpaintConfig,
+) -> Result<(RgbImage, ViewFillReport), InpaintError> {
+    let image = &set.images[v];
+    let (w, h) = image.dimensions();
+    let mask = &set.union_masks[v];
+    let mut report = ViewFillReport {
+        view: set.view_names[v].clone(),
+        role,
+        mask_px: mask.count(),
+        from_background_px: 0,
+        background_sources: Vec::new(),
+        from_previous_px: 0,
+        previous_view: None,
+        invented_px: 0,
+        fraction_invented: 0.0,
+        seconds: 0.0,
+    };
+    let mut result = image.clone();
+    let mut empty = mask.clone();
+    if empty.is_empty() {
+        return Ok((result, report));
+    }
+
+    if config.background_from_views {
+        for candidate in background_candidates(set, v, config) {
+            let region = empty.intersection(&candidate.usable);
+            let got = region.count();
+            if got == 0 {
+                continue;
+            }
+            let ring_ok = candidate.usable.intersection(&empty.inverted());
+            result = seamless_paste(
+                &result,
+                &candidate.warped,
+                &region,
+                &ring_ok,
+                config.ring_px,
+            );
+            empty = empty.difference(&region);
+            report.from_background_px += got;
+            report
+                .background_sources
+                .push((set.view_names[candidate.view].clone(), got));
+            if empty.is_empty() {
+                break;
+            }
+        }
+    }
+
+    if let Some((p, h_pv, prev_image)) = previous
+        && !empty.is_empty()
+    {
+        let (warped, valid) = warp_rgb(prev_image, &h_pv, w, h);
+        let region = empty.intersection(&valid);
+        let ring_ok = valid.intersection(&empty.inverted());
+        report.from_previous_px = region.count();
+        report.previous_view = Some(set.view_names[p].clone());
+        if report.from_previous_px > 0 {
+            result = seamless_paste(&result, &warped, &region, &ring_ok, config.ring_px);
+            empty = empty.difference(&region);
+        }
+    }
+
+    report.invented_px = empty.count();
+    if !empty.is_empty() {
+        let fresh = matches!(
+            role,
+            FillRole::Source | FillRole::Key | FillRole::Independent
+        );
+        if fresh && config.source_mode == SourceMode::Sequential {
+            for object in &set.object_masks[v] {
+                let region = object.intersection(&empty);
+                if !region.is_empty() {
+                    result = inpainter.inpaint(&result, &region)?;
+                    empty = empty.difference(&region);
+                }
+            }
+        }
+        if !empty.is_empty() {
+            result = inpainter.inpaint(&result, &empty)?;
+        }
+    }
+    report.fraction_invented = if report.mask_px == 0 {
+        0.0
+    } else {
+        report.invented_px as f64 / report.mask_px as f64
+    };
+    Ok((result, report))
+}
+
+/// Another view warped into this one, with the pixels of it that show real background.
+struct BackgroundCandidate {
+    view: usize,
+    warped: RgbImage,
+    usable: Mask,
+    ring_error: f32,
+}
+
+/// The views 1, 2, 4, … steps away that agree with view `v` on the ring around its mask, best
+/// first.
+fn background_candidates(
+    set: &ViewSet,
+    v: usize,
+    config: &InpaintConfig,
+) -> Vec<BackgroundCandidate> {
+    let n = set.images.len();
+    let image = &set.images[v];
+    let (w, h) = image.dimensions();
+    let mask = &set.union_masks[v];
+    let ring = mask.dilated(config.ring_px.max(1)).difference(mask);
+    let ring_px = ring.count();
+    let mut views = Vec::new();
+    let mut step = 1usize;
+    while step < n {
+        if v + step < n {
+            views.push(v + step);
+        }
+        if step <= v {
+            views.push(v - step);
+        }
+        step *= 2;
+    }
+    let mut found = Vec::new();
+    for u in views {
+        let Some(h_uv) = set.chain(u, v) else {
+            continue;
+        };
+        let (warped, valid) = warp_rgb(&set.images[u], &h_uv, w, h);
+        let object = warp_mask(
+            &set.union_masks[u].dilated(config.background_mask_margin_px),
+            &h_uv,
+            w,
+            h,
+        );
+        let usable = valid.difference(&object);
+        if usable.intersection(mask).is_empty() {
+            continue;
+        }
+        // Judge alignment on the ring only where this candidate shows background; demand a
+        // good share of the ring so a sliver cannot vouch for the whole view.
+        let judged = ring.intersection(&usable);
+        let judged_px = judged.count();
+        if judged_px < 16.max(ring_px / 4) {
+            continue;
+        }
+        let mut sum = 0.0f64;
+        for (x, y, p) in warped.enumerate_pixels() {
+            if judged.get(x as i64, y as i64) {
+                let q = image.get_pixel(x, y);
+                sum += (0..3).map(|c| (p[c] - q[c]).abs() as f64).sum::<f64>() / 3.0;
+            }
+        }
+        let ring_error = (sum / judged_px as f64) as f32;
+        if ring_error <= config.background_max_ring_error {
+            found.push(BackgroundCandidate {
+                view: u,
+                warped,
+                usable,
+                ring_error,
+            });
+        }
+    }
+    found.sort_by(|a, b| a.ring_error.total_cmp(&b.ring_error));
+    found
+}
