@@ -45,6 +45,61 @@ pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
     let config = common.load_config(&[])?;
     let cfg: &HommConfig = &config.homm;
     let mut report = homer::report::RunReport::new("masks", &config);
+    let (names, images, prompts) = load_views(&args, &mut report)?;
+    let session = SessionOptions {
+        library: cfg.onnx_library.clone(),
+        threads: 0,
+    };
+    let matcher = make_matcher(cfg, &session)?;
+    let segmenter = make_segmenter(cfg, &session)?;
+    tracing::info!(
+        "{} views, matcher {}, segmenter {}",
+        names.len(),
+        matcher.name(),
+        segmenter.name()
+    );
+    let result = report.stage("propagate", || {
+        homm::propagate_masks(
+            &images,
+            &names,
+            &prompts,
+            matcher.as_ref(),
+            segmenter.as_ref(),
+            cfg,
+        )
+    })?;
+
+    let masks_dir = args.out.join("masks");
+    report.stage("write", || {
+        write_masks(&result, matcher.name(), segmenter.name(), &masks_dir)
+    })?;
+    let flagged = result.view_status.iter().filter(|s| !s.is_ok()).count();
+    report.metric("views", result.view_names.len());
+    report.metric("flagged_views", flagged);
+    let per_view: f64 = result
+        .view_status
+        .iter()
+        .map(|s| s.matching_ms + s.segmentation_ms)
+        .sum::<f64>()
+        / result.view_status.len() as f64;
+    report.metric("mean_ms_per_view", per_view);
+    report.write(&masks_dir.join("run.json"))?;
+    println!(
+        "{} views → {} ({} flagged, {:.0} ms/view)",
+        result.view_names.len(),
+        masks_dir.display(),
+        flagged,
+        per_view
+    );
+    Ok(())
+}
+
+/// The views `homer masks` works on (training views when the scene has a split, plus the
+/// prompted view), their images, and the prompts. Shared with `homer remove`.
+pub(super) fn load_views(
+    args: &MasksArgs,
+    report: &mut homer::report::RunReport,
+) -> anyhow::Result<(Vec<String>, Vec<homer::image::RgbImage>, Prompts)> {
     let options = homer::scene::LoadOptions {
         image_folder: args.images.clone(),
     };
@@ -87,77 +142,46 @@ pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
             })
             .collect::<anyhow::Result<Vec<_>>>()
     })?;
-    let session = SessionOptions {
-        library: cfg.onnx_library.clone(),
-        threads: 0,
-    };
-    let matcher = make_matcher(cfg, &session)?;
-    let segmenter = make_segmenter(cfg, &session)?;
-    tracing::info!(
-        "{} views, matcher {}, segmenter {}",
-        names.len(),
-        matcher.name(),
-        segmenter.name()
-    );
-    let result = report.stage("propagate", || {
-        homm::propagate_masks(
-            &images,
-            &names,
-            &prompts,
-            matcher.as_ref(),
-            segmenter.as_ref(),
-            cfg,
-        )
-    })?;
+    Ok((names, images, prompts))
+}
 
-    let masks_dir = args.out.join("masks");
-    report.stage("write", || -> anyhow::Result<()> {
-        let union_dir = masks_dir.join("union");
-        homer::fsutil::ensure_dir(&union_dir)?;
-        for (v, name) in result.view_names.iter().enumerate() {
-            let file = mask_file_name(name);
-            homer::image::save_mask(&result.union_masks[v], &union_dir.join(&file))?;
-            for (k, m) in result.object_masks[v].iter().enumerate() {
-                let dir = masks_dir.join(format!("object_{k}"));
-                homer::fsutil::ensure_dir(&dir)?;
-                homer::image::save_mask(m, &dir.join(&file))?;
-            }
+/// Writes HoMM's masks as `homer masks` lays them out: `masks_dir/union/<name>.png`,
+/// `masks_dir/object_<k>/<name>.png` and `masks_dir/summary.json`. Shared with `homer remove`.
+pub(super) fn write_masks(
+    result: &homm::MaskPropagation,
+    matcher: &str,
+    segmenter: &str,
+    masks_dir: &Path,
+) -> anyhow::Result<()> {
+    let union_dir = masks_dir.join("union");
+    homer::fsutil::ensure_dir(&union_dir)?;
+    for (v, name) in result.view_names.iter().enumerate() {
+        let file = mask_file_name(name);
+        homer::image::save_mask(&result.union_masks[v], &union_dir.join(&file))?;
+        for (k, m) in result.object_masks[v].iter().enumerate() {
+            let dir = masks_dir.join(format!("object_{k}"));
+            homer::fsutil::ensure_dir(&dir)?;
+            homer::image::save_mask(m, &dir.join(&file))?;
         }
-        let summary = serde_json::json!({
-            "source_view": result.view_names[result.source_index],
-            "matcher": matcher.name(),
-            "segmenter": segmenter.name(),
-            "views": result.view_status,
-            "pairs": result.pair_homographies.iter().map(|h| h.as_ref().map(|h| {
-                let m = h.matrix();
-                (0..3).map(|r| (0..3).map(|c| m[(r, c)]).collect::<Vec<f64>>()).collect::<Vec<_>>()
-            })).collect::<Vec<_>>(),
-        });
-        homer::fsutil::write_json_atomic(&masks_dir.join("summary.json"), &summary)?;
-        Ok(())
-    })?;
-    let flagged = result.view_status.iter().filter(|s| !s.is_ok()).count();
-    report.metric("views", result.view_names.len());
-    report.metric("flagged_views", flagged);
-    let per_view: f64 = result
-        .view_status
-        .iter()
-        .map(|s| s.matching_ms + s.segmentation_ms)
-        .sum::<f64>()
-        / result.view_status.len() as f64;
-    report.metric("mean_ms_per_view", per_view);
-    report.write(&masks_dir.join("run.json"))?;
-    println!(
-        "{} views → {} ({} flagged, {:.0} ms/view)",
-        result.view_names.len(),
-        masks_dir.display(),
-        flagged,
-        per_view
-    );
+    }
+    let summary = serde_json::json!({
+        "source_view": result.view_names[result.source_index],
+        "matcher": matcher,
+        "segmenter": segmenter,
+        "views": result.view_status,
+        "pairs": result.pair_homographies.iter().map(|h| h.as_ref().map(|h| {
+            let m = h.matrix();
+            (0..3).map(|r| (0..3).map(|c| m[(r, c)]).collect::<Vec<f64>>()).collect::<Vec<_>>()
+        })).collect::<Vec<_>>(),
+    });
+    homer::fsutil::write_json_atomic(&masks_dir.join("summary.json"), &summary)?;
     Ok(())
 }
 
-fn make_matcher(cfg: &HommConfig, session: &SessionOptions) -> anyhow::Result<Box<dyn Matcher>> {
+pub(super) fn make_matcher(
+    cfg: &HommConfig,
+    session: &SessionOptions,
+) -> anyhow::Result<Box<dyn Matcher>> {
     Ok(match cfg.matcher {
         MatcherKind::Builtin => Box::new(homer::models::matcher_builtin::BuiltinMatcher::new(
             cfg.builtin_matcher.clone(),
@@ -172,7 +196,7 @@ fn make_matcher(cfg: &HommConfig, session: &SessionOptions) -> anyhow::Result<Bo
     })
 }
 
-fn make_segmenter(
+pub(super) fn make_segmenter(
     cfg: &HommConfig,
     session: &SessionOptions,
 ) -> anyhow::Result<Box<dyn Segmenter>> {

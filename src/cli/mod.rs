@@ -8,6 +8,7 @@ use clap::{Args, Parser, Subcommand};
 
 mod info;
 mod masks;
+mod remove;
 mod synth;
 
 #[derive(Parser, Debug)]
@@ -50,6 +51,8 @@ enum Command {
     Info(info::InfoArgs),
     /// Propagate object masks from prompts on one view to every view (HoMM).
     Masks(masks::MasksArgs),
+    /// Remove the prompted objects from every view: masks, then inpainting across views.
+    Remove(remove::RemoveArgs),
 }
 
 pub fn main() -> std::process::ExitCode {
@@ -59,6 +62,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Synth(args) => synth::run(&cli.common, args),
         Command::Info(args) => info::run(&cli.common, args),
         Command::Masks(args) => masks::run(&cli.common, args),
+        Command::Remove(args) => remove::run(&cli.common, args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 //! Layers, each in its own file:
 //! - [`Inpainter`]: one image + mask → image, with the built-in exemplar method
 //!   ([`patchmatch`], the default, no weights) and LaMa through ONNX ([`lama`]).
+//! - [`remove`]: the whole removal (HoMM masks, then the fill) as one call.
 //! - [`blend`]: seam-free pasting of fills that come from elsewhere.
 //! - [`views`]: the multi-view fill — source view (sequential per object or merged), real
 //!   background seen in other views, warping-based propagation with key views, the inpainter
@@ -14,6 +15,7 @@ pub mod blend;
 pub mod harmonic;
 pub mod lama;
 pub mod patchmatch;
+pub mod remove;
 #[doc(hidden)]
 pub mod testing;
 pub mod views;
@@ -23,6 +25,7 @@ use serde::{Deserialize, Serialize};
 use crate::image::{Mask, RgbImage};
 pub use lama::LamaInpainter;
 pub use patchmatch::{PatchMatchConfig, PatchMatchInpainter};
+pub use remove::{Removal, RemoveError, remove, view_set};
 pub use views::{FillRole, MultiViewFill, ViewFillReport, ViewSet, fill_views};
 
 /// Fills the masked pixels of an image.

@@ -1,0 +1,94 @@
+//! `homer remove`: masks (HoMM) and inpainting for every view, written as
+//! `OUT/inpainted/<image name>.png`, `OUT/masks/` (as `homer masks` lays it out) and
+//! `OUT/report.json` (per-stage timings; per view: its role, which views filled it, the
+//! fraction invented).
+
+use anyhow::Context;
+use clap::Args;
+
+use homer::inpaint::{self, build_inpainter};
+use homer::models::onnx::SessionOptions;
+use homer::report::StageTiming;
+
+use super::masks::{self, MasksArgs, mask_file_name};
+
+#[derive(Args, Debug)]
+pub struct RemoveArgs {
+    #[command(flatten)]
+    pub views: MasksArgs,
+}
+
+pub fn run(common: &super::CommonArgs, args: RemoveArgs) -> anyhow::Result<()> {
+    let config = common.load_config(&[])?;
+    let mut report = homer::report::RunReport::new("remove", &config);
+    let (names, images, prompts) = masks::load_views(&args.views, &mut report)?;
+    let session = SessionOptions {
+        library: config.homm.onnx_library.clone(),
+        threads: 0,
+    };
+    let matcher = masks::make_matcher(&config.homm, &session)?;
+    let segmenter = masks::make_segmenter(&config.homm, &session)?;
+    let inpainter =
+        build_inpainter(&config.inpaint, &session).context("setting up the inpainter")?;
+    tracing::info!(
+        "{} views, matcher {}, segmenter {}, inpainter {}",
+        names.len(),
+        matcher.name(),
+        segmenter.name(),
+        inpainter.name()
+    );
+    let removal = inpaint::remove(
+        &images,
+        &names,
+        &prompts,
+        matcher.as_ref(),
+        segmenter.as_ref(),
+        inpainter.as_ref(),
+        &config.homm,
+        &config.inpaint,
+    )?;
+    for (stage, seconds) in [
+        ("masks", removal.masks_seconds),
+        ("inpaint", removal.inpaint_seconds),
+    ] {
+        report.timings.push(StageTiming {
+            stage: stage.to_string(),
+            seconds,
+        });
+    }
+
+    let out = &args.views.out;
+    report.stage("write", || -> anyhow::Result<()> {
+        masks::write_masks(
+            &removal.masks,
+            matcher.name(),
+            segmenter.name(),
+            &out.join("masks"),
+        )?;
+        let dir = out.join("inpainted");
+        homer::fsutil::ensure_dir(&dir)?;
+        for (name, image) in removal.masks.view_names.iter().zip(&removal.fill.images) {
+            let path = dir.join(mask_file_name(name));
+            homer::image::save_rgb(image, &path)
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+        Ok(())
+    })?;
+    let reports = &removal.fill.reports;
+    let invented = reports.iter().map(|r| r.fraction_invented).sum::<f64>() / reports.len() as f64;
+    report.metric("views", reports.len());
+    report.metric("inpainter", inpainter.name());
+    report.metric("mean_fraction_invented", invented);
+    report.metric("view_fill", reports);
+    report.metric("mask_status", &removal.masks.view_status);
+    report.write(&out.join("report.json"))?;
+    println!(
+        "{} views → {} (masks {:.1} s, inpainting {:.1} s, {:.1} % of masked pixels invented)",
+        reports.len(),
+        out.display(),
+        removal.masks_seconds,
+        removal.inpaint_seconds,
+        100.0 * invented
+    );
+    Ok(())
+}

@@ -1,0 +1,66 @@
+//! The remove pipeline as one library call: HoMM masks from the prompts, then the multi-view
+//! fill. `homer remove` is a thin wrapper over [`remove`]; trainers take the [`Removal`] in
+//! memory (inpainted views, masks, per-view report) without touching the disk.
+
+use std::time::Instant;
+
+use super::{InpaintConfig, InpaintError, Inpainter, MultiViewFill, ViewSet, fill_views};
+use crate::homm::{HommConfig, HommError, MaskPropagation, Prompts, propagate_masks};
+use crate::image::RgbImage;
+use crate::models::matcher::Matcher;
+use crate::models::segmenter::Segmenter;
+
+/// Everything a removal produced, views in the order given.
+#[derive(Clone, Debug)]
+pub struct Removal {
+    pub masks: MaskPropagation,
+    /// `fill.images[v]`: view v without the objects; `fill.reports[v]`: where its pixels came from.
+    pub fill: MultiViewFill,
+    pub masks_seconds: f64,
+    pub inpaint_seconds: f64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RemoveError {
+    #[error("mask propagation: {0}")]
+    Masks(#[from] HommError),
+    #[error("inpainting: {0}")]
+    Inpaint(#[from] InpaintError),
+}
+
+/// The multi-view fill's view of HoMM's result.
+pub fn view_set<'a>(images: &'a [RgbImage], masks: &'a MaskPropagation) -> ViewSet<'a> {
+    ViewSet {
+        images,
+        view_names: &masks.view_names,
+        source_index: masks.source_index,
+        object_masks: &masks.object_masks,
+        union_masks: &masks.union_masks,
+        pair_homographies: &masks.pair_homographies,
+    }
+}
+
+/// Removes the prompted objects from every view: masks (HoMM), then inpainting.
+#[allow(clippy::too_many_arguments)]
+pub fn remove(
+    images: &[RgbImage],
+    view_names: &[String],
+    prompts: &Prompts,
+    matcher: &dyn Matcher,
+    segmenter: &dyn Segmenter,
+    inpainter: &dyn Inpainter,
+    homm: &HommConfig,
+    config: &InpaintConfig,
+) -> Result<Removal, RemoveError> {
+    let start = Instant::now();
+    let masks = propagate_masks(images, view_names, prompts, matcher, segmenter, homm)?;
+    let masks_seconds = start.elapsed().as_secs_f64();
+    let start = Instant::now();
+    let fill = fill_views(&view_set(images, &masks), inpainter, config)?;
+    Ok(Removal {
+        masks,
+        fill,
+        masks_seconds,
+        inpaint_seconds: start.elapsed().as_secs_f64(),
+    })
+}
