@@ -1,11 +1,15 @@
-//! Inpainting speed at SPIn-NeRF's working resolution (1008×567): the built-in PatchMatch
-//! inpainter on one view, and the multi-view fill per view.
-//! Run: `cargo bench --bench inpaint` (prints seconds per view).
+//! Inpainting speed and quality. Prints: the built-in PatchMatch inpainter on one view at
+//! SPIn-NeRF's working resolution (1008×567); then, per fill mode (per-view, warping
+//! propagation, propagation + background from views), PSNR inside the mask against the exact
+//! ground truth and seconds per view, on the planar scene (exact homographies) at 1008×567 and
+//! 320×240, and on a generated 3D scene with HoMM's estimated masks and homographies.
+//! Run: `cargo bench --profile dev --bench inpaint` (or `scripts/eval_inpaint.sh`).
 
 use std::time::Instant;
 
 use homer::image::{Mask, RgbImage};
-use homer::inpaint::{Inpainter, PatchMatchInpainter};
+use homer::inpaint::testing::{PlanarParams, format_scores, planar_scene, score_modes};
+use homer::inpaint::{InpaintConfig, Inpainter, PatchMatchInpainter, ViewSet};
 
 fn textured(w: u32, h: u32) -> RgbImage {
     RgbImage::from_fn(w, h, |x, y| {
@@ -46,5 +50,93 @@ fn main() {
         "patchmatch {w}x{h}, hole {} px ({:.1} %): {per:.3} s per view",
         mask.count(),
         100.0 * mask.coverage()
+    );
+
+    let config = InpaintConfig::default();
+    for (w, h, views) in [(1008, 567, 8), (320, 240, 12)] {
+        let scene = planar_scene(&PlanarParams {
+            width: w,
+            height: h,
+            views,
+            ..Default::default()
+        });
+        let objects: Vec<Vec<Mask>> = scene.masks.iter().map(|m| vec![m.clone()]).collect();
+        let set = ViewSet {
+            images: &scene.images,
+            view_names: &scene.view_names,
+            source_index: views / 2,
+            object_masks: &objects,
+            union_masks: &scene.masks,
+            pair_homographies: &scene.pair_homographies,
+        };
+        let scores = score_modes(&set, &scene.truth, &inpainter, &config).expect("score");
+        let coverage = scene.masks.iter().map(|m| m.coverage()).sum::<f64>() / views as f64;
+        println!(
+            "{}",
+            format_scores(
+                &format!(
+                    "planar scene {w}x{h}, {views} views, mask {:.1} % of the frame, exact homographies",
+                    100.0 * coverage
+                ),
+                &scores
+            )
+        );
+    }
+    generated_scene(&inpainter, &config);
+}
+
+/// A generated 3D scene (ground, wall, one object) through the whole removal: HoMM masks and
+/// homographies from the built-in matcher and segmenter, then each fill mode.
+fn generated_scene(inpainter: &PatchMatchInpainter, config: &InpaintConfig) {
+    use homer::homm::{HommConfig, ObjectPrompt, Prompts, propagate_masks};
+    use homer::scene::Split;
+    let synth = homer::synth::generate(&homer::synth::SynthConfig {
+        views: 16,
+        test_views: 0,
+        objects: 1,
+        seed: 3,
+        ..Default::default()
+    })
+    .expect("generate");
+    let train: Vec<_> = synth.views.iter().filter(|v| v.split == Split::Train).collect();
+    let source = train.len() / 2;
+    let mask = &train[source].union_mask;
+    let b = mask.bounding_box().expect("object visible");
+    let (cx, cy) = mask.centroid().expect("object visible");
+    let prompts = Prompts {
+        view: train[source].name.clone(),
+        objects: vec![ObjectPrompt {
+            bbox: Some([b.x0 as f64, b.y0 as f64, b.x1 as f64 + 1.0, b.y1 as f64 + 1.0]),
+            polygon: Vec::new(),
+            points: vec![[cx + 0.5, cy + 0.5]],
+        }],
+        keep_points: Vec::new(),
+    };
+    let images: Vec<_> = train.iter().map(|v| v.image.clone()).collect();
+    let truth: Vec<_> = train.iter().map(|v| v.ground_truth.clone()).collect();
+    let names: Vec<_> = train.iter().map(|v| v.name.clone()).collect();
+    let masks = propagate_masks(
+        &images,
+        &names,
+        &prompts,
+        &homer::models::matcher_builtin::BuiltinMatcher::default(),
+        &homer::models::segment_builtin::BuiltinSegmenter::default(),
+        &HommConfig::default(),
+    )
+    .expect("propagate");
+    let scores = score_modes(
+        &homer::inpaint::view_set(&images, &masks),
+        &truth,
+        inpainter,
+        config,
+    )
+    .expect("score");
+    let (w, h) = images[0].dimensions();
+    println!(
+        "{}",
+        format_scores(
+            &format!("generated 3D scene {w}x{h}, {} views, HoMM masks and homographies", images.len()),
+            &scores
+        )
     );
 }
