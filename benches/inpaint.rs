@@ -98,7 +98,11 @@ fn generated_scene(inpainter: &PatchMatchInpainter, config: &InpaintConfig) {
         ..Default::default()
     })
     .expect("generate");
-    let train: Vec<_> = synth.views.iter().filter(|v| v.split == Split::Train).collect();
+    let train: Vec<_> = synth
+        .views
+        .iter()
+        .filter(|v| v.split == Split::Train)
+        .collect();
     let source = train.len() / 2;
     let mask = &train[source].union_mask;
     let b = mask.bounding_box().expect("object visible");
@@ -106,7 +110,12 @@ fn generated_scene(inpainter: &PatchMatchInpainter, config: &InpaintConfig) {
     let prompts = Prompts {
         view: train[source].name.clone(),
         objects: vec![ObjectPrompt {
-            bbox: Some([b.x0 as f64, b.y0 as f64, b.x1 as f64 + 1.0, b.y1 as f64 + 1.0]),
+            bbox: Some([
+                b.x0 as f64,
+                b.y0 as f64,
+                b.x1 as f64 + 1.0,
+                b.y1 as f64 + 1.0,
+            ]),
             polygon: Vec::new(),
             points: vec![[cx + 0.5, cy + 0.5]],
         }],
@@ -132,10 +141,33 @@ fn generated_scene(inpainter: &PatchMatchInpainter, config: &InpaintConfig) {
     )
     .expect("score");
     let (w, h) = images[0].dimensions();
+    if let Some(dir) = std::env::var_os("HOMER_BENCH_OUT") {
+        // Before/after of one view beside the source, for the README.
+        let fill = homer::inpaint::fill_views(
+            &homer::inpaint::view_set(&images, &masks),
+            inpainter,
+            config,
+        )
+        .expect("fill");
+        let v = source + 1;
+        let side = RgbImage::from_fn(2 * w, h, |x, y| {
+            if x < w {
+                *images[v].get_pixel(x, y)
+            } else {
+                *fill.images[v].get_pixel(x - w, y)
+            }
+        });
+        let path = std::path::Path::new(&dir).join("inpaint_before_after.png");
+        homer::image::save_rgb(&side, &path).expect("save");
+        println!("wrote {}", path.display());
+    }
     println!(
         "{}",
         format_scores(
-            &format!("generated 3D scene {w}x{h}, {} views, HoMM masks and homographies", images.len()),
+            &format!(
+                "generated 3D scene {w}x{h}, {} views, HoMM masks and homographies",
+                images.len()
+            ),
             &scores
         )
     );
