@@ -41,7 +41,7 @@ impl LamaCrop {
         let extent = bbox.width().max(bbox.height());
         let side = (2 * extent).max(64).min(iw.max(ih));
         let (width, height) = (side.min(iw), side.min(ih));
-        let centre = |lo: u32, hi: u32| (lo + hi + 1) / 2;
+        let centre = |lo: u32, hi: u32| (lo + hi).div_ceil(2);
         let start = |c: u32, len: u32, total: u32| c.saturating_sub(len / 2).min(total - len);
         LamaCrop {
             x0: start(centre(bbox.x0, bbox.x1), width, iw),

@@ -143,8 +143,8 @@ impl Level {
                         any_hole = true;
                     } else {
                         n += 1;
-                        for c in 0..3 {
-                            sum[c] += self.rgb[3 * i + c];
+                        for (c, s) in sum.iter_mut().enumerate() {
+                            *s += self.rgb[3 * i + c];
                         }
                     }
                 }
@@ -574,7 +574,7 @@ mod tests {
 
     fn stripes(w: u32, h: u32, period: u32) -> RgbImage {
         RgbImage::from_fn(w, h, |x, _| {
-            let v = if (x / (period / 2)) % 2 == 0 {
+            let v = if (x / (period / 2)).is_multiple_of(2) {
                 0.9
             } else {
                 0.1
