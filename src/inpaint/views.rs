@@ -372,3 +372,101 @@ fn background_candidates(
     found.sort_by(|a, b| a.ring_error.total_cmp(&b.ring_error));
     found
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::inpaint::testing::{PlanarParams, planar_scene};
+    use crate::inpaint::{PatchMatchInpainter, SourceMode};
+
+    fn small() -> crate::inpaint::testing::PlanarScene {
+        planar_scene(&PlanarParams {
+            width: 96,
+            height: 72,
+            views: 7,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn chain_composes_and_inverts_pair_homographies() {
+        let scene = small();
+        let objects: Vec<Vec<Mask>> = scene.masks.iter().map(|m| vec![m.clone()]).collect();
+        let set = ViewSet {
+            images: &scene.images,
+            view_names: &scene.view_names,
+            source_index: 3,
+            object_masks: &objects,
+            union_masks: &scene.masks,
+            pair_homographies: &scene.pair_homographies,
+        };
+        let forward = set.chain(1, 4).unwrap();
+        let back = set.chain(4, 1).unwrap();
+        let (x, y) = forward.apply(30.0, 20.0).unwrap();
+        let (bx, by) = back.apply(x, y).unwrap();
+        assert!((bx - 30.0).abs() < 1e-9 && (by - 20.0).abs() < 1e-9);
+        let step = scene.pair_homographies[1]
+            .unwrap()
+            .compose(&scene.pair_homographies[2].unwrap())
+            .compose(&scene.pair_homographies[3].unwrap());
+        let (sx, sy) = step.apply(30.0, 20.0).unwrap();
+        assert!((sx - x).abs() < 1e-9 && (sy - y).abs() < 1e-9);
+    }
+
+    /// Roles follow the schedule: the source, key views every n steps outward, a view whose
+    /// homography is missing inpainted afresh; both source modes fill every masked pixel.
+    #[test]
+    fn roles_follow_the_key_view_schedule_and_missing_links() {
+        let scene = small();
+        let objects: Vec<Vec<Mask>> = scene.masks.iter().map(|m| vec![m.clone()]).collect();
+        let mut links = scene.pair_homographies.clone();
+        links[0] = None; // view 0 → 1 unknown
+        let set = ViewSet {
+            images: &scene.images,
+            view_names: &scene.view_names,
+            source_index: 3,
+            object_masks: &objects,
+            union_masks: &scene.masks,
+            pair_homographies: &links,
+        };
+        let inpainter = PatchMatchInpainter::default();
+        for source_mode in [SourceMode::Sequential, SourceMode::Merged] {
+            let config = InpaintConfig {
+                key_view_every: 2,
+                background_from_views: false,
+                source_mode,
+                ..Default::default()
+            };
+            let fill = fill_views(&set, &inpainter, &config).unwrap();
+            let roles: Vec<FillRole> = fill.reports.iter().map(|r| r.role).collect();
+            use FillRole::*;
+            assert_eq!(
+                roles,
+                [Key, Key, Propagated, Source, Propagated, Key, Propagated]
+            );
+            for r in &fill.reports {
+                assert_eq!(r.from_previous_px + r.invented_px, r.mask_px, "{r:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn inconsistent_inputs_are_errors() {
+        let scene = small();
+        let objects: Vec<Vec<Mask>> = scene.masks.iter().map(|m| vec![m.clone()]).collect();
+        let set = ViewSet {
+            images: &scene.images,
+            view_names: &scene.view_names[1..],
+            source_index: 3,
+            object_masks: &objects,
+            union_masks: &scene.masks,
+            pair_homographies: &scene.pair_homographies,
+        };
+        let err = fill_views(
+            &set,
+            &PatchMatchInpainter::default(),
+            &InpaintConfig::default(),
+        );
+        assert!(matches!(err, Err(InpaintError::Input(_))));
+    }
+}
