@@ -10,6 +10,7 @@ pub mod fsutil;
 pub mod geometry;
 pub mod homm;
 pub mod image;
+pub mod inpaint;
 pub mod models;
 pub mod progress;
 pub mod report;

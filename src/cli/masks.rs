@@ -49,10 +49,22 @@ pub fn mask_file_name(view_name: &str) -> String {
     file.with_extension("png").to_string_lossy().into_owned()
 }
 
-pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
-    let config = common.load_config(&[])?;
-    let cfg: &HommConfig = &config.homm;
-    let mut report = homer::report::RunReport::new("masks", &config);
+/// What `homer masks` and `homer remove` both start from: the scene, the views taking part (in
+/// scene order), their images and the prompts.
+pub(super) struct LoadedViews {
+    pub scene: Scene,
+    pub indices: Vec<usize>,
+    pub names: Vec<String>,
+    pub images: Vec<homer::image::RgbImage>,
+    pub prompts: Prompts,
+}
+
+/// Loads the scene, picks the views (training views when the scene has a split, plus the source
+/// view) and reads their images and the prompts.
+pub(super) fn load_views(
+    args: &MasksArgs,
+    report: &mut homer::report::RunReport,
+) -> anyhow::Result<LoadedViews> {
     let options = homer::scene::LoadOptions {
         image_folder: args.images.clone(),
     };
@@ -102,6 +114,20 @@ pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
             })
             .collect::<anyhow::Result<Vec<_>>>()
     })?;
+    Ok(LoadedViews {
+        scene,
+        indices,
+        names,
+        images,
+        prompts,
+    })
+}
+
+pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
+    let config = common.load_config(&[])?;
+    let cfg: &HommConfig = &config.homm;
+    let mut report = homer::report::RunReport::new("masks", &config);
+    let views = load_views(&args, &mut report)?;
     let session = SessionOptions {
         library: cfg.onnx_library.clone(),
         threads: 0,
@@ -110,15 +136,15 @@ pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
     let segmenter = make_segmenter(cfg, &session)?;
     tracing::info!(
         "{} views, matcher {}, segmenter {}",
-        names.len(),
+        views.names.len(),
         matcher.name(),
         segmenter.name()
     );
     let result = report.stage("propagate", || {
         homm::propagate_masks(
-            &images,
-            &names,
-            &prompts,
+            &views.images,
+            &views.names,
+            &views.prompts,
             matcher.as_ref(),
             segmenter.as_ref(),
             cfg,
@@ -126,37 +152,20 @@ pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
     })?;
 
     let evaluation = if args.evaluate {
-        Some(evaluate(&scene, &indices, &result)?)
+        Some(evaluate(&views.scene, &views.indices, &result)?)
     } else {
         None
     };
     let masks_dir = args.out.join("masks");
-    report.stage("write", || -> anyhow::Result<()> {
-        let union_dir = masks_dir.join("union");
-        homer::fsutil::ensure_dir(&union_dir)?;
-        for (v, name) in result.view_names.iter().enumerate() {
-            let file = mask_file_name(name);
-            homer::image::save_mask(&result.union_masks[v], &union_dir.join(&file))?;
-            for (k, m) in result.object_masks[v].iter().enumerate() {
-                let dir = masks_dir.join(format!("object_{k}"));
-                homer::fsutil::ensure_dir(&dir)?;
-                homer::image::save_mask(m, &dir.join(&file))?;
-            }
-        }
-        homer::fsutil::write_json_atomic(&masks_dir.join("prompts.json"), &prompts)?;
-        let summary = serde_json::json!({
-            "evaluation": evaluation,
-            "source_view": result.view_names[result.source_index],
-            "matcher": matcher.name(),
-            "segmenter": segmenter.name(),
-            "views": result.view_status,
-            "pairs": result.pair_homographies.iter().map(|h| h.as_ref().map(|h| {
-                let m = h.matrix();
-                (0..3).map(|r| (0..3).map(|c| m[(r, c)]).collect::<Vec<f64>>()).collect::<Vec<_>>()
-            })).collect::<Vec<_>>(),
-        });
-        homer::fsutil::write_json_atomic(&masks_dir.join("summary.json"), &summary)?;
-        Ok(())
+    report.stage("write", || {
+        write_masks(
+            &result,
+            &views.prompts,
+            matcher.name(),
+            segmenter.name(),
+            evaluation.as_ref(),
+            &masks_dir,
+        )
     })?;
     let flagged = result.view_status.iter().filter(|s| !s.is_ok()).count();
     report.metric("views", result.view_names.len());
@@ -190,7 +199,45 @@ pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn make_matcher(cfg: &HommConfig, session: &SessionOptions) -> anyhow::Result<Box<dyn Matcher>> {
+/// Writes HoMM's masks as `homer masks` lays them out: `masks_dir/union/<name>.png`,
+/// `masks_dir/object_<k>/<name>.png`, `masks_dir/prompts.json` and `masks_dir/summary.json`.
+/// Shared with `homer remove`.
+pub(super) fn write_masks(
+    result: &homm::MaskPropagation,
+    prompts: &Prompts,
+    matcher: &str,
+    segmenter: &str,
+    evaluation: Option<&Evaluation>,
+    masks_dir: &Path,
+) -> anyhow::Result<()> {
+    let union_dir = masks_dir.join("union");
+    homer::fsutil::ensure_dir(&union_dir)?;
+    for (v, name) in result.view_names.iter().enumerate() {
+        let file = mask_file_name(name);
+        homer::image::save_mask(&result.union_masks[v], &union_dir.join(&file))?;
+        for (k, m) in result.object_masks[v].iter().enumerate() {
+            let dir = masks_dir.join(format!("object_{k}"));
+            homer::fsutil::ensure_dir(&dir)?;
+            homer::image::save_mask(m, &dir.join(&file))?;
+        }
+    }
+    homer::fsutil::write_json_atomic(&masks_dir.join("prompts.json"), prompts)?;
+    let summary = serde_json::json!({
+        "evaluation": evaluation,
+        "source_view": result.view_names[result.source_index],
+        "matcher": matcher,
+        "segmenter": segmenter,
+        "views": result.view_status,
+        "pairs": result.pair_homographies.iter().map(|h| h.as_ref().map(|h| {
+            let m = h.matrix();
+            (0..3).map(|r| (0..3).map(|c| m[(r, c)]).collect::<Vec<f64>>()).collect::<Vec<_>>()
+        })).collect::<Vec<_>>(),
+    });
+    homer::fsutil::write_json_atomic(&masks_dir.join("summary.json"), &summary)?;
+    Ok(())
+}
+
+pub(super) fn make_matcher(cfg: &HommConfig, session: &SessionOptions) -> anyhow::Result<Box<dyn Matcher>> {
     Ok(match cfg.matcher {
         MatcherKind::Builtin => Box::new(homer::models::matcher_builtin::BuiltinMatcher::new(
             cfg.builtin_matcher.clone(),
@@ -206,7 +253,7 @@ fn make_matcher(cfg: &HommConfig, session: &SessionOptions) -> anyhow::Result<Bo
     })
 }
 
-fn make_segmenter(
+pub(super) fn make_segmenter(
     cfg: &HommConfig,
     session: &SessionOptions,
 ) -> anyhow::Result<Box<dyn Segmenter>> {
@@ -240,7 +287,7 @@ fn prompts_from_scene_mask(scene: &Scene, view: &str) -> anyhow::Result<Prompts>
 }
 
 #[derive(serde::Serialize)]
-struct Evaluation {
+pub(super) struct Evaluation {
     mean: f64,
     worst: f64,
     worst_view: String,
