@@ -1,14 +1,20 @@
 //! `homer remove`: masks (HoMM) and inpainting for every view, written as
 //! `OUT/inpainted/<image name>.png`, `OUT/masks/` (as `homer masks` lays it out) and
 //! `OUT/report.json` (per-stage timings; per view: its role, which views filled it, the
-//! fraction invented).
+//! fraction invented). [`remove_and_write`] is shared with `homer train --prompts` and
+//! `homer demo`, which keep the result in memory for training.
+
+use std::path::Path;
 
 use anyhow::Context;
 use clap::Args;
 
-use homer::inpaint::{self, build_inpainter};
+use homer::config::Config;
+use homer::homm::Prompts;
+use homer::image::RgbImage;
+use homer::inpaint::{self, Removal, build_inpainter};
 use homer::models::onnx::SessionOptions;
-use homer::report::StageTiming;
+use homer::report::{RunReport, StageTiming};
 
 use super::masks::{self, MasksArgs, mask_file_name};
 
@@ -20,13 +26,32 @@ pub struct RemoveArgs {
 
 pub fn run(common: &super::CommonArgs, args: RemoveArgs) -> anyhow::Result<()> {
     let config = common.load_config(&[])?;
-    let mut report = homer::report::RunReport::new("remove", &config);
-    let masks::LoadedViews {
-        names,
-        images,
-        prompts,
-        ..
-    } = masks::load_views(&args.views, &mut report)?;
+    let mut report = RunReport::new("remove", &config);
+    let views = masks::load_views(&args.views, &mut report)?;
+    let out = &args.views.out;
+    remove_and_write(
+        &config,
+        &views.images,
+        &views.names,
+        &views.prompts,
+        out,
+        &mut report,
+    )?;
+    report.write(&out.join("report.json"))?;
+    Ok(())
+}
+
+/// Builds the matcher, segmenter and inpainter the configuration names, removes the prompted
+/// objects from `images` and writes the inpainted views and masks under `out`. Timings and
+/// per-view records go into `report`; the removal is returned for training in memory.
+pub(super) fn remove_and_write(
+    config: &Config,
+    images: &[RgbImage],
+    names: &[String],
+    prompts: &Prompts,
+    out: &Path,
+    report: &mut RunReport,
+) -> anyhow::Result<Removal> {
     let session = SessionOptions {
         library: config.homm.onnx_library.clone(),
         threads: 0,
@@ -43,9 +68,9 @@ pub fn run(common: &super::CommonArgs, args: RemoveArgs) -> anyhow::Result<()> {
         inpainter.name()
     );
     let removal = inpaint::remove(
-        &images,
-        &names,
-        &prompts,
+        images,
+        names,
+        prompts,
         matcher.as_ref(),
         segmenter.as_ref(),
         inpainter.as_ref(),
@@ -62,11 +87,10 @@ pub fn run(common: &super::CommonArgs, args: RemoveArgs) -> anyhow::Result<()> {
         });
     }
 
-    let out = &args.views.out;
     report.stage("write", || -> anyhow::Result<()> {
         masks::write_masks(
             &removal.masks,
-            &prompts,
+            prompts,
             matcher.name(),
             segmenter.name(),
             None,
@@ -88,7 +112,6 @@ pub fn run(common: &super::CommonArgs, args: RemoveArgs) -> anyhow::Result<()> {
     report.metric("mean_fraction_invented", invented);
     report.metric("view_fill", reports);
     report.metric("mask_status", &removal.masks.view_status);
-    report.write(&out.join("report.json"))?;
     println!(
         "{} views → {} (masks {:.1} s, inpainting {:.1} s, {:.1} % of masked pixels invented)",
         reports.len(),
@@ -97,5 +120,5 @@ pub fn run(common: &super::CommonArgs, args: RemoveArgs) -> anyhow::Result<()> {
         removal.inpaint_seconds,
         100.0 * invented
     );
-    Ok(())
+    Ok(removal)
 }
