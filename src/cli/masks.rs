@@ -237,7 +237,10 @@ pub(super) fn write_masks(
     Ok(())
 }
 
-pub(super) fn make_matcher(cfg: &HommConfig, session: &SessionOptions) -> anyhow::Result<Box<dyn Matcher>> {
+pub(super) fn make_matcher(
+    cfg: &HommConfig,
+    session: &SessionOptions,
+) -> anyhow::Result<Box<dyn Matcher>> {
     Ok(match cfg.matcher {
         MatcherKind::Builtin => Box::new(homer::models::matcher_builtin::BuiltinMatcher::new(
             cfg.builtin_matcher.clone(),

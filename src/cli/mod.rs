@@ -12,7 +12,11 @@ mod remove;
 mod synth;
 
 #[derive(Parser, Debug)]
-#[command(name = "homer", version, about = "Remove objects from a multi-view capture and rebuild the scene without them")]
+#[command(
+    name = "homer",
+    version,
+    about = "Remove objects from a multi-view capture and rebuild the scene without them"
+)]
 struct Cli {
     #[command(flatten)]
     common: CommonArgs,
