@@ -69,12 +69,15 @@ impl Mask {
         }
     }
 
-    /// Reads an 8-bit image: values above 127 are set.
+    /// Reads an 8-bit image: values above 127 are set, except in a 0/1 image (some datasets
+    /// store labels as raw 0/1 bytes), where 1 is set; otherwise such a mask would read as empty.
     pub fn from_gray(gray: &::image::GrayImage) -> Self {
+        let max = gray.as_raw().iter().copied().max().unwrap_or(0);
+        let threshold = if max == 1 { 0 } else { 127 };
         Self {
             width: gray.width(),
             height: gray.height(),
-            data: gray.as_raw().iter().map(|&v| v > 127).collect(),
+            data: gray.as_raw().iter().map(|&v| v > threshold).collect(),
         }
     }
 
@@ -350,6 +353,22 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn zero_one_labels_read_as_set() {
+        let gray = ::image::GrayImage::from_fn(4, 3, |x, _| ::image::Luma([(x % 2) as u8]));
+        let m = Mask::from_gray(&gray);
+        assert_eq!(m.count(), 6);
+        assert!(m.get(1, 0) && !m.get(0, 0));
+        let faint = ::image::GrayImage::from_fn(4, 3, |x, _| {
+            ::image::Luma([if x == 0 { 100 } else { 200 }])
+        });
+        assert_eq!(
+            Mask::from_gray(&faint).count(),
+            9,
+            "0/255-style masks keep the 127 threshold"
+        );
     }
 
     #[test]
