@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize, de::DeserializeOwned};
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     pub synth: crate::synth::SynthConfig,
+    pub gs: crate::train::GsConfig,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -65,10 +66,12 @@ pub fn load<T: Serialize + DeserializeOwned + Default>(
     if !overrides.is_empty() {
         origin.push_str(" + command-line overrides");
     }
-    value.try_into().map_err(|e: toml::de::Error| ConfigError::Invalid {
-        origin,
-        message: e.message().to_string(),
-    })
+    value
+        .try_into()
+        .map_err(|e: toml::de::Error| ConfigError::Invalid {
+            origin,
+            message: e.message().to_string(),
+        })
 }
 
 /// Recursively overlays `top` onto `base`: tables merge key by key, anything else replaces.
@@ -153,7 +156,11 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("c.toml");
         std::fs::write(&p, "[train]\nsteps = 20\nname = \"file\"\n").unwrap();
-        let cfg: Root = load(Some(&p), &["train.rate=0.25".into(), "train.name=cli".into()]).unwrap();
+        let cfg: Root = load(
+            Some(&p),
+            &["train.rate=0.25".into(), "train.name=cli".into()],
+        )
+        .unwrap();
         assert_eq!(
             cfg.train,
             Section {
@@ -166,9 +173,13 @@ mod tests {
 
     #[test]
     fn unknown_keys_and_bad_values_are_named() {
-        let err = load::<Root>(None, &["train.stepz=3".into()]).unwrap_err().to_string();
+        let err = load::<Root>(None, &["train.stepz=3".into()])
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("stepz"), "{err}");
-        let err = load::<Root>(None, &["train.steps=fast".into()]).unwrap_err().to_string();
+        let err = load::<Root>(None, &["train.steps=fast".into()])
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("invalid"), "{err}");
         assert!(load::<Root>(None, &["nonsense".into()]).is_err());
     }

@@ -6,9 +6,11 @@
 
 pub mod config;
 pub mod eval;
+pub mod field;
 pub mod fsutil;
 pub mod image;
 pub mod progress;
 pub mod report;
 pub mod scene;
 pub mod synth;
+pub mod train;

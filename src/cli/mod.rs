@@ -10,7 +10,11 @@ mod info;
 mod synth;
 
 #[derive(Parser, Debug)]
-#[command(name = "homer", version, about = "Remove objects from a multi-view capture and rebuild the scene without them")]
+#[command(
+    name = "homer",
+    version,
+    about = "Remove objects from a multi-view capture and rebuild the scene without them"
+)]
 struct Cli {
     #[command(flatten)]
     common: CommonArgs,

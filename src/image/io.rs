@@ -112,7 +112,10 @@ mod tests {
         save_mask(&m, &mp).unwrap();
         assert_eq!(load_mask(&mp, Some((5, 4))).unwrap(), m);
         let err = load_mask(&mp, Some((6, 4))).unwrap_err().to_string();
-        assert!(err.contains("m.png") && err.contains("expected 6×4"), "{err}");
+        assert!(
+            err.contains("m.png") && err.contains("expected 6×4"),
+            "{err}"
+        );
     }
 
     #[test]

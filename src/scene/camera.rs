@@ -47,7 +47,9 @@ impl CameraModel {
     }
 
     pub fn from_colmap_id(id: i32) -> Option<Self> {
-        usize::try_from(id).ok().and_then(|i| Self::ALL.get(i).copied())
+        usize::try_from(id)
+            .ok()
+            .and_then(|i| Self::ALL.get(i).copied())
     }
 
     /// COLMAP's model name (as written in `cameras.txt`).
@@ -224,7 +226,11 @@ impl Camera {
 
     /// Camera-space direction (z = 1) through continuous pixel coordinates (u, v).
     pub fn unproject_pinhole(&self, u: f64, v: f64) -> Vector3<f64> {
-        Vector3::new((u - self.cx()) / self.fx(), (v - self.cy()) / self.fy(), 1.0)
+        Vector3::new(
+            (u - self.cx()) / self.fx(),
+            (v - self.cy()) / self.fy(),
+            1.0,
+        )
     }
 }
 

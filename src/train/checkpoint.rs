@@ -1,0 +1,187 @@
+//! Training checkpoints: splats, Adam moments, densification statistics and the step, in one
+//! little-endian binary file written atomically, so a killed run resumes exactly where its
+//! last checkpoint left off (`--resume`). The format is private to homer and versioned.
+
+use std::path::{Path, PathBuf};
+
+use super::adam::Adam;
+use super::densify::DensifyState;
+use crate::field::gs::splats::{Group, Splats};
+use crate::fsutil::{self, WriteError};
+
+const MAGIC: &[u8; 8] = b"HOMERGS\0";
+const VERSION: u32 = 1;
+
+/// Everything a resumed run needs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Checkpoint {
+    /// Steps completed.
+    pub step: u64,
+    pub splats: Splats,
+    pub adam: Adam,
+    pub densify: DensifyState,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("cannot read checkpoint {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path} is not a homer checkpoint (or a newer version): {problem}")]
+    Format { path: PathBuf, problem: String },
+    #[error(transparent)]
+    Write(#[from] WriteError),
+}
+
+fn put_f32s(out: &mut Vec<u8>, v: &[f32]) {
+    out.extend_from_slice(&(v.len() as u64).to_le_bytes());
+    for x in v {
+        out.extend_from_slice(&x.to_le_bytes());
+    }
+}
+
+pub fn save(ck: &Checkpoint, path: &Path) -> Result<(), CheckpointError> {
+    let mut out = Vec::new();
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&VERSION.to_le_bytes());
+    out.extend_from_slice(&ck.step.to_le_bytes());
+    out.extend_from_slice(&ck.adam.t.to_le_bytes());
+    out.extend_from_slice(&ck.adam.eps.to_le_bytes());
+    for g in Group::ALL {
+        put_f32s(&mut out, ck.splats.group(g));
+        put_f32s(&mut out, &ck.adam.m[g.index()]);
+        put_f32s(&mut out, &ck.adam.v[g.index()]);
+    }
+    put_f32s(&mut out, &ck.densify.grad_accum);
+    let counts: Vec<f32> = ck.densify.count.iter().map(|&c| c as f32).collect();
+    put_f32s(&mut out, &counts);
+    Ok(fsutil::write_atomic(path, &out)?)
+}
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    path: &'a Path,
+}
+
+impl Reader<'_> {
+    fn take(&mut self, n: usize) -> Result<&[u8], CheckpointError> {
+        if self.pos + n > self.bytes.len() {
+            return Err(CheckpointError::Format {
+                path: self.path.to_path_buf(),
+                problem: "file ends early (truncated?)".into(),
+            });
+        }
+        let s = &self.bytes[self.pos..self.pos + n];
+        self.pos += n;
+        Ok(s)
+    }
+    fn u64(&mut self) -> Result<u64, CheckpointError> {
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().unwrap_or([0; 8]),
+        ))
+    }
+    fn f32s(&mut self) -> Result<Vec<f32>, CheckpointError> {
+        let n = self.u64()? as usize;
+        let raw = self.take(n.saturating_mul(4))?;
+        Ok(raw
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect())
+    }
+}
+
+pub fn load(path: &Path) -> Result<Checkpoint, CheckpointError> {
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let bad = |problem: &str| CheckpointError::Format {
+        path: path.to_path_buf(),
+        problem: problem.to_string(),
+    };
+    let mut r = Reader {
+        bytes: &bytes,
+        pos: 0,
+        path,
+    };
+    if r.take(8)? != MAGIC {
+        return Err(bad("wrong magic bytes"));
+    }
+    let version = u32::from_le_bytes(r.take(4)?.try_into().unwrap_or([0; 4]));
+    if version != VERSION {
+        return Err(bad(&format!(
+            "version {version}, this build reads {VERSION}"
+        )));
+    }
+    let step = r.u64()?;
+    let t = r.u64()?;
+    let eps = f32::from_le_bytes(r.take(4)?.try_into().unwrap_or([0; 4]));
+    let mut splats = Splats::default();
+    let mut adam = Adam {
+        t,
+        eps,
+        ..Default::default()
+    };
+    for g in Group::ALL {
+        *splats.group_mut(g) = r.f32s()?;
+        adam.m[g.index()] = r.f32s()?;
+        adam.v[g.index()] = r.f32s()?;
+    }
+    let n = splats.len();
+    for g in Group::ALL {
+        let want = n * g.stride();
+        if splats.group(g).len() != want
+            || adam.m[g.index()].len() != want
+            || adam.v[g.index()].len() != want
+        {
+            return Err(bad(&format!("group {} does not hold {n} splats", g.name())));
+        }
+    }
+    let grad_accum = r.f32s()?;
+    let count: Vec<u32> = r.f32s()?.iter().map(|&c| c as u32).collect();
+    if grad_accum.len() != n || count.len() != n {
+        return Err(bad("densification statistics do not match the splat count"));
+    }
+    Ok(Checkpoint {
+        step,
+        splats,
+        adam,
+        densify: DensifyState { grad_accum, count },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::field::gs::splats::from_points;
+    use rand::SeedableRng;
+
+    #[test]
+    fn round_trip_and_truncation_is_an_error() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
+        let pts: Vec<[f32; 3]> = (0..6).map(|i| [i as f32, 1.0, 2.0]).collect();
+        let splats = from_points(&pts, &[[0.2, 0.4, 0.6]; 6], 0.1, &mut rng);
+        let mut adam = Adam::new(6, 1e-15);
+        adam.t = 17;
+        adam.m[0][4] = 0.25;
+        let mut densify = DensifyState::new(6);
+        densify.accumulate(&[0.5; 6], &[true, false, true, true, false, true]);
+        let ck = Checkpoint {
+            step: 321,
+            splats,
+            adam,
+            densify,
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("ck.bin");
+        save(&ck, &path).unwrap();
+        assert_eq!(load(&path).unwrap(), ck);
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - 10]).unwrap();
+        let err = load(&path).unwrap_err().to_string();
+        assert!(err.contains("truncated") && err.contains("ck.bin"), "{err}");
+    }
+}

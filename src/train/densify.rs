@@ -1,0 +1,289 @@
+//! Adaptive density control, after gsplat's default strategy: accumulate each splat's
+//! screen-space mean gradient (NDC units) over the views that saw it; every `refine_every`
+//! steps inside [refine_start, refine_stop) grow splats whose mean gradient exceeds
+//! `grow_grad2d` — clone the small ones, split the large ones in two samples of themselves
+//! with scales / 1.6 — then prune the nearly transparent and, after the first opacity reset,
+//! the oversized; every `reset_every` steps clamp all opacities to 2 × the prune threshold.
+//! A cap on the splat count keeps growth to the highest-gradient candidates.
+
+use rand::Rng;
+use rand_distr_free::standard_normal;
+
+use super::GsConfig;
+use super::adam::Adam;
+use crate::field::gs::splats::{Group, Splats, logit};
+
+/// Running statistics between refinements.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DensifyState {
+    pub grad_accum: Vec<f32>,
+    pub count: Vec<u32>,
+}
+
+/// What one refinement did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RefineReport {
+    pub cloned: usize,
+    pub split: usize,
+    pub pruned: usize,
+}
+
+impl DensifyState {
+    pub fn new(n: usize) -> Self {
+        Self {
+            grad_accum: vec![0.0; n],
+            count: vec![0; n],
+        }
+    }
+
+    pub fn accumulate(&mut self, mean2d_norm: &[f32], visible: &[bool]) {
+        for i in 0..self.count.len().min(visible.len()) {
+            if visible[i] {
+                self.grad_accum[i] += mean2d_norm[i];
+                self.count[i] += 1;
+            }
+        }
+    }
+
+    fn reset(&mut self, n: usize) {
+        *self = Self::new(n);
+    }
+}
+
+/// Small normal sampler (Box–Muller) so the crate needs no extra distribution dependency.
+mod rand_distr_free {
+    use rand::Rng;
+    pub fn standard_normal(rng: &mut impl Rng) -> f32 {
+        let u1: f32 = rng.random_range(f32::EPSILON..1.0);
+        let u2: f32 = rng.random::<f32>();
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f32::consts::PI * u2).cos()
+    }
+}
+
+/// Runs the refinement scheduled for `step` (1-based count of completed steps), if any.
+pub fn refine(
+    step: u64,
+    cfg: &GsConfig,
+    scene_scale: f32,
+    splats: &mut Splats,
+    adam: &mut Adam,
+    state: &mut DensifyState,
+    rng: &mut impl Rng,
+) -> Option<RefineReport> {
+    let mut report = None;
+    if step > cfg.refine_start && step < cfg.refine_stop && step % cfg.refine_every == 0 {
+        let mut r = grow(cfg, scene_scale, splats, adam, state, rng);
+        r.pruned = prune(step, cfg, scene_scale, splats, adam);
+        state.reset(splats.len());
+        report = Some(r);
+    }
+    if step < cfg.refine_stop && cfg.reset_every > 0 && step % cfg.reset_every == 0 {
+        let cap = logit(cfg.prune_opacity * 2.0);
+        splats
+            .group_mut(Group::OpacityLogits)
+            .iter_mut()
+            .for_each(|o| *o = o.min(cap));
+        adam.reset_group(Group::OpacityLogits);
+    }
+    report
+}
+
+fn grow(
+    cfg: &GsConfig,
+    scene_scale: f32,
+    splats: &mut Splats,
+    adam: &mut Adam,
+    state: &DensifyState,
+    rng: &mut impl Rng,
+) -> RefineReport {
+    let n = splats.len();
+    let mut candidates: Vec<(usize, f32)> = (0..n)
+        .filter_map(|i| {
+            let avg = state.grad_accum[i] / state.count[i].max(1) as f32;
+            (state.count[i] > 0 && avg > cfg.grow_grad2d).then_some((i, avg))
+        })
+        .collect();
+    // A split adds one splat net, a clone one: growth = candidates. Keep the strongest under the cap.
+    let room = cfg.max_splats.saturating_sub(n);
+    if candidates.len() > room {
+        candidates.sort_by(|a, b| b.1.total_cmp(&a.1));
+        candidates.truncate(room);
+    }
+    let small = |i: usize| splats.max_scale(i) <= cfg.grow_scale3d * scene_scale;
+    let clone_idx: Vec<usize> = candidates
+        .iter()
+        .map(|c| c.0)
+        .filter(|&i| small(i))
+        .collect();
+    let split_idx: Vec<usize> = candidates
+        .iter()
+        .map(|c| c.0)
+        .filter(|&i| !small(i))
+        .collect();
+    splats.append_copies(&clone_idx);
+    adam.grow_zeros(clone_idx.len());
+    // Each split splat becomes two samples from its own Gaussian, scales shrunk by 1.6.
+    let first_new = splats.len();
+    let doubled: Vec<usize> = split_idx.iter().chain(&split_idx).copied().collect();
+    splats.append_copies(&doubled);
+    adam.grow_zeros(doubled.len());
+    let shrink = 1.6f32.ln();
+    for (k, &src) in doubled.iter().enumerate() {
+        let q = splats.get(Group::Quats, src).to_vec();
+        let ls = splats.get(Group::LogScales, src).to_vec();
+        let scale = [ls[0].exp(), ls[1].exp(), ls[2].exp()];
+        let local = [
+            scale[0] * standard_normal(rng),
+            scale[1] * standard_normal(rng),
+            scale[2] * standard_normal(rng),
+        ];
+        let offset = rotate(&q, local);
+        let dst = first_new + k;
+        let m = splats.get_mut(Group::Means, dst);
+        for a in 0..3 {
+            m[a] += offset[a];
+        }
+        splats
+            .get_mut(Group::LogScales, dst)
+            .iter_mut()
+            .for_each(|s| *s -= shrink);
+    }
+    let mut keep = vec![true; splats.len()];
+    for &i in &split_idx {
+        keep[i] = false;
+    }
+    splats.retain(&keep);
+    adam.retain(&keep);
+    RefineReport {
+        cloned: clone_idx.len(),
+        split: split_idx.len(),
+        pruned: 0,
+    }
+}
+
+fn prune(
+    step: u64,
+    cfg: &GsConfig,
+    scene_scale: f32,
+    splats: &mut Splats,
+    adam: &mut Adam,
+) -> usize {
+    let check_size = step > cfg.reset_every;
+    let keep: Vec<bool> = (0..splats.len())
+        .map(|i| {
+            let transparent = splats.opacity(i) < cfg.prune_opacity;
+            let huge = check_size && splats.max_scale(i) > cfg.prune_scale3d * scene_scale;
+            !(transparent || huge)
+        })
+        .collect();
+    let removed = keep.iter().filter(|k| !**k).count();
+    // Never prune everything: an empty model cannot recover.
+    if removed == splats.len() {
+        return 0;
+    }
+    splats.retain(&keep);
+    adam.retain(&keep);
+    removed
+}
+
+/// Rotates `v` by quaternion `q` (w, x, y, z; normalised here).
+fn rotate(q: &[f32], v: [f32; 3]) -> [f32; 3] {
+    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        .sqrt()
+        .max(1e-12);
+    let (w, x, y, z) = (q[0] / n, q[1] / n, q[2] / n, q[3] / n);
+    let r = [
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
+    ];
+    [
+        r[0][0] * v[0] + r[0][1] * v[1] + r[0][2] * v[2],
+        r[1][0] * v[0] + r[1][1] * v[1] + r[1][2] * v[2],
+        r[2][0] * v[0] + r[2][1] * v[1] + r[2][2] * v[2],
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::field::gs::splats::from_points;
+    use rand::SeedableRng;
+
+    #[test]
+    fn grows_high_gradient_splats_and_prunes_transparent_ones() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
+        let pts: Vec<[f32; 3]> = (0..4).map(|i| [i as f32, 0.0, 0.0]).collect();
+        let mut splats = from_points(&pts, &[], 0.5, &mut rng);
+        // Splat 0 small (cloned), splat 1 large (split), splat 2 transparent (pruned), 3 untouched.
+        splats
+            .get_mut(Group::LogScales, 0)
+            .iter_mut()
+            .for_each(|s| *s = (0.001f32).ln());
+        splats
+            .get_mut(Group::LogScales, 1)
+            .iter_mut()
+            .for_each(|s| *s = (0.5f32).ln());
+        splats.group_mut(Group::OpacityLogits)[2] = logit(0.001);
+        let mut adam = Adam::new(4, 1e-15);
+        let mut state = DensifyState::new(4);
+        state.accumulate(&[1.0, 1.0, 0.0, 0.0], &[true; 4]);
+        let cfg = GsConfig {
+            refine_start: 0,
+            refine_every: 10,
+            refine_stop: 1000,
+            reset_every: 500,
+            ..GsConfig::default()
+        };
+        let r = refine(10, &cfg, 1.0, &mut splats, &mut adam, &mut state, &mut rng).unwrap();
+        assert_eq!(
+            r,
+            RefineReport {
+                cloned: 1,
+                split: 1,
+                pruned: 1
+            }
+        );
+        // 4 + 1 clone + 2 halves − 1 split original − 1 pruned = 5
+        assert_eq!(splats.len(), 5);
+        assert_eq!(adam.m[Group::Means.index()].len(), 15);
+        let halves: Vec<usize> = (0..5)
+            .filter(|&i| (splats.max_scale(i) - 0.5 / 1.6).abs() < 1e-4)
+            .collect();
+        assert_eq!(halves.len(), 2);
+        assert_eq!(state.count.len(), 5);
+    }
+
+    #[test]
+    fn cap_limits_growth_and_reset_clamps_opacity() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let pts: Vec<[f32; 3]> = (0..10).map(|i| [i as f32 * 0.01, 0.0, 0.0]).collect();
+        let mut splats = from_points(&pts, &[], 0.9, &mut rng);
+        let mut adam = Adam::new(10, 1e-15);
+        let mut state = DensifyState::new(10);
+        state.accumulate(&[1.0; 10], &[true; 10]);
+        let cfg = GsConfig {
+            refine_start: 0,
+            refine_every: 100,
+            refine_stop: 1000,
+            reset_every: 100,
+            max_splats: 13,
+            ..GsConfig::default()
+        };
+        refine(100, &cfg, 1.0, &mut splats, &mut adam, &mut state, &mut rng).unwrap();
+        assert_eq!(splats.len(), 13);
+        assert!((0..13).all(|i| splats.opacity(i) <= cfg.prune_opacity * 2.0 + 1e-6));
+    }
+}

@@ -1,0 +1,561 @@
+//! Training a Gaussian splat model from posed views held in memory.
+//!
+//! The entry point, [`train_gs`], takes images, cameras, poses and optional ignore masks
+//! directly (no files), so `homer train` can hand over views read from disk and the removal
+//! pipeline its inpainted views alike. The loop: pick a training view, render, photometric
+//! loss, hand-written backward, Adam with per-group learning rates (means decay to 0.01×),
+//! densification, checkpoints. Non-finite losses or gradients skip the step with a warning;
+//! too many in a row stop the run with an error rather than produce a garbage model.
+//!
+//! Defaults are gsplat's except the step count (7000 rather than 30 000: a CPU budget); the
+//! refinement schedule is in absolute steps, and `configs/fast.toml` scales it down for short
+//! runs (refine from step 100 to 60 % of the run every 50 steps, reset opacity never).
+
+pub mod adam;
+pub mod checkpoint;
+pub mod densify;
+pub mod loss;
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::field::gs::raster::{self, RasterError, RenderCamera};
+use crate::field::gs::sh;
+use crate::field::gs::splats::{self, Group, Splats};
+use crate::image::{Mask, RgbImage};
+use crate::scene::{Camera, Pose};
+use adam::Adam;
+use checkpoint::{Checkpoint, CheckpointError};
+use densify::DensifyState;
+
+/// Configuration section `[gs]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GsConfig {
+    pub steps: u64,
+    /// Stop early after this many seconds of training (0 = no limit).
+    pub time_limit_s: f64,
+    pub seed: u64,
+    pub sh_degree: u32,
+    /// A new SH band is switched on every this many steps.
+    pub sh_degree_interval: u64,
+    pub ssim_lambda: f32,
+    /// Means' learning rate, multiplied by the scene scale; decays to `lr_means_final` × itself.
+    pub lr_means: f32,
+    pub lr_means_final: f32,
+    pub lr_scales: f32,
+    pub lr_quats: f32,
+    pub lr_opacities: f32,
+    pub lr_sh0: f32,
+    pub lr_shn: f32,
+    pub adam_eps: f32,
+    pub refine_start: u64,
+    pub refine_stop: u64,
+    pub refine_every: u64,
+    /// Opacity reset period (0 = never).
+    pub reset_every: u64,
+    pub grow_grad2d: f32,
+    /// Splats larger than this × scene scale are split rather than cloned.
+    pub grow_scale3d: f32,
+    pub prune_opacity: f32,
+    /// Splats larger than this × scene scale are pruned (after the first opacity reset).
+    pub prune_scale3d: f32,
+    pub max_splats: usize,
+    pub init_opacity: f32,
+    /// Splats sampled in the training frustums when the scene has no sparse points.
+    pub init_random_count: usize,
+    /// Depth range of the random initialisation, as fractions of the scene scale, used when a
+    /// view has no near/far bounds.
+    pub init_depth: [f32; 2],
+    /// A random background colour each step (penalises transparency), else `background`.
+    pub random_background: bool,
+    pub background: [f32; 3],
+    /// Consecutive non-finite steps tolerated before the run stops.
+    pub max_bad_steps: u32,
+    /// Write a checkpoint every this many steps (0 = only at the end).
+    pub checkpoint_every: u64,
+}
+
+impl Default for GsConfig {
+    fn default() -> Self {
+        Self {
+            steps: 7000,
+            time_limit_s: 0.0,
+            seed: 0,
+            sh_degree: 3,
+            sh_degree_interval: 1000,
+            ssim_lambda: 0.2,
+            lr_means: 1.6e-4,
+            lr_means_final: 0.01,
+            lr_scales: 5e-3,
+            lr_quats: 1e-3,
+            lr_opacities: 5e-2,
+            lr_sh0: 2.5e-3,
+            lr_shn: 2.5e-3 / 20.0,
+            adam_eps: 1e-15,
+            refine_start: 500,
+            refine_stop: 15_000,
+            refine_every: 100,
+            reset_every: 3000,
+            grow_grad2d: 2e-4,
+            grow_scale3d: 0.01,
+            prune_opacity: 0.005,
+            prune_scale3d: 0.1,
+            max_splats: 400_000,
+            init_opacity: 0.1,
+            init_random_count: 20_000,
+            init_depth: [0.05, 1.5],
+            random_background: false,
+            background: [0.0, 0.0, 0.0],
+            max_bad_steps: 20,
+            checkpoint_every: 1000,
+        }
+    }
+}
+
+/// One posed image to train on (or to evaluate against).
+#[derive(Clone, Debug)]
+pub struct TrainView {
+    pub name: String,
+    pub image: RgbImage,
+    pub camera: Camera,
+    pub cam_to_world: Pose,
+    /// Pixels to ignore (set = ignored), e.g. the removed objects' masks.
+    pub ignore: Option<Mask>,
+    pub near_far: Option<(f64, f64)>,
+}
+
+/// Views plus the scene's sparse points (position, RGB in [0, 1]), possibly none.
+#[derive(Clone, Debug, Default)]
+pub struct TrainInput {
+    pub views: Vec<TrainView>,
+    pub points: Vec<([f32; 3], [f32; 3])>,
+}
+
+/// Run-level options that are not part of the model's configuration.
+#[derive(Clone, Debug, Default)]
+pub struct TrainOptions {
+    /// Where checkpoints go; `None` writes none.
+    pub checkpoint: Option<PathBuf>,
+    /// Continue from `checkpoint` (an error if it does not exist).
+    pub resume: bool,
+    pub show_progress: bool,
+}
+
+/// A sample of the training curve.
+#[derive(Clone, Debug, Serialize)]
+pub struct StepLog {
+    pub step: u64,
+    pub loss: f32,
+    pub psnr: f32,
+    pub splats: usize,
+}
+
+/// The outcome of a run.
+#[derive(Clone, Debug)]
+pub struct Trained {
+    pub splats: Splats,
+    /// SH degree in use at the end.
+    pub sh_degree: u32,
+    pub steps_done: u64,
+    pub resumed_from: Option<u64>,
+    pub skipped_steps: u64,
+    pub scene_scale: f32,
+    pub init: &'static str,
+    pub seconds: f64,
+    pub history: Vec<StepLog>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("no training views")]
+    NoViews,
+    #[error("view {view}: {source}")]
+    Camera { view: String, source: RasterError },
+    #[error("view {view}: image is {image_w}×{image_h} but its camera is {camera_w}×{camera_h}")]
+    ImageSize {
+        view: String,
+        image_w: u32,
+        image_h: u32,
+        camera_w: u32,
+        camera_h: u32,
+    },
+    #[error("view {view}: ignore mask is {mask_w}×{mask_h}, image is {image_w}×{image_h}")]
+    MaskSize {
+        view: String,
+        mask_w: u32,
+        mask_h: u32,
+        image_w: u32,
+        image_h: u32,
+    },
+    #[error(
+        "training diverged: {count} consecutive steps up to step {step} had a non-finite loss or \
+         gradient; lower the learning rates or check the input images"
+    )]
+    Diverged { step: u64, count: u32 },
+    #[error("--resume: no checkpoint at {0}")]
+    NoCheckpoint(PathBuf),
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+}
+
+/// The scene scale gsplat uses: 1.1 × the largest distance of a camera centre from their mean.
+pub fn scene_scale(views: &[TrainView]) -> f32 {
+    let centers: Vec<[f64; 3]> = views
+        .iter()
+        .map(|v| {
+            let c = v.cam_to_world.translation;
+            [c.x, c.y, c.z]
+        })
+        .collect();
+    let n = centers.len().max(1) as f64;
+    let mean = [0, 1, 2].map(|k| centers.iter().map(|c| c[k]).sum::<f64>() / n);
+    let max = centers
+        .iter()
+        .map(|c| {
+            ((c[0] - mean[0]).powi(2) + (c[1] - mean[1]).powi(2) + (c[2] - mean[2]).powi(2)).sqrt()
+        })
+        .fold(0.0, f64::max);
+    // A single camera (or all at one spot) has no extent: fall back to unit scale.
+    if max > 1e-9 { (1.1 * max) as f32 } else { 1.0 }
+}
+
+/// Renders `splats` as an image for a scene camera.
+pub fn render_image(
+    splats: &Splats,
+    sh_degree: u32,
+    camera: &Camera,
+    cam_to_world: &Pose,
+    background: [f32; 3],
+) -> Result<RgbImage, RasterError> {
+    let rc = RenderCamera::new(camera, cam_to_world)?;
+    let out = raster::render(splats, &rc, sh_degree, background);
+    Ok(to_rgb_image(&out.image, rc.width, rc.height))
+}
+
+fn to_rgb_image(data: &[f32], w: usize, h: usize) -> RgbImage {
+    let clamped: Vec<f32> = data.iter().map(|v| v.clamp(0.0, 1.0)).collect();
+    RgbImage::from_raw(w as u32, h as u32, clamped)
+        .unwrap_or_else(|| RgbImage::new(w as u32, h as u32))
+}
+
+/// Random splats along the rays of random training pixels, coloured by those pixels; used when
+/// the scene has no sparse points. Sampling in the frustums (rather than a cube around the
+/// scene) puts every initial splat where some view can see and correct it.
+fn random_frustum_init(
+    input: &TrainInput,
+    cfg: &GsConfig,
+    scale: f32,
+    rng: &mut impl Rng,
+) -> Splats {
+    let mut points = Vec::with_capacity(cfg.init_random_count);
+    let mut colors = Vec::with_capacity(cfg.init_random_count);
+    for _ in 0..cfg.init_random_count {
+        let view = &input.views[rng.random_range(0..input.views.len())];
+        let (w, h) = view.image.dimensions();
+        let (u, v) = (
+            rng.random_range(0.0..w as f64),
+            rng.random_range(0.0..h as f64),
+        );
+        let (near, far) = view.near_far.unwrap_or((
+            (cfg.init_depth[0] * scale) as f64,
+            (cfg.init_depth[1] * scale) as f64,
+        ));
+        let depth = rng.random_range(near..far.max(near + 1e-6));
+        let dir = view.camera.unproject_pinhole(u, v);
+        let p = view
+            .cam_to_world
+            .camera_to_world(&nalgebra::Point3::from(dir * depth));
+        points.push([p.x as f32, p.y as f32, p.z as f32]);
+        let px = view
+            .image
+            .get_pixel((u as u32).min(w - 1), (v as u32).min(h - 1));
+        colors.push([px[0], px[1], px[2]]);
+    }
+    splats::from_points(&points, &colors, cfg.init_opacity, rng)
+}
+
+fn initial_splats(
+    input: &TrainInput,
+    cfg: &GsConfig,
+    scale: f32,
+    rng: &mut impl Rng,
+) -> (Splats, &'static str) {
+    if input.points.is_empty() {
+        return (
+            random_frustum_init(input, cfg, scale, rng),
+            "random in the training frustums",
+        );
+    }
+    let mut pts: Vec<&([f32; 3], [f32; 3])> = input.points.iter().collect();
+    if pts.len() > cfg.max_splats {
+        // Partial Fisher–Yates: a uniform subset under the cap.
+        for i in 0..cfg.max_splats {
+            let j = rng.random_range(i..pts.len());
+            pts.swap(i, j);
+        }
+        pts.truncate(cfg.max_splats);
+    }
+    let positions: Vec<[f32; 3]> = pts.iter().map(|p| p.0).collect();
+    let colors: Vec<[f32; 3]> = pts.iter().map(|p| p.1).collect();
+    (
+        splats::from_points(&positions, &colors, cfg.init_opacity, rng),
+        "scene sparse points",
+    )
+}
+
+struct PreparedView {
+    camera: RenderCamera,
+    target: Vec<f32>,
+    ignore: Option<Vec<bool>>,
+}
+
+fn prepare(view: &TrainView) -> Result<PreparedView, TrainError> {
+    let camera = RenderCamera::new(&view.camera, &view.cam_to_world).map_err(|source| {
+        TrainError::Camera {
+            view: view.name.clone(),
+            source,
+        }
+    })?;
+    let (w, h) = view.image.dimensions();
+    if (w, h) != (view.camera.width, view.camera.height) {
+        return Err(TrainError::ImageSize {
+            view: view.name.clone(),
+            image_w: w,
+            image_h: h,
+            camera_w: view.camera.width,
+            camera_h: view.camera.height,
+        });
+    }
+    let ignore = match &view.ignore {
+        None => None,
+        Some(m) if m.dimensions() == (w, h) => Some(m.as_slice().to_vec()),
+        Some(m) => {
+            return Err(TrainError::MaskSize {
+                view: view.name.clone(),
+                mask_w: m.width(),
+                mask_h: m.height(),
+                image_w: w,
+                image_h: h,
+            });
+        }
+    };
+    Ok(PreparedView {
+        camera,
+        target: view.image.as_raw().clone(),
+        ignore,
+    })
+}
+
+/// Trains a Gaussian splat model on `input.views`.
+pub fn train_gs(
+    input: &TrainInput,
+    cfg: &GsConfig,
+    opts: &TrainOptions,
+) -> Result<Trained, TrainError> {
+    if input.views.is_empty() {
+        return Err(TrainError::NoViews);
+    }
+    let views: Vec<PreparedView> = input.views.iter().map(prepare).collect::<Result<_, _>>()?;
+    let scale = scene_scale(&input.views);
+    let (mut splats, mut adam, mut densify, start_step, init) =
+        match (&opts.checkpoint, opts.resume) {
+            (Some(path), true) => {
+                if !path.exists() {
+                    return Err(TrainError::NoCheckpoint(path.clone()));
+                }
+                let ck = checkpoint::load(path)?;
+                tracing::info!(
+                    step = ck.step,
+                    splats = ck.splats.len(),
+                    "resuming from {}",
+                    path.display()
+                );
+                (
+                    ck.splats,
+                    ck.adam,
+                    ck.densify,
+                    ck.step,
+                    "resumed from checkpoint",
+                )
+            }
+            (None, true) => {
+                return Err(TrainError::NoCheckpoint(PathBuf::from(
+                    "(no checkpoint path given)",
+                )));
+            }
+            _ => {
+                let mut rng = rand_pcg::Pcg64::seed_from_u64(cfg.seed);
+                let (s, how) = initial_splats(input, cfg, scale, &mut rng);
+                tracing::info!(
+                    splats = s.len(),
+                    init = how,
+                    scene_scale = scale,
+                    "initialised"
+                );
+                let n = s.len();
+                (s, Adam::new(n, cfg.adam_eps), DensifyState::new(n), 0, how)
+            }
+        };
+    // A resumed run draws a different but reproducible random stream from the same seed.
+    let mut rng =
+        rand_pcg::Pcg64::seed_from_u64(cfg.seed.wrapping_add(start_step.wrapping_mul(0x9E37_79B9)));
+    let bar = opts.show_progress.then(|| {
+        let b = crate::progress::bar(cfg.steps, "train gs");
+        b.set_position(start_step);
+        b
+    });
+    let started = Instant::now();
+    let mut history = Vec::new();
+    let mut skipped = 0u64;
+    let mut bad_run = 0u32;
+    let mut step = start_step;
+    let (mut ema_loss, mut ema_psnr) = (f32::NAN, f32::NAN);
+    let save_checkpoint = |step: u64,
+                           splats: &Splats,
+                           adam: &Adam,
+                           densify: &DensifyState|
+     -> Result<(), TrainError> {
+        if let Some(path) = &opts.checkpoint {
+            checkpoint::save(
+                &Checkpoint {
+                    step,
+                    splats: splats.clone(),
+                    adam: adam.clone(),
+                    densify: densify.clone(),
+                },
+                path,
+            )?;
+        }
+        Ok(())
+    };
+    while step < cfg.steps {
+        if cfg.time_limit_s > 0.0 && started.elapsed().as_secs_f64() > cfg.time_limit_s {
+            tracing::warn!(
+                step,
+                "time limit of {} s reached; stopping early",
+                cfg.time_limit_s
+            );
+            break;
+        }
+        let degree =
+            ((step / cfg.sh_degree_interval.max(1)) as u32).min(cfg.sh_degree.min(sh::MAX_DEGREE));
+        let view = &views[rng.random_range(0..views.len())];
+        let background = if cfg.random_background {
+            [
+                rng.random::<f32>(),
+                rng.random::<f32>(),
+                rng.random::<f32>(),
+            ]
+        } else {
+            cfg.background
+        };
+        let fwd = raster::render(&splats, &view.camera, degree, background);
+        let loss = loss::photometric_loss(
+            &fwd.image,
+            &view.target,
+            view.ignore.as_deref(),
+            fwd.width,
+            fwd.height,
+            cfg.ssim_lambda,
+        );
+        let grads = raster::backward(&splats, &view.camera, &fwd, &loss.d_render);
+        step += 1;
+        if !loss.loss.is_finite() || !grads.all_finite() {
+            skipped += 1;
+            bad_run += 1;
+            tracing::warn!(
+                step,
+                loss = loss.loss,
+                "non-finite loss or gradient: step skipped"
+            );
+            if bad_run > cfg.max_bad_steps {
+                return Err(TrainError::Diverged {
+                    step,
+                    count: bad_run,
+                });
+            }
+            continue;
+        }
+        bad_run = 0;
+        densify.accumulate(&grads.mean2d_norm, &grads.visible);
+        let mut lrs = [0.0f32; 6];
+        lrs[Group::Means.index()] =
+            adam::exponential_lr(cfg.lr_means * scale, cfg.lr_means_final, step, cfg.steps);
+        lrs[Group::LogScales.index()] = cfg.lr_scales;
+        lrs[Group::Quats.index()] = cfg.lr_quats;
+        lrs[Group::OpacityLogits.index()] = cfg.lr_opacities;
+        lrs[Group::ShDc.index()] = cfg.lr_sh0;
+        lrs[Group::ShRest.index()] = cfg.lr_shn;
+        adam.step(&mut splats.data, &grads.data, &lrs);
+        if let Some(r) = densify::refine(
+            step,
+            cfg,
+            scale,
+            &mut splats,
+            &mut adam,
+            &mut densify,
+            &mut rng,
+        ) {
+            tracing::debug!(
+                step,
+                cloned = r.cloned,
+                split = r.split,
+                pruned = r.pruned,
+                splats = splats.len(),
+                "refined"
+            );
+        }
+        ema_loss = if ema_loss.is_nan() {
+            loss.loss
+        } else {
+            0.9 * ema_loss + 0.1 * loss.loss
+        };
+        ema_psnr = if ema_psnr.is_nan() {
+            loss.psnr
+        } else {
+            0.9 * ema_psnr + 0.1 * loss.psnr
+        };
+        if step % 10 == 0 || step == cfg.steps {
+            if let Some(b) = &bar {
+                b.set_position(step);
+                b.set_message(format!(
+                    "loss {ema_loss:.4} psnr {ema_psnr:.2} splats {}",
+                    splats.len()
+                ));
+            }
+            history.push(StepLog {
+                step,
+                loss: ema_loss,
+                psnr: ema_psnr,
+                splats: splats.len(),
+            });
+        }
+        if cfg.checkpoint_every > 0 && step % cfg.checkpoint_every == 0 {
+            save_checkpoint(step, &splats, &adam, &densify)?;
+        }
+    }
+    save_checkpoint(step, &splats, &adam, &densify)?;
+    if let Some(b) = &bar {
+        b.finish_with_message(format!(
+            "loss {ema_loss:.4} psnr {ema_psnr:.2} splats {}",
+            splats.len()
+        ));
+    }
+    let degree = (((step.max(1) - 1) / cfg.sh_degree_interval.max(1)) as u32)
+        .min(cfg.sh_degree.min(sh::MAX_DEGREE));
+    Ok(Trained {
+        splats,
+        sh_degree: degree,
+        steps_done: step,
+        resumed_from: (start_step > 0).then_some(start_step),
+        skipped_steps: skipped,
+        scene_scale: scale,
+        init,
+        seconds: started.elapsed().as_secs_f64(),
+        history,
+    })
+}
