@@ -10,6 +10,7 @@ pub mod field;
 pub mod fsutil;
 pub mod image;
 pub mod progress;
+pub mod render;
 pub mod report;
 pub mod scene;
 pub mod synth;

@@ -6,8 +6,11 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
+mod eval;
 mod info;
+mod render;
 mod synth;
+mod train;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -51,6 +54,12 @@ enum Command {
     Synth(synth::SynthArgs),
     /// Print what a scene folder contains, as homer loads it.
     Info(info::InfoArgs),
+    /// Train a radiance field on a scene's training views and score its held-out views.
+    Train(train::TrainArgs),
+    /// Render a trained model at a scene's test poses or along a camera path.
+    Render(render::RenderArgs),
+    /// Score a folder of renders against ground truth (PSNR, SSIM; full image and mask bbox).
+    Eval(eval::EvalArgs),
 }
 
 pub fn main() -> std::process::ExitCode {
@@ -59,6 +68,9 @@ pub fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Synth(args) => synth::run(&cli.common, args),
         Command::Info(args) => info::run(&cli.common, args),
+        Command::Train(args) => train::run(&cli.common, args),
+        Command::Render(args) => render::run(&cli.common, args),
+        Command::Eval(args) => eval::run(&cli.common, args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

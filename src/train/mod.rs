@@ -15,6 +15,7 @@ pub mod adam;
 pub mod checkpoint;
 pub mod densify;
 pub mod loss;
+pub mod scene_input;
 
 use std::path::PathBuf;
 use std::time::Instant;

@@ -1,0 +1,148 @@
+//! `homer train`: fits a radiance field to a scene's training views, then renders and scores
+//! the held-out views. Writes OUT/model.ply, OUT/renders/test/<name>.png, OUT/metrics.json,
+//! OUT/run.json and OUT/checkpoint.bin (for `--resume`).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use clap::{Args, ValueEnum};
+
+use homer::field::gs::ply;
+use homer::scene::{LoadOptions, Scene, Split};
+use homer::train::{self, TrainOptions, scene_input};
+
+use super::CommonArgs;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Backend {
+    /// 3D Gaussian Splatting.
+    Gs,
+    /// Hash-grid NeRF (not built yet).
+    Nerf,
+}
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    #[arg(long, value_enum, default_value = "gs")]
+    pub backend: Backend,
+    /// Scene folder (COLMAP, LLFF, nerfstudio or SPIn-NeRF layout).
+    #[arg(long)]
+    pub scene: PathBuf,
+    /// Image folder under the scene (e.g. images_8); default: the loader's preference.
+    #[arg(long)]
+    pub images: Option<String>,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Training steps (overrides gs.steps).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Continue from OUT/checkpoint.bin.
+    #[arg(long)]
+    pub resume: bool,
+    /// Ignore the pixels of each training view's mask (e.g. the objects to remove).
+    #[arg(long)]
+    pub ignore_masks: bool,
+    /// Remove the prompted objects first (`homer remove`) and train on the inpainted views.
+    #[arg(long)]
+    pub prompts: Option<PathBuf>,
+}
+
+/// File name of a render for view `name`: its stem with `.png`.
+pub fn render_name(name: &str) -> String {
+    let stem = Path::new(name).file_stem().and_then(|s| s.to_str()).unwrap_or(name);
+    format!("{stem}.png")
+}
+
+pub fn run(common: &CommonArgs, args: TrainArgs) -> anyhow::Result<()> {
+    if args.backend == Backend::Nerf {
+        bail!("--backend nerf is not built yet; use --backend gs");
+    }
+    if args.prompts.is_some() {
+        // The removal stage hands its inpainted views to `train::train_gs` in memory as a
+        // `TrainInput`; wiring it here waits for `homer remove`'s library entry point.
+        bail!("--prompts: object removal before training is not wired into `homer train` yet; run `homer remove` separately");
+    }
+    let extra: Vec<String> = args.steps.map(|s| format!("gs.steps={s}")).into_iter().collect();
+    let config = common.load_config(&extra)?;
+    let cfg = &config.gs;
+    let mut report = homer::report::RunReport::new("train", &config);
+    let scene = report
+        .stage("load scene", || {
+            Scene::load(&args.scene, &LoadOptions { image_folder: args.images.clone() })
+        })
+        .with_context(|| format!("loading the scene {}", args.scene.display()))?;
+    let input = report
+        .stage("load views", || scene_input::train_input(&scene, args.ignore_masks))
+        .context("reading the training views")?;
+    let test_views = scene_input::views_from_scene(&scene, Split::Test, false).context("reading the test views")?;
+    tracing::info!(train = input.views.len(), test = test_views.len(), points = input.points.len(), "scene loaded");
+    homer::fsutil::ensure_dir(&args.out)?;
+    let opts = TrainOptions {
+        checkpoint: Some(args.out.join("checkpoint.bin")),
+        resume: args.resume,
+        show_progress: true,
+    };
+    let trained = report.stage("train", || train::train_gs(&input, cfg, &opts)).context("training")?;
+    let model_path = args.out.join("model.ply");
+    report
+        .stage("write model", || ply::save(&trained.splats, &model_path))
+        .with_context(|| format!("writing {}", model_path.display()))?;
+    let render_dir = args.out.join("renders").join("test");
+    homer::fsutil::ensure_dir(&render_dir)?;
+    report.stage("render test views", || -> anyhow::Result<()> {
+        for v in &test_views {
+            let img = train::render_image(&trained.splats, trained.sh_degree, &v.camera, &v.cam_to_world, cfg.background)
+                .with_context(|| format!("rendering {}", v.name))?;
+            homer::image::save_rgb(&img, &render_dir.join(render_name(&v.name)))?;
+        }
+        Ok(())
+    })?;
+    let mut per_view = Vec::new();
+    let (mut psnr_sum, mut ssim_sum) = (0.0, 0.0);
+    for v in &test_views {
+        let img = homer::image::load_rgb(&render_dir.join(render_name(&v.name)))?;
+        let psnr = homer::eval::psnr(&img, &v.image).with_context(|| format!("scoring {}", v.name))?;
+        let ssim = homer::eval::ssim(&img, &v.image).with_context(|| format!("scoring {}", v.name))?;
+        psnr_sum += psnr;
+        ssim_sum += ssim;
+        per_view.push(serde_json::json!({ "name": v.name, "psnr": psnr, "ssim": ssim }));
+    }
+    let n = test_views.len().max(1) as f64;
+    let metrics = serde_json::json!({
+        "protocol": "held-out test views, full image, rendered PNG (8-bit) against the source image",
+        "test_views": test_views.len(),
+        "psnr": if test_views.is_empty() { None } else { Some(psnr_sum / n) },
+        "ssim": if test_views.is_empty() { None } else { Some(ssim_sum / n) },
+        "per_view": per_view,
+        "steps": trained.steps_done,
+        "splats": trained.splats.len(),
+        "train_seconds": trained.seconds,
+        "seconds_per_step": trained.seconds / (trained.steps_done - trained.resumed_from.unwrap_or(0)).max(1) as f64,
+        "init": trained.init,
+        "resumed_from": trained.resumed_from,
+        "skipped_steps": trained.skipped_steps,
+        "scene_scale": trained.scene_scale,
+    });
+    homer::fsutil::write_json_atomic(&args.out.join("metrics.json"), &metrics)?;
+    if let serde_json::Value::Object(map) = &metrics {
+        for (k, v) in map {
+            if k != "per_view" {
+                report.metric(k, v);
+            }
+        }
+    }
+    report.metric("history", &trained.history);
+    report.write(&args.out.join("run.json"))?;
+    println!(
+        "trained {} steps ({:.0} s), {} splats; held-out PSNR {} SSIM {} over {} views -> {}",
+        trained.steps_done,
+        trained.seconds,
+        trained.splats.len(),
+        metrics["psnr"].as_f64().map_or("n/a".into(), |v| format!("{v:.2} dB")),
+        metrics["ssim"].as_f64().map_or("n/a".into(), |v| format!("{v:.4}")),
+        test_views.len(),
+        args.out.display()
+    );
+    Ok(())
+}
