@@ -31,9 +31,15 @@ pub struct RenderArgs {
 
 pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
     let config = common.load_config(&[])?;
-    let (splats, degree) = ply::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
-    let scene = Scene::load(&args.scene, &LoadOptions { image_folder: args.images.clone() })
-        .with_context(|| format!("loading the scene {}", args.scene.display()))?;
+    let (splats, degree) =
+        ply::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    let scene = Scene::load(
+        &args.scene,
+        &LoadOptions {
+            image_folder: args.images.clone(),
+        },
+    )
+    .with_context(|| format!("loading the scene {}", args.scene.display()))?;
     homer::fsutil::ensure_dir(&args.out)?;
     let jobs: Vec<(String, homer::scene::Camera, homer::scene::Pose)> = match args.path {
         Some(frames) => {
@@ -50,7 +56,13 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
             .views
             .iter()
             .filter(|v| v.split == Split::Test)
-            .map(|v| (render_name(&v.name), scene.camera(v).clone(), v.cam_to_world))
+            .map(|v| {
+                (
+                    render_name(&v.name),
+                    scene.camera(v).clone(),
+                    v.cam_to_world,
+                )
+            })
             .collect(),
     };
     let bar = homer::progress::bar(jobs.len() as u64, "render");
@@ -61,6 +73,11 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
-    println!("rendered {} frames of {} splats to {}", jobs.len(), splats.len(), args.out.display());
+    println!(
+        "rendered {} frames of {} splats to {}",
+        jobs.len(),
+        splats.len(),
+        args.out.display()
+    );
     Ok(())
 }

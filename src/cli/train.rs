@@ -50,7 +50,10 @@ pub struct TrainArgs {
 
 /// File name of a render for view `name`: its stem with `.png`.
 pub fn render_name(name: &str) -> String {
-    let stem = Path::new(name).file_stem().and_then(|s| s.to_str()).unwrap_or(name);
+    let stem = Path::new(name)
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or(name);
     format!("{stem}.png")
 }
 
@@ -61,29 +64,50 @@ pub fn run(common: &CommonArgs, args: TrainArgs) -> anyhow::Result<()> {
     if args.prompts.is_some() {
         // The removal stage hands its inpainted views to `train::train_gs` in memory as a
         // `TrainInput`; wiring it here waits for `homer remove`'s library entry point.
-        bail!("--prompts: object removal before training is not wired into `homer train` yet; run `homer remove` separately");
+        bail!(
+            "--prompts: object removal before training is not wired into `homer train` yet; run `homer remove` separately"
+        );
     }
-    let extra: Vec<String> = args.steps.map(|s| format!("gs.steps={s}")).into_iter().collect();
+    let extra: Vec<String> = args
+        .steps
+        .map(|s| format!("gs.steps={s}"))
+        .into_iter()
+        .collect();
     let config = common.load_config(&extra)?;
     let cfg = &config.gs;
     let mut report = homer::report::RunReport::new("train", &config);
     let scene = report
         .stage("load scene", || {
-            Scene::load(&args.scene, &LoadOptions { image_folder: args.images.clone() })
+            Scene::load(
+                &args.scene,
+                &LoadOptions {
+                    image_folder: args.images.clone(),
+                },
+            )
         })
         .with_context(|| format!("loading the scene {}", args.scene.display()))?;
     let input = report
-        .stage("load views", || scene_input::train_input(&scene, args.ignore_masks))
+        .stage("load views", || {
+            scene_input::train_input(&scene, args.ignore_masks)
+        })
         .context("reading the training views")?;
-    let test_views = scene_input::views_from_scene(&scene, Split::Test, false).context("reading the test views")?;
-    tracing::info!(train = input.views.len(), test = test_views.len(), points = input.points.len(), "scene loaded");
+    let test_views = scene_input::views_from_scene(&scene, Split::Test, false)
+        .context("reading the test views")?;
+    tracing::info!(
+        train = input.views.len(),
+        test = test_views.len(),
+        points = input.points.len(),
+        "scene loaded"
+    );
     homer::fsutil::ensure_dir(&args.out)?;
     let opts = TrainOptions {
         checkpoint: Some(args.out.join("checkpoint.bin")),
         resume: args.resume,
         show_progress: true,
     };
-    let trained = report.stage("train", || train::train_gs(&input, cfg, &opts)).context("training")?;
+    let trained = report
+        .stage("train", || train::train_gs(&input, cfg, &opts))
+        .context("training")?;
     let model_path = args.out.join("model.ply");
     report
         .stage("write model", || ply::save(&trained.splats, &model_path))
@@ -92,8 +116,14 @@ pub fn run(common: &CommonArgs, args: TrainArgs) -> anyhow::Result<()> {
     homer::fsutil::ensure_dir(&render_dir)?;
     report.stage("render test views", || -> anyhow::Result<()> {
         for v in &test_views {
-            let img = train::render_image(&trained.splats, trained.sh_degree, &v.camera, &v.cam_to_world, cfg.background)
-                .with_context(|| format!("rendering {}", v.name))?;
+            let img = train::render_image(
+                &trained.splats,
+                trained.sh_degree,
+                &v.camera,
+                &v.cam_to_world,
+                cfg.background,
+            )
+            .with_context(|| format!("rendering {}", v.name))?;
             homer::image::save_rgb(&img, &render_dir.join(render_name(&v.name)))?;
         }
         Ok(())
@@ -102,8 +132,10 @@ pub fn run(common: &CommonArgs, args: TrainArgs) -> anyhow::Result<()> {
     let (mut psnr_sum, mut ssim_sum) = (0.0, 0.0);
     for v in &test_views {
         let img = homer::image::load_rgb(&render_dir.join(render_name(&v.name)))?;
-        let psnr = homer::eval::psnr(&img, &v.image).with_context(|| format!("scoring {}", v.name))?;
-        let ssim = homer::eval::ssim(&img, &v.image).with_context(|| format!("scoring {}", v.name))?;
+        let psnr =
+            homer::eval::psnr(&img, &v.image).with_context(|| format!("scoring {}", v.name))?;
+        let ssim =
+            homer::eval::ssim(&img, &v.image).with_context(|| format!("scoring {}", v.name))?;
         psnr_sum += psnr;
         ssim_sum += ssim;
         per_view.push(serde_json::json!({ "name": v.name, "psnr": psnr, "ssim": ssim }));
@@ -139,8 +171,12 @@ pub fn run(common: &CommonArgs, args: TrainArgs) -> anyhow::Result<()> {
         trained.steps_done,
         trained.seconds,
         trained.splats.len(),
-        metrics["psnr"].as_f64().map_or("n/a".into(), |v| format!("{v:.2} dB")),
-        metrics["ssim"].as_f64().map_or("n/a".into(), |v| format!("{v:.4}")),
+        metrics["psnr"]
+            .as_f64()
+            .map_or("n/a".into(), |v| format!("{v:.2} dB")),
+        metrics["ssim"]
+            .as_f64()
+            .map_or("n/a".into(), |v| format!("{v:.4}")),
         test_views.len(),
         args.out.display()
     );

@@ -26,13 +26,19 @@ pub fn camera_path(poses: &[Pose], frames: usize) -> Vec<Pose> {
     let segments = poses.len() - 1;
     (0..frames)
         .map(|f| {
-            let s = if frames == 1 { 0.0 } else { f as f64 / (frames - 1) as f64 * segments as f64 };
+            let s = if frames == 1 {
+                0.0
+            } else {
+                f as f64 / (frames - 1) as f64 * segments as f64
+            };
             let i = (s.floor() as usize).min(segments - 1);
             let t = s - i as f64;
             let (a, b) = (&poses[i], &poses[i + 1]);
             let qa = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&a.rotation));
             let qb = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&b.rotation));
-            let q = qa.try_slerp(&qb, t, 1e-9).unwrap_or(if t < 0.5 { qa } else { qb });
+            let q = qa
+                .try_slerp(&qb, t, 1e-9)
+                .unwrap_or(if t < 0.5 { qa } else { qb });
             Pose {
                 rotation: q.to_rotation_matrix().into_inner(),
                 translation: a.translation * (1.0 - t) + b.translation * t,
@@ -44,7 +50,10 @@ pub fn camera_path(poses: &[Pose], frames: usize) -> Vec<Pose> {
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
     #[error("cannot list {path}: {source}")]
-    List { path: PathBuf, source: std::io::Error },
+    List {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("no PNG renders in {0}")]
     NoRenders(PathBuf),
     #[error("render {render} has no ground truth with the same name in {gt_dir}")]
@@ -52,7 +61,10 @@ pub enum EvalError {
     #[error(transparent)]
     Image(#[from] ImageIoError),
     #[error("{render}: {source}")]
-    Metric { render: PathBuf, source: MetricError },
+    Metric {
+        render: PathBuf,
+        source: MetricError,
+    },
 }
 
 /// Scores of one image.
@@ -105,7 +117,11 @@ fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
 
 /// Scores every render in `renders` against the same-named image in `gt` (any extension),
 /// and inside the bounding box of the same-named mask in `masks` when given.
-pub fn evaluate_folders(renders: &Path, gt: &Path, masks: Option<&Path>) -> Result<FolderScores, EvalError> {
+pub fn evaluate_folders(
+    renders: &Path,
+    gt: &Path,
+    masks: Option<&Path>,
+) -> Result<FolderScores, EvalError> {
     let rendered = files_by_stem(renders)?;
     if rendered.is_empty() {
         return Err(EvalError::NoRenders(renders.to_path_buf()));
@@ -114,10 +130,12 @@ pub fn evaluate_folders(renders: &Path, gt: &Path, masks: Option<&Path>) -> Resu
     let mask_files = masks.map(files_by_stem).transpose()?.unwrap_or_default();
     let mut images = Vec::new();
     for (stem, path) in &rendered {
-        let gt_path = truth.get(stem).ok_or_else(|| EvalError::MissingGroundTruth {
-            render: path.clone(),
-            gt_dir: gt.to_path_buf(),
-        })?;
+        let gt_path = truth
+            .get(stem)
+            .ok_or_else(|| EvalError::MissingGroundTruth {
+                render: path.clone(),
+                gt_dir: gt.to_path_buf(),
+            })?;
         let a = load_rgb(path)?;
         let b = load_rgb(gt_path)?;
         let metric = |source| EvalError::Metric {
@@ -176,11 +194,17 @@ mod tests {
     #[test]
     fn folders_are_paired_by_name_and_scored() {
         let dir = tempfile::tempdir().unwrap();
-        let (r, g, m) = (dir.path().join("r"), dir.path().join("g"), dir.path().join("m"));
+        let (r, g, m) = (
+            dir.path().join("r"),
+            dir.path().join("g"),
+            dir.path().join("m"),
+        );
         for d in [&r, &g, &m] {
             std::fs::create_dir_all(d).unwrap();
         }
-        let gt = RgbImage::from_fn(32, 24, |x, y| ::image::Rgb([x as f32 / 32.0, y as f32 / 24.0, 0.5]));
+        let gt = RgbImage::from_fn(32, 24, |x, y| {
+            ::image::Rgb([x as f32 / 32.0, y as f32 / 24.0, 0.5])
+        });
         let mut render = gt.clone();
         for x in 8..20 {
             for y in 4..16 {
@@ -189,7 +213,11 @@ mod tests {
         }
         save_rgb(&gt, &g.join("a.png")).unwrap();
         save_rgb(&render, &r.join("a.png")).unwrap();
-        save_mask(&Mask::from_fn(32, 24, |x, y| (8..20).contains(&x) && (4..16).contains(&y)), &m.join("a.png")).unwrap();
+        save_mask(
+            &Mask::from_fn(32, 24, |x, y| (8..20).contains(&x) && (4..16).contains(&y)),
+            &m.join("a.png"),
+        )
+        .unwrap();
         let s = evaluate_folders(&r, &g, Some(&m)).unwrap();
         assert_eq!(s.images.len(), 1);
         // The damage is all inside the box: the box scores worse than the full image.

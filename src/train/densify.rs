@@ -168,7 +168,8 @@ fn prune(
     splats: &mut Splats,
     adam: &mut Adam,
 ) -> usize {
-    let check_size = step > cfg.reset_every;
+    // gsplat prunes oversized splats only after the first opacity reset; with resets off, never.
+    let check_size = cfg.reset_every > 0 && step > cfg.reset_every;
     let keep: Vec<bool> = (0..splats.len())
         .map(|i| {
             let transparent = splats.opacity(i) < cfg.prune_opacity;

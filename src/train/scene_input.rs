@@ -6,14 +6,22 @@ use crate::scene::{Scene, SceneError, Split};
 use super::{TrainInput, TrainView};
 
 /// Loads the views of `split` (images, and masks as ignore masks when `ignore_masks`).
-pub fn views_from_scene(scene: &Scene, split: Split, ignore_masks: bool) -> Result<Vec<TrainView>, SceneError> {
+pub fn views_from_scene(
+    scene: &Scene,
+    split: Split,
+    ignore_masks: bool,
+) -> Result<Vec<TrainView>, SceneError> {
     let mut out = Vec::new();
     for (index, view) in scene.views.iter().enumerate() {
         if view.split != split {
             continue;
         }
         let image = scene.load_image(index)?;
-        let ignore = if ignore_masks { scene.load_mask(index)? } else { None };
+        let ignore = if ignore_masks {
+            scene.load_mask(index)?
+        } else {
+            None
+        };
         out.push(TrainView {
             name: view.name.clone(),
             image,

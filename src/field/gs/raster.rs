@@ -120,6 +120,9 @@ pub struct Projected {
     pub opacity: f32,
     /// Half-width of the footprint in pixels; 0 = culled.
     pub radius: f32,
+    /// `ln(1 / (255·opacity))`: below this falloff exponent α < 1/255, so the pixel is skipped
+    /// without evaluating the exponential.
+    pub min_power: f32,
 }
 
 /// A forward pass: the image plus what the backward pass needs.
@@ -368,6 +371,7 @@ pub fn project(splats: &Splats, cam: &RenderCamera, sh_degree: u32) -> Vec<Proje
                 color: [raw[0].max(0.0), raw[1].max(0.0), raw[2].max(0.0)],
                 opacity,
                 radius,
+                min_power: (ALPHA_MIN / opacity).ln(),
             }
         })
         .collect()
@@ -449,7 +453,7 @@ pub fn render(
                         let p = &projected[gi as usize];
                         let (power, _, _) = power_at(p, fx, fy);
                         walked = k as u32 + 1;
-                        if power > 0.0 {
+                        if power > 0.0 || power < p.min_power {
                             continue;
                         }
                         let alpha = (p.opacity * power.exp()).min(ALPHA_MAX);
@@ -543,7 +547,7 @@ pub fn backward(splats: &Splats, cam: &RenderCamera, fwd: &Rendered, d_image: &[
                     for k in (0..fwd.n_walked[pix] as usize).rev() {
                         let p = &projected[list[k] as usize];
                         let (power, dx, dy) = power_at(p, fx, fy);
-                        if power > 0.0 {
+                        if power > 0.0 || power < p.min_power {
                             continue;
                         }
                         let gauss = power.exp();

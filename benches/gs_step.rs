@@ -1,0 +1,105 @@
+//! Training-step cost of the Gaussian rasteriser against image size and splat count, with the
+//! forward (render), the loss and the backward timed apart. Random splats fill a unit cube in
+//! front of the camera with sizes of a few pixels, like a model mid-training.
+//!
+//! Run: `cargo bench --bench gs_step` (prints a table; `GS_BENCH_QUICK=1` for one small row).
+
+use std::time::Instant;
+
+use homer::field::gs::raster::{RenderCamera, backward, render};
+use homer::field::gs::sh;
+use homer::field::gs::splats::{SplatInit, Splats, logit};
+use homer::scene::{Camera, Pose};
+use homer::train::loss::photometric_loss;
+use nalgebra::{Point3, Vector3};
+use rand::{Rng, SeedableRng};
+
+fn splats(n: usize, rng: &mut impl Rng) -> Splats {
+    let mut s = Splats::default();
+    for _ in 0..n {
+        let mut c = [[0.0f32; 3]; sh::MAX_COEFFS];
+        for (k, v) in c.iter_mut().enumerate() {
+            *v = [0; 3].map(|_| {
+                if k == 0 {
+                    rng.random_range(-1.0..1.0)
+                } else {
+                    rng.random_range(-0.05..0.05)
+                }
+            });
+        }
+        s.push(&SplatInit {
+            mean: [0; 3].map(|_| rng.random_range(-1.0..1.0)),
+            log_scale: [0; 3].map(|_| rng.random_range(-4.5f32..-3.0)),
+            quat: [0; 4].map(|_| rng.random_range(-1.0..1.0)),
+            opacity_logit: logit(rng.random_range(0.1..0.9)),
+            sh: c,
+        });
+    }
+    s
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+fn main() {
+    let quick = std::env::var("GS_BENCH_QUICK").is_ok();
+    let sizes: &[(u32, u32)] = if quick {
+        &[(160, 120)]
+    } else {
+        &[(160, 120), (320, 240), (504, 378)]
+    };
+    let counts: &[usize] = if quick {
+        &[2_000]
+    } else {
+        &[2_000, 20_000, 100_000]
+    };
+    let reps = if quick { 3 } else { 5 };
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
+    println!("threads: {}", rayon::current_num_threads());
+    println!("| image | splats | forward ms | loss ms | backward ms | step ms |");
+    println!("| --- | --- | --- | --- | --- | --- |");
+    for &(w, h) in sizes {
+        let camera = Camera::pinhole(
+            1,
+            w,
+            h,
+            0.9 * w as f64,
+            0.9 * w as f64,
+            w as f64 / 2.0,
+            h as f64 / 2.0,
+        );
+        let pose = Pose::look_at(
+            Point3::new(0.0, 0.0, -3.5),
+            Point3::origin(),
+            Vector3::new(0.0, -1.0, 0.0),
+        );
+        let rc = RenderCamera::new(&camera, &pose).expect("pinhole camera");
+        let target: Vec<f32> = (0..(w * h * 3) as usize)
+            .map(|_| rng.random::<f32>())
+            .collect();
+        for &n in counts {
+            let model = splats(n, &mut rng);
+            let (mut tf, mut tl, mut tb) = (Vec::new(), Vec::new(), Vec::new());
+            for _ in 0..reps {
+                let t0 = Instant::now();
+                let fwd = render(&model, &rc, 3, [0.0; 3]);
+                let t1 = Instant::now();
+                let loss = photometric_loss(&fwd.image, &target, None, w as usize, h as usize, 0.2);
+                let t2 = Instant::now();
+                let grads = backward(&model, &rc, &fwd, &loss.d_render);
+                let t3 = Instant::now();
+                std::hint::black_box(grads);
+                tf.push((t1 - t0).as_secs_f64() * 1e3);
+                tl.push((t2 - t1).as_secs_f64() * 1e3);
+                tb.push((t3 - t2).as_secs_f64() * 1e3);
+            }
+            let (f, l, b) = (median(tf), median(tl), median(tb));
+            println!(
+                "| {w}×{h} | {n} | {f:.1} | {l:.1} | {b:.1} | {:.1} |",
+                f + l + b
+            );
+        }
+    }
+}
