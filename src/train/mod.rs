@@ -528,6 +528,16 @@ pub fn train_gs(
                     splats.len()
                 ));
             }
+            if step % 100 == 0 {
+                // The bar is hidden off a terminal; the log is what batch runs show.
+                tracing::info!(
+                    step,
+                    loss = ema_loss,
+                    psnr = ema_psnr,
+                    splats = splats.len(),
+                    "training"
+                );
+            }
             history.push(StepLog {
                 step,
                 loss: ema_loss,
