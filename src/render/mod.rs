@@ -101,10 +101,11 @@ fn files_by_stem(dir: &Path) -> Result<BTreeMap<String, PathBuf>, EvalError> {
             .extension()
             .and_then(|x| x.to_str())
             .is_some_and(|x| matches!(x.to_ascii_lowercase().as_str(), "png" | "jpg" | "jpeg"));
-        if p.is_file() && is_image {
-            if let Some(stem) = p.file_stem().and_then(|s| s.to_str()) {
-                out.insert(stem.to_string(), p);
-            }
+        if p.is_file()
+            && is_image
+            && let Some(stem) = p.file_stem().and_then(|s| s.to_str())
+        {
+            out.insert(stem.to_string(), p);
         }
     }
     Ok(out)

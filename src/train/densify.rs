@@ -71,13 +71,13 @@ pub fn refine(
     rng: &mut impl Rng,
 ) -> Option<RefineReport> {
     let mut report = None;
-    if step > cfg.refine_start && step < cfg.refine_stop && step % cfg.refine_every == 0 {
+    if step > cfg.refine_start && step < cfg.refine_stop && step.is_multiple_of(cfg.refine_every) {
         let mut r = grow(cfg, scene_scale, splats, adam, state, rng);
         r.pruned = prune(step, cfg, scene_scale, splats, adam);
         state.reset(splats.len());
         report = Some(r);
     }
-    if step < cfg.refine_stop && cfg.reset_every > 0 && step % cfg.reset_every == 0 {
+    if step < cfg.refine_stop && cfg.reset_every > 0 && step.is_multiple_of(cfg.reset_every) {
         let cap = logit(cfg.prune_opacity * 2.0);
         splats
             .group_mut(Group::OpacityLogits)

@@ -520,7 +520,7 @@ pub fn train_gs(
         } else {
             0.9 * ema_psnr + 0.1 * loss.psnr
         };
-        if step % 10 == 0 || step == cfg.steps {
+        if step.is_multiple_of(10) || step == cfg.steps {
             if let Some(b) = &bar {
                 b.set_position(step);
                 b.set_message(format!(
@@ -528,7 +528,7 @@ pub fn train_gs(
                     splats.len()
                 ));
             }
-            if step % 100 == 0 {
+            if step.is_multiple_of(100) {
                 // The bar is hidden off a terminal; the log is what batch runs show.
                 tracing::info!(
                     step,
@@ -545,7 +545,7 @@ pub fn train_gs(
                 splats: splats.len(),
             });
         }
-        if cfg.checkpoint_every > 0 && step % cfg.checkpoint_every == 0 {
+        if cfg.checkpoint_every > 0 && step.is_multiple_of(cfg.checkpoint_every) {
             save_checkpoint(step, &splats, &adam, &densify)?;
         }
     }

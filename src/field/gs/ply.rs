@@ -152,12 +152,10 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<(Splats, u32), PlyError> 
     for line in lines {
         let parts: Vec<&str> = line.split_whitespace().collect();
         match parts.as_slice() {
-            ["format", fmt, _] => {
-                if *fmt != "binary_little_endian" {
-                    return Err(header_err(&format!(
-                        "format `{fmt}` is not supported (binary_little_endian only)"
-                    )));
-                }
+            ["format", fmt, _] if *fmt != "binary_little_endian" => {
+                return Err(header_err(&format!(
+                    "format `{fmt}` is not supported (binary_little_endian only)"
+                )));
             }
             ["element", name, n] => {
                 if count.is_some() && in_vertex {

@@ -17,6 +17,9 @@
 //! the distance beyond which `o·exp(−½m²) < 1/255` anyway, so tiling drops nothing the
 //! per-pixel rule would keep; the brute-force reference in the tests relies on that.
 
+// Small fixed-size matrix and per-channel arithmetic reads clearest with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
 use rayon::prelude::*;
 
 use super::sh;
@@ -238,7 +241,7 @@ fn project_parts(splats: &Splats, i: usize, cam: &RenderCamera) -> Option<Projec
         w[1][0] * m[0] + w[1][1] * m[1] + w[1][2] * m[2] + cam.trans[1],
         w[2][0] * m[0] + w[2][1] * m[1] + w[2][2] * m[2] + cam.trans[2],
     ];
-    if !(p_cam[2] > NEAR) {
+    if p_cam[2].is_nan() || p_cam[2] <= NEAR {
         return None;
     }
     let q = splats.get(Group::Quats, i);
@@ -339,7 +342,7 @@ pub fn project(splats: &Splats, cam: &RenderCamera, sh_degree: u32) -> Vec<Proje
             };
             let [a, b, c] = parts.cov2;
             let det = a * c - b * b;
-            if !(det > 0.0) {
+            if det.is_nan() || det <= 0.0 {
                 return Projected::default();
             }
             let opacity = sigmoid(splats.group(Group::OpacityLogits)[i]);

@@ -242,7 +242,7 @@ fn compositing_stops_before_transmittance_falls_below_threshold() {
         "the fourth splat must be skipped"
     );
     let t = 1.0 - four.alpha[centre];
-    assert!(t >= 1e-4 && t < 2e-4, "final transmittance {t}");
+    assert!((1e-4..2e-4).contains(&t), "final transmittance {t}");
     let two = stack(2);
     assert!(
         (two.image[centre * 3] - three.image[centre * 3]).abs() > 3e-4,
