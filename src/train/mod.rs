@@ -136,6 +136,24 @@ pub struct TrainInput {
     pub points: Vec<([f32; 3], [f32; 3])>,
 }
 
+impl TrainInput {
+    /// Swaps in replacement images (e.g. `homer remove`'s inpainted views, `Removal::fill.images`,
+    /// in the same view order), keeping cameras and poses; every size must match its camera.
+    pub fn replace_images(&mut self, images: Vec<RgbImage>) -> Result<(), TrainError> {
+        if images.len() != self.views.len() {
+            return Err(TrainError::ImageCount {
+                views: self.views.len(),
+                images: images.len(),
+            });
+        }
+        for (view, image) in self.views.iter_mut().zip(images) {
+            view.image = image;
+            prepare(view)?;
+        }
+        Ok(())
+    }
+}
+
 /// Run-level options that are not part of the model's configuration.
 #[derive(Clone, Debug, Default)]
 pub struct TrainOptions {
@@ -174,6 +192,8 @@ pub struct Trained {
 pub enum TrainError {
     #[error("no training views")]
     NoViews,
+    #[error("{images} replacement images for {views} views")]
+    ImageCount { views: usize, images: usize },
     #[error("view {view}: {source}")]
     Camera { view: String, source: RasterError },
     #[error("view {view}: image is {image_w}×{image_h} but its camera is {camera_w}×{camera_h}")]
@@ -569,4 +589,51 @@ pub fn train_gs(
         seconds: started.elapsed().as_secs_f64(),
         history,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn view(w: u32, h: u32) -> TrainView {
+        TrainView {
+            name: "v.png".into(),
+            image: RgbImage::new(w, h),
+            camera: Camera::pinhole(1, w, h, 10.0, 10.0, w as f64 / 2.0, h as f64 / 2.0),
+            cam_to_world: Pose::identity(),
+            ignore: None,
+            near_far: None,
+        }
+    }
+
+    #[test]
+    fn replacement_images_must_match_count_and_size() {
+        let mut input = TrainInput {
+            views: vec![view(8, 6), view(8, 6)],
+            points: Vec::new(),
+        };
+        assert!(matches!(
+            input.replace_images(vec![RgbImage::new(8, 6)]),
+            Err(TrainError::ImageCount { .. })
+        ));
+        let err = input
+            .replace_images(vec![RgbImage::new(8, 6), RgbImage::new(4, 4)])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("4×4") && err.contains("8×6"), "{err}");
+        let mut white = RgbImage::new(8, 6);
+        white.pixels_mut().for_each(|p| *p = ::image::Rgb([1.0; 3]));
+        input.replace_images(vec![white.clone(), white]).unwrap();
+        assert_eq!(input.views[1].image.get_pixel(3, 3)[0], 1.0);
+    }
+
+    #[test]
+    fn scene_scale_follows_camera_spread() {
+        let mut a = view(8, 6);
+        let mut b = view(8, 6);
+        a.cam_to_world.translation = nalgebra::Vector3::new(-1.0, 0.0, 0.0);
+        b.cam_to_world.translation = nalgebra::Vector3::new(1.0, 0.0, 0.0);
+        assert!((scene_scale(&[a, b]) - 1.1).abs() < 1e-6);
+        assert_eq!(scene_scale(&[view(8, 6)]), 1.0);
+    }
 }
