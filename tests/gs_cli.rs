@@ -1,0 +1,151 @@
+//! The `homer train / render / eval` commands on a tiny generated scene: every promised output
+//! exists, is readable, and the error paths say what is wrong.
+
+use std::path::Path;
+use std::process::Command;
+
+fn homer(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_homer"))
+        .args(args)
+        .output()
+        .expect("run homer")
+}
+
+fn ok(args: &[&str]) {
+    let out = homer(args);
+    assert!(
+        out.status.success(),
+        "homer {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn train_render_eval_write_their_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    let out = dir.path().join("out");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    ok(&[
+        "--set",
+        "synth.test_views=2",
+        "synth",
+        "--out",
+        &s(&scene),
+        "--views",
+        "6",
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "--objects",
+        "0",
+    ]);
+    let fast = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fast.toml");
+    ok(&[
+        "--config",
+        fast,
+        "--set",
+        "gs.init_random_count=500",
+        "train",
+        "--backend",
+        "gs",
+        "--scene",
+        &s(&scene),
+        "--out",
+        &s(&out),
+        "--steps",
+        "20",
+    ]);
+    for f in ["model.ply", "metrics.json", "run.json", "checkpoint.bin"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(metrics["steps"], 20);
+    assert_eq!(metrics["test_views"], 2);
+    assert!(metrics["psnr"].as_f64().unwrap() > 5.0);
+    let renders: Vec<_> = std::fs::read_dir(out.join("renders/test"))
+        .unwrap()
+        .collect();
+    assert_eq!(renders.len(), 2);
+    // The model reloads and renders a camera path.
+    let frames = dir.path().join("frames");
+    ok(&[
+        "render",
+        "--model",
+        &s(&out.join("model.ply")),
+        "--scene",
+        &s(&scene),
+        "--out",
+        &s(&frames),
+        "--path",
+        "3",
+    ]);
+    assert_eq!(std::fs::read_dir(&frames).unwrap().count(), 3);
+    // Scores against the generator's ground truth folder.
+    let scores = dir.path().join("scores.json");
+    ok(&[
+        "eval",
+        "--renders",
+        &s(&out.join("renders/test")),
+        "--gt",
+        &s(&scene.join("images_4")),
+        "--out",
+        &s(&scores),
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&scores).unwrap()).unwrap();
+    let from_eval = v["mean_psnr"].as_f64().unwrap();
+    let from_train = metrics["psnr"].as_f64().unwrap();
+    assert!(
+        (from_eval - from_train).abs() < 1e-6,
+        "eval {from_eval} vs train {from_train}"
+    );
+    // Resuming continues from the checkpoint's step.
+    ok(&[
+        "--config",
+        fast,
+        "train",
+        "--scene",
+        &s(&scene),
+        "--out",
+        &s(&out),
+        "--steps",
+        "30",
+        "--resume",
+    ]);
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(metrics["resumed_from"], 20);
+    assert_eq!(metrics["steps"], 30);
+    // Clear errors.
+    let nerf = homer(&[
+        "train",
+        "--backend",
+        "nerf",
+        "--scene",
+        &s(&scene),
+        "--out",
+        &s(&out),
+    ]);
+    assert!(
+        !nerf.status.success()
+            && String::from_utf8_lossy(&nerf.stderr).contains("nerf is not built yet")
+    );
+    std::fs::write(
+        dir.path().join("bad.ply"),
+        b"ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty float x\nend_header\n",
+    )
+    .unwrap();
+    let bad = homer(&[
+        "render",
+        "--model",
+        &s(&dir.path().join("bad.ply")),
+        "--scene",
+        &s(&scene),
+        "--out",
+        &s(&frames),
+    ]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("missing property `y`"));
+}
