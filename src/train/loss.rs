@@ -25,33 +25,40 @@ fn gaussian_kernel() -> [f32; 2 * WINDOW_RADIUS + 1] {
     k
 }
 
-/// Separable Gaussian blur of one plane with zero padding.
+/// Separable Gaussian blur of one plane with zero padding. The horizontal pass has a
+/// branch-free interior; the vertical pass adds whole shifted rows, which the compiler
+/// vectorises — the loss is otherwise the most expensive part of a step on small models.
 fn blur(plane: &[f32], w: usize, h: usize, kernel: &[f32]) -> Vec<f32> {
-    let r = WINDOW_RADIUS as isize;
+    let r = WINDOW_RADIUS;
     let mut tmp = vec![0.0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut s = 0.0;
-            for (k, kv) in kernel.iter().enumerate() {
-                let xx = x as isize + k as isize - r;
-                if xx >= 0 && (xx as usize) < w {
-                    s += kv * plane[y * w + xx as usize];
+    for (src, dst) in plane.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+        for (x, out) in dst.iter_mut().enumerate() {
+            if x >= r && x + r < w {
+                let window = &src[x - r..=x + r];
+                *out = window.iter().zip(kernel).map(|(a, k)| a * k).sum();
+            } else {
+                let mut s = 0.0;
+                for (k, kv) in kernel.iter().enumerate() {
+                    let xx = x as isize + k as isize - r as isize;
+                    if xx >= 0 && (xx as usize) < w {
+                        s += kv * src[xx as usize];
+                    }
                 }
+                *out = s;
             }
-            tmp[y * w + x] = s;
         }
     }
     let mut out = vec![0.0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut s = 0.0;
-            for (k, kv) in kernel.iter().enumerate() {
-                let yy = y as isize + k as isize - r;
-                if yy >= 0 && (yy as usize) < h {
-                    s += kv * tmp[yy as usize * w + x];
-                }
+    for (y, dst) in out.chunks_exact_mut(w).enumerate() {
+        for (k, kv) in kernel.iter().enumerate() {
+            let yy = y as isize + k as isize - r as isize;
+            if yy < 0 || yy as usize >= h {
+                continue;
             }
-            out[y * w + x] = s;
+            let src = &tmp[yy as usize * w..(yy as usize + 1) * w];
+            for (d, s) in dst.iter_mut().zip(src) {
+                *d += kv * s;
+            }
         }
     }
     out
@@ -220,6 +227,32 @@ mod tests {
             );
             if ignore[idx / 3] {
                 assert_eq!(an, 0.0);
+            }
+        }
+    }
+
+    #[test]
+    fn blur_matches_a_direct_two_dimensional_sum() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        let (w, h) = (17, 13);
+        let img = random_image(&mut rng, w * h);
+        let k = gaussian_kernel();
+        let fast = blur(&img, w, h, &k);
+        let r = WINDOW_RADIUS as isize;
+        for y in 0..h as isize {
+            for x in 0..w as isize {
+                let mut s = 0.0;
+                for dy in -r..=r {
+                    for dx in -r..=r {
+                        let (xx, yy) = (x + dx, y + dy);
+                        if xx >= 0 && yy >= 0 && xx < w as isize && yy < h as isize {
+                            s += k[(dx + r) as usize]
+                                * k[(dy + r) as usize]
+                                * img[yy as usize * w + xx as usize];
+                        }
+                    }
+                }
+                assert!((fast[y as usize * w + x as usize] - s).abs() < 1e-5);
             }
         }
     }
