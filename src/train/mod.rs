@@ -628,6 +628,32 @@ mod tests {
     }
 
     #[test]
+    fn persistent_non_finite_losses_stop_the_run() {
+        let mut v = view(16, 12);
+        v.image
+            .pixels_mut()
+            .for_each(|p| *p = ::image::Rgb([f32::NAN, 0.5, 0.5]));
+        v.near_far = Some((1.0, 3.0));
+        let input = TrainInput {
+            views: vec![v],
+            points: Vec::new(),
+        };
+        let cfg = GsConfig {
+            steps: 50,
+            init_random_count: 50,
+            max_bad_steps: 3,
+            checkpoint_every: 0,
+            ..GsConfig::default()
+        };
+        let err = train_gs(&input, &cfg, &TrainOptions::default()).unwrap_err();
+        assert!(
+            matches!(err, TrainError::Diverged { step: 4, count: 4 }),
+            "{err}"
+        );
+        assert!(err.to_string().contains("non-finite"));
+    }
+
+    #[test]
     fn scene_scale_follows_camera_spread() {
         let mut a = view(8, 6);
         let mut b = view(8, 6);
