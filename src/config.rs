@@ -16,6 +16,7 @@ pub struct Config {
     pub synth: crate::synth::SynthConfig,
     pub inpaint: crate::inpaint::InpaintConfig,
     pub homm: crate::homm::HommConfig,
+    pub gs: crate::train::GsConfig,
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -6,6 +6,7 @@
 
 pub mod config;
 pub mod eval;
+pub mod field;
 pub mod fsutil;
 pub mod geometry;
 pub mod homm;
@@ -13,6 +14,8 @@ pub mod image;
 pub mod inpaint;
 pub mod models;
 pub mod progress;
+pub mod render;
 pub mod report;
 pub mod scene;
 pub mod synth;
+pub mod train;

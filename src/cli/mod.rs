@@ -6,10 +6,13 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
+mod eval;
 mod info;
 mod masks;
 mod remove;
+mod render;
 mod synth;
+mod train;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -57,6 +60,12 @@ enum Command {
     Masks(masks::MasksArgs),
     /// Remove the prompted objects from every view: masks, then inpainting across views.
     Remove(remove::RemoveArgs),
+    /// Train a radiance field on a scene's training views and score its held-out views.
+    Train(train::TrainArgs),
+    /// Render a trained model at a scene's test poses or along a camera path.
+    Render(render::RenderArgs),
+    /// Score a folder of renders against ground truth (PSNR, SSIM; full image and mask bbox).
+    Eval(eval::EvalArgs),
 }
 
 pub fn main() -> std::process::ExitCode {
@@ -67,6 +76,9 @@ pub fn main() -> std::process::ExitCode {
         Command::Info(args) => info::run(&cli.common, args),
         Command::Masks(args) => masks::run(&cli.common, args),
         Command::Remove(args) => remove::run(&cli.common, args),
+        Command::Train(args) => train::run(&cli.common, args),
+        Command::Render(args) => render::run(&cli.common, args),
+        Command::Eval(args) => eval::run(&cli.common, args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
