@@ -44,11 +44,37 @@ pub fn load<T: Serialize + DeserializeOwned + Default>(
     file: Option<&Path>,
     overrides: &[String],
 ) -> Result<T, ConfigError> {
+    load_with_preset(None, file, overrides)
+}
+
+/// A named TOML preset built into the binary (e.g. the demo's), applied over the defaults and
+/// under the file and the overrides.
+#[derive(Clone, Copy, Debug)]
+pub struct Preset<'a> {
+    pub name: &'a str,
+    pub toml: &'a str,
+}
+
+/// Like [`load`], with `preset` layered between the defaults and the file.
+pub fn load_with_preset<T: Serialize + DeserializeOwned + Default>(
+    preset: Option<Preset<'_>>,
+    file: Option<&Path>,
+    overrides: &[String],
+) -> Result<T, ConfigError> {
     let mut value = toml::Value::try_from(T::default()).map_err(|e| ConfigError::Invalid {
         origin: "defaults".into(),
         message: e.to_string(),
     })?;
     let mut origin = "defaults".to_string();
+    if let Some(preset) = preset {
+        let preset_value: toml::Value =
+            toml::from_str(preset.toml).map_err(|source| ConfigError::Parse {
+                path: PathBuf::from(preset.name),
+                source: Box::new(source),
+            })?;
+        merge(&mut value, preset_value);
+        origin = format!("preset {}", preset.name);
+    }
     if let Some(path) = file {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
             path: path.to_path_buf(),

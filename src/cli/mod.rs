@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
+mod demo;
 mod eval;
 mod info;
 mod masks;
@@ -44,9 +45,22 @@ pub struct CommonArgs {
 impl CommonArgs {
     /// Loads the configuration, with `extra` overrides (from subcommand flags) applied last.
     pub fn load_config(&self, extra: &[String]) -> anyhow::Result<homer::config::Config> {
+        self.load_config_with_preset(None, extra)
+    }
+
+    /// Like `load_config`, with a built-in preset under the `--config` file.
+    pub fn load_config_with_preset(
+        &self,
+        preset: Option<homer::config::Preset<'_>>,
+        extra: &[String],
+    ) -> anyhow::Result<homer::config::Config> {
         let mut all = self.overrides.clone();
         all.extend_from_slice(extra);
-        Ok(homer::config::load(self.config.as_deref(), &all)?)
+        Ok(homer::config::load_with_preset(
+            preset,
+            self.config.as_deref(),
+            &all,
+        )?)
     }
 }
 
@@ -54,6 +68,8 @@ impl CommonArgs {
 enum Command {
     /// Generate a procedural removal scene with exact ground truth.
     Synth(synth::SynthArgs),
+    /// Run the whole pipeline on a generated scene: synth, masks, removal, splats, renders, scores.
+    Demo(demo::DemoArgs),
     /// Print what a scene folder contains, as homer loads it.
     Info(info::InfoArgs),
     /// Propagate object masks from prompts on one view to every view (HoMM).
@@ -73,6 +89,7 @@ pub fn main() -> std::process::ExitCode {
     homer::progress::init_logging(cli.common.verbose);
     let result = match cli.command {
         Command::Synth(args) => synth::run(&cli.common, args),
+        Command::Demo(args) => demo::run(&cli.common, args),
         Command::Info(args) => info::run(&cli.common, args),
         Command::Masks(args) => masks::run(&cli.common, args),
         Command::Remove(args) => remove::run(&cli.common, args),

@@ -7,11 +7,15 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 
+use homer::config::Config;
 use homer::field::gs::ply;
+use homer::homm::Prompts;
+use homer::report::RunReport;
 use homer::scene::{LoadOptions, Scene, Split};
-use homer::train::{self, TrainOptions, scene_input};
+use homer::train::{self, TrainInput, TrainOptions, scene_input};
 
 use super::CommonArgs;
+use super::remove::remove_and_write;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Backend {
@@ -58,24 +62,30 @@ pub fn render_name(name: &str) -> String {
 }
 
 pub fn run(common: &CommonArgs, args: TrainArgs) -> anyhow::Result<()> {
+    let config = common.load_config(&steps_override(&args))?;
+    train_with_config(&config, &args)?;
+    Ok(())
+}
+
+/// `--steps N` as a configuration override.
+pub(super) fn steps_override(args: &TrainArgs) -> Vec<String> {
+    args.steps
+        .map(|s| format!("gs.steps={s}"))
+        .into_iter()
+        .collect()
+}
+
+/// The whole `homer train` run for a configuration already loaded; returns the metrics it
+/// wrote to `OUT/metrics.json`.
+pub(super) fn train_with_config(
+    config: &Config,
+    args: &TrainArgs,
+) -> anyhow::Result<serde_json::Value> {
     if args.backend == Backend::Nerf {
         bail!("--backend nerf is not built yet; use --backend gs");
     }
-    if args.prompts.is_some() {
-        // The removal stage hands its inpainted views to `train::train_gs` in memory as a
-        // `TrainInput`; wiring it here waits for `homer remove`'s library entry point.
-        bail!(
-            "--prompts: object removal before training is not wired into `homer train` yet; run `homer remove` separately"
-        );
-    }
-    let extra: Vec<String> = args
-        .steps
-        .map(|s| format!("gs.steps={s}"))
-        .into_iter()
-        .collect();
-    let config = common.load_config(&extra)?;
     let cfg = &config.gs;
-    let mut report = homer::report::RunReport::new("train", &config);
+    let mut report = homer::report::RunReport::new("train", config);
     let scene = report
         .stage("load scene", || {
             Scene::load(
@@ -86,11 +96,16 @@ pub fn run(common: &CommonArgs, args: TrainArgs) -> anyhow::Result<()> {
             )
         })
         .with_context(|| format!("loading the scene {}", args.scene.display()))?;
-    let input = report
+    let mut input = report
         .stage("load views", || {
             scene_input::train_input(&scene, args.ignore_masks)
         })
         .context("reading the training views")?;
+    if let Some(prompts_path) = &args.prompts {
+        let prompts = Prompts::load(prompts_path)?;
+        remove_before_training(config, &mut input, &prompts, &args.out, &mut report)
+            .with_context(|| format!("removing the objects of {}", prompts_path.display()))?;
+    }
     let test_views = scene_input::views_from_scene(&scene, Split::Test, false)
         .context("reading the test views")?;
     tracing::info!(
@@ -180,5 +195,36 @@ pub fn run(common: &CommonArgs, args: TrainArgs) -> anyhow::Result<()> {
         test_views.len(),
         args.out.display()
     );
+    Ok(metrics)
+}
+
+/// Runs `homer remove` on the training views (the prompted view must be one of them) and swaps
+/// the inpainted images into `input` in memory; the removal's files go to `out/remove/`.
+pub(super) fn remove_before_training(
+    config: &Config,
+    input: &mut TrainInput,
+    prompts: &Prompts,
+    out: &Path,
+    report: &mut RunReport,
+) -> anyhow::Result<()> {
+    let names: Vec<String> = input.views.iter().map(|v| v.name.clone()).collect();
+    if !names.contains(&prompts.view) {
+        bail!(
+            "the prompted view {} is not a training view (training views: {} …)",
+            prompts.view,
+            names.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
+        );
+    }
+    let images: Vec<_> = input.views.iter().map(|v| v.image.clone()).collect();
+    let removal = remove_and_write(
+        config,
+        &images,
+        &names,
+        prompts,
+        &out.join("remove"),
+        report,
+    )?;
+    // The removal keeps the order it was given, so image v belongs to training view v.
+    input.replace_images(removal.fill.images)?;
     Ok(())
 }
