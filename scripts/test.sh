@@ -4,4 +4,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 source scripts/env.sh
+# The ONNX tests must run here, not skip: set-up fetched the runtime.
+export HOMER_REQUIRE_ORT=1
 cargo test --locked "$@"

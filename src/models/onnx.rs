@@ -208,8 +208,19 @@ impl OnnxModel {
 
 /// Whether a runtime library can be found at all: tests that need one skip (with a message)
 /// when it cannot, so a machine without `scripts/fetch_onnxruntime.sh` still runs the rest.
+/// With `HOMER_REQUIRE_ORT` set (scripts/test.sh, hence CI) a missing library is a test failure
+/// instead, so the ONNX tests can never be skipped silently where they are meant to run.
 pub fn runtime_available() -> bool {
-    environment(None).is_ok()
+    match environment(None) {
+        Ok(_) => true,
+        Err(err) => {
+            assert!(
+                std::env::var_os("HOMER_REQUIRE_ORT").is_none(),
+                "HOMER_REQUIRE_ORT is set but ONNX Runtime is unavailable: {err}"
+            );
+            false
+        }
+    }
 }
 
 #[cfg(test)]

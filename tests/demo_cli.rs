@@ -1,0 +1,90 @@
+//! `homer demo` end to end on a small generated scene: every stage runs, every promised output
+//! is written, the scores are real (masks found, renders scored), and a second run refuses to
+//! write into the same folder.
+
+use std::path::Path;
+use std::process::Command;
+
+fn homer() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_homer"))
+}
+
+#[test]
+fn demo_runs_every_stage_and_never_overwrites() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let args = [
+        "demo",
+        "--out",
+        out.to_str().unwrap(),
+        "--views",
+        "8",
+        "--test-views",
+        "2",
+        "--width",
+        "160",
+        "--height",
+        "120",
+        "--steps",
+        "80",
+        "--seed",
+        "1",
+    ];
+    let run = homer().args(args).output().unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "demo failed:\n{stdout}\n{stderr}");
+
+    for rel in [
+        "scene/split.json",
+        "prompts.json",
+        "gs/model.ply",
+        "gs/metrics.json",
+        "gs/run.json",
+        "gs/remove/masks/summary.json",
+        "scores.json",
+        "demo.json",
+    ] {
+        assert!(out.join(rel).is_file(), "missing {rel}");
+    }
+    let count = |d: &Path| std::fs::read_dir(d).unwrap().count();
+    assert_eq!(
+        count(&out.join("gs/remove/inpainted")),
+        8,
+        "one inpainted image per training view"
+    );
+    assert_eq!(
+        count(&out.join("gs/renders/test")),
+        2,
+        "one render per test view"
+    );
+
+    let demo: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("demo.json")).unwrap()).unwrap();
+    let metric = |k: &str| {
+        demo["metrics"][k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("metric {k}"))
+    };
+    // HoMM's own test asserts 0.85 on generated scenes; 0.8 leaves room for the smaller images.
+    assert!(
+        metric("mask_iou_mean") > 0.8,
+        "mask IoU {}",
+        metric("mask_iou_mean")
+    );
+    let psnr = metric("test_psnr");
+    assert!(psnr.is_finite() && psnr > 12.0, "held-out PSNR {psnr}");
+    assert!(metric("inpaint_psnr_in_mask").is_finite());
+    let stages: Vec<&str> = demo["timings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["stage"].as_str().unwrap())
+        .collect();
+    assert!(stages.contains(&"remove + train + render"), "{stages:?}");
+
+    let again = homer().args(args).output().unwrap();
+    assert!(!again.status.success());
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(err.contains("not empty"), "{err}");
+}
