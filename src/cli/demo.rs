@@ -27,6 +27,8 @@ const DEMO_PRESET: Preset<'static> = Preset {
     toml: include_str!("../../configs/fast.toml"),
 };
 
+const DEFAULT_DEMO_STEPS: u64 = 600;
+
 #[derive(Args, Debug)]
 pub struct DemoArgs {
     /// Output folder (created; must be empty or absent: nothing is overwritten).
@@ -47,12 +49,22 @@ pub struct DemoArgs {
     pub objects: Option<u32>,
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Splat training steps (default: the preset's gs.steps).
+    /// Splat training steps (default: 600, unless `--config` or `--set gs.steps=` says otherwise).
     #[arg(long)]
     pub steps: Option<u64>,
 }
 
 pub fn run(common: &CommonArgs, args: DemoArgs) -> anyhow::Result<()> {
+    // The fast preset's 1500 steps take a quarter of an hour on two cores; the demo is meant to
+    // show every stage in a few minutes, so it trains less unless told otherwise.
+    let user_sets_steps = common.config.is_some()
+        || common
+            .overrides
+            .iter()
+            .any(|o| o.trim_start().starts_with("gs.steps"));
+    let steps = args
+        .steps
+        .or((!user_sets_steps).then_some(DEFAULT_DEMO_STEPS));
     let mut extra = Vec::new();
     for (key, value) in [
         ("synth.views", args.views.map(|v| v.to_string())),
@@ -61,7 +73,7 @@ pub fn run(common: &CommonArgs, args: DemoArgs) -> anyhow::Result<()> {
         ("synth.height", args.height.map(|v| v.to_string())),
         ("synth.objects", args.objects.map(|v| v.to_string())),
         ("synth.seed", args.seed.map(|v| v.to_string())),
-        ("gs.steps", args.steps.map(|v| v.to_string())),
+        ("gs.steps", steps.map(|v| v.to_string())),
     ] {
         if let Some(value) = value {
             extra.push(format!("{key}={value}"));

@@ -225,6 +225,13 @@ pub(super) fn remove_before_training(
         report,
     )?;
     // The removal keeps the order it was given, so image v belongs to training view v.
+    let dropped = scene_input::drop_points_inside_masks(input, &removal.masks.union_masks);
+    tracing::info!(
+        dropped,
+        kept = input.points.len(),
+        "sparse points on the removed objects dropped"
+    );
+    report.metric("points_dropped_on_removed_objects", dropped);
     input.replace_images(removal.fill.images)?;
     Ok(())
 }

@@ -1,6 +1,9 @@
 //! Turning a loaded `Scene` into the trainer's in-memory views: images read once, masks
 //! optionally used as ignore masks, sparse points converted for initialisation.
 
+use nalgebra::Point3;
+
+use crate::image::Mask;
 use crate::scene::{Scene, SceneError, Split};
 
 use super::{TrainInput, TrainView};
@@ -49,4 +52,71 @@ pub fn train_input(scene: &Scene, ignore_masks: bool) -> Result<TrainInput, Scen
             })
             .collect(),
     })
+}
+
+/// Drops the sparse points that lie on removed objects: a point is dropped when, among the
+/// views whose frame it projects into, most see it inside their `masks[v]` (same order as
+/// `input.views`). Without this, an empty-scene model starts with splats coloured like the
+/// objects, which the inpainted views must then fight, and faint ghosts of the objects remain.
+/// Returns how many points were dropped.
+pub fn drop_points_inside_masks(input: &mut TrainInput, masks: &[Mask]) -> usize {
+    let before = input.points.len();
+    let views = &input.views;
+    input.points.retain(|(xyz, _)| {
+        let world = Point3::new(xyz[0] as f64, xyz[1] as f64, xyz[2] as f64);
+        let (mut seen, mut inside) = (0usize, 0usize);
+        for (view, mask) in views.iter().zip(masks) {
+            let cam = view.cam_to_world.world_to_camera(&world);
+            let Some((u, v)) = view.camera.project_pinhole(&cam) else {
+                continue;
+            };
+            let (x, y) = (u.floor() as i64, v.floor() as i64);
+            if x < 0 || y < 0 || x >= mask.width() as i64 || y >= mask.height() as i64 {
+                continue;
+            }
+            seen += 1;
+            inside += mask.get(x, y) as usize;
+        }
+        seen == 0 || 2 * inside <= seen
+    });
+    before - input.points.len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Camera, Pose};
+    use nalgebra::Vector3;
+
+    #[test]
+    fn points_seen_inside_the_masks_are_dropped() {
+        let camera = Camera::pinhole(1, 40, 30, 30.0, 30.0, 20.0, 15.0);
+        let view = |x: f64| TrainView {
+            name: format!("v{x}"),
+            image: crate::image::RgbImage::new(40, 30),
+            camera: camera.clone(),
+            cam_to_world: Pose::look_at(
+                Point3::new(x, 0.0, -5.0),
+                Point3::new(x, 0.0, 0.0),
+                Vector3::new(0.0, -1.0, 0.0),
+            ),
+            ignore: None,
+            near_far: None,
+        };
+        let mut input = TrainInput {
+            views: vec![view(0.0), view(0.1)],
+            points: vec![
+                ([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]), // on the axis: inside the central mask
+                ([2.0, 1.5, 0.0], [0.0, 1.0, 0.0]), // off to the side: outside it
+                ([0.0, 0.0, -10.0], [0.0, 0.0, 1.0]), // behind every camera: kept
+            ],
+        };
+        let central = Mask::from_fn(40, 30, |x, y| {
+            (15..25).contains(&x) && (10..20).contains(&y)
+        });
+        let dropped = drop_points_inside_masks(&mut input, &[central.clone(), central]);
+        assert_eq!(dropped, 1);
+        assert_eq!(input.points.len(), 2);
+        assert_eq!(input.points[0].1, [0.0, 1.0, 0.0]);
+    }
 }
