@@ -117,6 +117,9 @@ pub struct InpaintConfig {
     pub ring_px: u32,
     /// Pixels of another view's object mask, dilated by this, are never used as background.
     pub background_mask_margin_px: u32,
+    /// The masks are dilated by this many pixels before filling, so the objects' anti-aliased
+    /// edges and a slightly tight segmentation leave no halo (SPIn-NeRF dilates its masks too).
+    pub mask_dilation_px: u32,
     pub patchmatch: PatchMatchConfig,
 }
 
@@ -133,6 +136,7 @@ impl Default for InpaintConfig {
             background_max_ring_error: 0.08,
             ring_px: 4,
             background_mask_margin_px: 2,
+            mask_dilation_px: 2,
             patchmatch: PatchMatchConfig::default(),
         }
     }

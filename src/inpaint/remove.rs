@@ -56,7 +56,17 @@ pub fn remove(
     let masks = propagate_masks(images, view_names, prompts, matcher, segmenter, homm)?;
     let masks_seconds = start.elapsed().as_secs_f64();
     let start = Instant::now();
-    let fill = fill_views(&view_set(images, &masks), inpainter, config)?;
+    let fill = if config.mask_dilation_px > 0 {
+        let r = config.mask_dilation_px;
+        let mut grown = masks.clone();
+        grown.union_masks.iter_mut().for_each(|m| *m = m.dilated(r));
+        for objects in &mut grown.object_masks {
+            objects.iter_mut().for_each(|m| *m = m.dilated(r));
+        }
+        fill_views(&view_set(images, &grown), inpainter, config)?
+    } else {
+        fill_views(&view_set(images, &masks), inpainter, config)?
+    };
     Ok(Removal {
         masks,
         fill,
