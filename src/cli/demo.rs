@@ -65,8 +65,7 @@ pub fn run(common: &CommonArgs, args: DemoArgs) -> anyhow::Result<()> {
     let steps = args
         .steps
         .or((!user_sets_steps).then_some(DEFAULT_DEMO_STEPS));
-    let mut extra = Vec::new();
-    for (key, value) in [
+    let extra = super::flag_overrides(&[
         ("synth.views", args.views.map(|v| v.to_string())),
         ("synth.test_views", args.test_views.map(|v| v.to_string())),
         ("synth.width", args.width.map(|v| v.to_string())),
@@ -74,11 +73,7 @@ pub fn run(common: &CommonArgs, args: DemoArgs) -> anyhow::Result<()> {
         ("synth.objects", args.objects.map(|v| v.to_string())),
         ("synth.seed", args.seed.map(|v| v.to_string())),
         ("gs.steps", steps.map(|v| v.to_string())),
-    ] {
-        if let Some(value) = value {
-            extra.push(format!("{key}={value}"));
-        }
-    }
+    ]);
     let config = common.load_config_with_preset(Some(DEMO_PRESET), &extra)?;
     if config.synth.objects == 0 {
         bail!("the demo removes objects: synth.objects must be at least 1");

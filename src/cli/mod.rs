@@ -64,6 +64,15 @@ impl CommonArgs {
     }
 }
 
+/// Subcommand flags given on the command line, as `section.field=value` overrides applied after
+/// `--config` and `--set` (flags left out are skipped).
+pub fn flag_overrides(flags: &[(&str, Option<String>)]) -> Vec<String> {
+    flags
+        .iter()
+        .filter_map(|(key, value)| value.as_ref().map(|v| format!("{key}={v}")))
+        .collect()
+}
+
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Generate a procedural removal scene with exact ground truth.

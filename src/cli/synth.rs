@@ -27,19 +27,13 @@ pub struct SynthArgs {
 }
 
 pub fn run(common: &CommonArgs, args: SynthArgs) -> anyhow::Result<()> {
-    let mut extra = Vec::new();
-    let pairs = [
-        ("views", args.views.map(|v| v.to_string())),
-        ("width", args.width.map(|v| v.to_string())),
-        ("height", args.height.map(|v| v.to_string())),
-        ("objects", args.objects.map(|v| v.to_string())),
-        ("seed", args.seed.map(|v| v.to_string())),
-    ];
-    for (k, v) in pairs {
-        if let Some(v) = v {
-            extra.push(format!("synth.{k}={v}"));
-        }
-    }
+    let extra = super::flag_overrides(&[
+        ("synth.views", args.views.map(|v| v.to_string())),
+        ("synth.width", args.width.map(|v| v.to_string())),
+        ("synth.height", args.height.map(|v| v.to_string())),
+        ("synth.objects", args.objects.map(|v| v.to_string())),
+        ("synth.seed", args.seed.map(|v| v.to_string())),
+    ]);
     let config = common.load_config(&extra)?;
     let synth = &config.synth;
     let mut report = homer::report::RunReport::new("synth", &config);

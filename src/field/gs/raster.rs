@@ -271,17 +271,8 @@ fn project_parts(splats: &Splats, i: usize, cam: &RenderCamera) -> Option<Projec
         (hf - cam.cy) / cam.fy + margin_y,
     );
     let clamped = [tx != x, ty != y];
-    let j = [
-        [cam.fx / z, 0.0, -cam.fx * tx / z],
-        [0.0, cam.fy / z, -cam.fy * ty / z],
-    ];
     // M = J W (2×3), Σ2 = M Σ Mᵀ
-    let mut mm = [[0.0f32; 3]; 2];
-    for r in 0..2 {
-        for c in 0..3 {
-            mm[r][c] = j[r][0] * w[0][c] + j[r][1] * w[1][c] + j[r][2] * w[2][c];
-        }
-    }
+    let mm = projection_jacobian(cam, w, tx, ty, z);
     let mut ms = [[0.0f32; 3]; 2];
     for r in 0..2 {
         for c in 0..3 {
@@ -703,16 +694,7 @@ fn splat_backward(
     let w = &cam.rot;
     let z = parts.p_cam[2];
     let (tx, ty) = (parts.tx, parts.ty);
-    let j = [
-        [cam.fx / z, 0.0, -cam.fx * tx / z],
-        [0.0, cam.fy / z, -cam.fy * ty / z],
-    ];
-    let mut mm = [[0.0f32; 3]; 2];
-    for r in 0..2 {
-        for c in 0..3 {
-            mm[r][c] = j[r][0] * w[0][c] + j[r][1] * w[1][c] + j[r][2] * w[2][c];
-        }
-    }
+    let mm = projection_jacobian(cam, w, tx, ty, z);
     // ∂L/∂Σ = Mᵀ G M
     let mut g_cov3 = [[0.0f32; 3]; 3];
     for a in 0..3 {
@@ -827,6 +809,29 @@ fn splat_backward(
         out.quat[k] = (gq[k] - qn[k] * dot) / parts.quat_norm;
     }
     out
+}
+
+/// M = J·W (2×3): the EWA projection's Jacobian J at the (clamped) normalised position (tx, ty)
+/// and depth z, times the world-to-camera rotation W. Forward and backward both use it, so
+/// Σ2 = M Σ Mᵀ is computed one way only.
+fn projection_jacobian(
+    cam: &RenderCamera,
+    w: &[[f32; 3]; 3],
+    tx: f32,
+    ty: f32,
+    z: f32,
+) -> [[f32; 3]; 2] {
+    let j = [
+        [cam.fx / z, 0.0, -cam.fx * tx / z],
+        [0.0, cam.fy / z, -cam.fy * ty / z],
+    ];
+    let mut mm = [[0.0f32; 3]; 2];
+    for r in 0..2 {
+        for c in 0..3 {
+            mm[r][c] = j[r][0] * w[0][c] + j[r][1] * w[1][c] + j[r][2] * w[2][c];
+        }
+    }
+    mm
 }
 
 #[cfg(test)]
