@@ -173,7 +173,8 @@ impl Gradients {
 
 type Mat3 = [[f32; 3]; 3];
 
-fn quat_to_rot(q: [f32; 4]) -> ([f32; 4], f32, Mat3) {
+/// Normalised quaternion (w, x, y, z), its norm before normalising, and its rotation matrix.
+pub(crate) fn quat_to_rot(q: [f32; 4]) -> ([f32; 4], f32, Mat3) {
     let norm = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
         .sqrt()
         .max(1e-12);
