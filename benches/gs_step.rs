@@ -1,16 +1,22 @@
-//! Training-step cost of the Gaussian rasteriser against image size and splat count, with the
-//! forward (render), the loss and the backward timed apart. Random splats fill a unit cube in
-//! front of the camera with sizes of a few pixels, like a model mid-training.
+//! Training-step cost of the Gaussian rasteriser against image size and splat count, through
+//! the path training uses (the rasteriser and loss custom ops on flex + burn autodiff), with the
+//! forward (splats to tensors and the op's render), the loss and the backward (autodiff,
+//! including the op's hand-written backward and reading the gradients back) timed apart.
+//! The last column is the rasteriser's backward alone, called directly. Random splats fill a
+//! unit cube in front of the camera with sizes of a few pixels, like a model mid-training.
 //!
 //! Run: `cargo bench --bench gs_step` (prints a table; `GS_BENCH_QUICK=1` for one small row).
 
 use std::time::Instant;
 
+use burn::tensor::{Device, Tensor, TensorData};
+use homer::field::gs::op::{RasterSettings, SplatTensors};
 use homer::field::gs::raster::{RenderCamera, backward, render};
 use homer::field::gs::sh;
 use homer::field::gs::splats::{SplatInit, Splats, logit};
 use homer::scene::{Camera, Pose};
 use homer::train::loss::photometric_loss;
+use homer::train::loss_op::photometric_loss_fast;
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 
@@ -58,8 +64,12 @@ fn main() {
     let reps = if quick { 3 } else { 5 };
     let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
     println!("threads: {}", rayon::current_num_threads());
-    println!("| image | splats | forward ms | loss ms | backward ms | step ms |");
-    println!("| --- | --- | --- | --- | --- | --- |");
+    println!(
+        "| image | splats | forward ms | loss ms | backward ms | step ms | raster backward alone ms |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    let device = Device::flex();
+    let ad = device.clone().autodiff();
     for &(w, h) in sizes {
         let camera = Camera::pinhole(
             1,
@@ -81,23 +91,42 @@ fn main() {
             .collect();
         for &n in counts {
             let model = splats(n, &mut rng);
-            let (mut tf, mut tl, mut tb) = (Vec::new(), Vec::new(), Vec::new());
+            let (mut tf, mut tl, mut tb, mut tr) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            let target_t = Tensor::<3>::from_data(
+                TensorData::new(target.clone(), [h as usize, w as usize, 3]),
+                &ad,
+            );
+            let settings = RasterSettings {
+                camera: rc.clone(),
+                sh_degree: 3,
+                background: [0.0; 3],
+            };
             for _ in 0..reps {
                 let t0 = Instant::now();
-                let fwd = render(&model, &rc, 3, [0.0; 3]);
+                let leaves = SplatTensors::from_splats(&model, &device, true).expect("flex");
+                let image = leaves.render(&settings);
                 let t1 = Instant::now();
-                let loss = photometric_loss(&fwd.image, &target, None, w as usize, h as usize, 0.2);
+                let loss = photometric_loss_fast(image, target_t.clone(), None, 0.2);
                 let t2 = Instant::now();
-                let grads = backward(&model, &rc, &fwd, &loss.d_render);
+                let grads = loss.backward();
+                let means = leaves.means.grad(&grads).map(|g| g.into_data());
+                let sh_rest = leaves.sh_rest.grad(&grads).map(|g| g.into_data());
                 let t3 = Instant::now();
-                std::hint::black_box(grads);
+                std::hint::black_box((means, sh_rest));
+                let fwd = render(&model, &rc, 3, [0.0; 3]);
+                let reference =
+                    photometric_loss(&fwd.image, &target, None, w as usize, h as usize, 0.2);
+                let t4 = Instant::now();
+                std::hint::black_box(backward(&model, &rc, &fwd, &reference.d_render));
+                let t5 = Instant::now();
                 tf.push((t1 - t0).as_secs_f64() * 1e3);
                 tl.push((t2 - t1).as_secs_f64() * 1e3);
                 tb.push((t3 - t2).as_secs_f64() * 1e3);
+                tr.push((t5 - t4).as_secs_f64() * 1e3);
             }
-            let (f, l, b) = (median(tf), median(tl), median(tb));
+            let (f, l, b, r) = (median(tf), median(tl), median(tb), median(tr));
             println!(
-                "| {w}×{h} | {n} | {f:.1} | {l:.1} | {b:.1} | {:.1} |",
+                "| {w}×{h} | {n} | {f:.1} | {l:.1} | {b:.1} | {:.1} | {r:.1} |",
                 f + l + b
             );
         }

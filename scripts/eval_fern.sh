@@ -3,17 +3,20 @@
 # trains 3DGS for STEPS steps (7000 by default) or until TIME_LIMIT seconds, then prints steps,
 # wall time and held-out PSNR/SSIM from OUT/metrics.json.
 #
-#   scripts/eval_fern.sh [SCENE_DIR] [OUT_DIR]     env: STEPS=7000 TIME_LIMIT=0 CONFIG=configs/default.toml
+#   scripts/eval_fern.sh [SCENE_DIR] [OUT_DIR]
+#   env: STEPS=7000 TIME_LIMIT=0 MAX_SPLATS=150000 CONFIG=configs/default.toml
+# The splat cap keeps a 7k-step run near an hour on two CPU cores; 504×378 views need no more.
 set -euo pipefail
 SCENE=${1:-../shared/data/llff_fern}
 OUT=${2:-/tmp/homer_fern}
 STEPS=${STEPS:-7000}
 TIME_LIMIT=${TIME_LIMIT:-0}
+MAX_SPLATS=${MAX_SPLATS:-150000}
 CONFIG=${CONFIG:-configs/default.toml}
 BIN=${HOMER:-${CARGO_TARGET_DIR:-target}/debug/homer}
 [ -x "$BIN" ] || cargo build --bin homer
 start=$(date +%s)
-"$BIN" --config "$CONFIG" --set gs.time_limit_s="$TIME_LIMIT" \
+"$BIN" --config "$CONFIG" --set gs.time_limit_s="$TIME_LIMIT" --set gs.max_splats="$MAX_SPLATS" \
   train --backend gs --scene "$SCENE" --images images_8 --out "$OUT" --steps "$STEPS"
 end=$(date +%s)
 python3 - "$OUT/metrics.json" "$((end - start))" <<'PY'

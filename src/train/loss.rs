@@ -7,6 +7,9 @@
 //! padding), so ∂L/∂x = G∗(∂s/∂μx) + 2x·G∗(∂s/∂E[x²]) + y·G∗(∂s/∂E[xy]).
 //! Ignored pixels (mask set) contribute neither L1 nor an SSIM term and receive no gradient.
 
+use burn::tensor::module::conv2d;
+use burn::tensor::ops::ConvOptions;
+use burn::tensor::{Device, Tensor, TensorData};
 use rayon::prelude::*;
 
 const WINDOW_RADIUS: usize = 5;
@@ -174,6 +177,92 @@ pub fn photometric_loss(
         psnr: psnr_from_mse(mse) as f32,
         d_render,
     }
+}
+
+/// The same loss in burn tensor operations, for training through burn's autodiff: `render`
+/// and `target` are `[H, W, 3]`, `valid` is `[H, W, 1]` with 1 where a pixel counts (`None`:
+/// all count). Returns the scalar loss; its gradient is burn's, checked in the tests against
+/// the hand-written [`photometric_loss`] above and against finite differences.
+///
+/// The five SSIM moments are blurred by one depthwise separable convolution over 15 channels
+/// (11 + 11 taps instead of 121), with zero padding like the hand-written version.
+pub fn photometric_loss_tensor(
+    render: Tensor<3>,
+    target: Tensor<3>,
+    valid: Option<Tensor<3>>,
+    ssim_lambda: f32,
+) -> Tensor<1> {
+    let [h, w, _] = render.dims();
+    let device = render.device();
+    let (x, n_valid) = match &valid {
+        // Ignored pixels take the target's value, so nothing there (not even through the
+        // SSIM window of a neighbour) depends on the render.
+        Some(v) => (
+            render.clone() * v.clone() + target.clone() * (v.clone().neg() + 1.0),
+            v.clone().sum(),
+        ),
+        None => (
+            render.clone(),
+            Tensor::<1>::from_floats([(w * h) as f32], &device),
+        ),
+    };
+    let denom = n_valid.clamp_min(1.0) * 3.0;
+    let l1 = (x.clone() - target.clone()).abs().sum() / denom.clone();
+    let to_nchw = |t: Tensor<3>| t.permute([2, 0, 1]).unsqueeze::<4>();
+    let (xc, yc) = (to_nchw(x), to_nchw(target));
+    let stacked = Tensor::cat(
+        vec![
+            xc.clone(),
+            yc.clone(),
+            xc.clone() * xc.clone(),
+            yc.clone() * yc.clone(),
+            xc * yc,
+        ],
+        1,
+    );
+    let blurred = separable_blur(stacked, &device);
+    let moment = |k: usize| blurred.clone().narrow(1, 3 * k, 3);
+    let (mu_x, mu_y, e_xx, e_yy, e_xy) = (moment(0), moment(1), moment(2), moment(3), moment(4));
+    let mu_xy = mu_x.clone() * mu_y.clone();
+    let mu_xx = mu_x.clone() * mu_x;
+    let mu_yy = mu_y.clone() * mu_y;
+    let a1 = mu_xy.clone() * 2.0 + C1;
+    let a2 = (e_xy - mu_xy) * 2.0 + C2;
+    let b1 = mu_xx.clone() + mu_yy.clone() + C1;
+    let b2 = (e_xx - mu_xx) + (e_yy - mu_yy) + C2;
+    let ssim_map = (a1 * a2) / (b1 * b2);
+    let ssim_sum = match valid {
+        Some(v) => (ssim_map * v.permute([2, 0, 1]).unsqueeze::<4>()).sum(),
+        None => ssim_map.sum(),
+    };
+    let ssim = ssim_sum / denom;
+    l1 * (1.0 - ssim_lambda) + (ssim.neg() + 1.0) * ssim_lambda
+}
+
+fn separable_blur(x: Tensor<4>, device: &Device) -> Tensor<4> {
+    let channels = x.dims()[1];
+    let taps = 2 * WINDOW_RADIUS + 1;
+    let kernel = gaussian_kernel();
+    let repeated: Vec<f32> = (0..channels).flat_map(|_| kernel).collect();
+    let vertical = Tensor::<4>::from_data(
+        TensorData::new(repeated.clone(), [channels, 1, taps, 1]),
+        device,
+    );
+    let horizontal =
+        Tensor::<4>::from_data(TensorData::new(repeated, [channels, 1, 1, taps]), device);
+    let r = WINDOW_RADIUS;
+    let x = conv2d(
+        x,
+        vertical,
+        None,
+        ConvOptions::new([1, 1], [r, 0], [1, 1], channels),
+    );
+    conv2d(
+        x,
+        horizontal,
+        None,
+        ConvOptions::new([1, 1], [0, r], [1, 1], channels),
+    )
 }
 
 /// PSNR in dB of a mean squared error for signals in [0, 1] (capped at 100 dB for identical images).

@@ -2,8 +2,9 @@
 //!
 //! The entry point, [`train_gs`], takes images, cameras, poses and optional ignore masks
 //! directly (no files), so `homer train` can hand over views read from disk and the removal
-//! pipeline its inpainted views alike. The loop: pick a training view, render, photometric
-//! loss, hand-written backward, Adam with per-group learning rates (means decay to 0.01×),
+//! pipeline its inpainted views alike. The loop: pick a training view, render through the
+//! rasteriser's burn op, photometric loss in burn, burn autodiff (the op's backward is
+//! hand-written; see `step`), Adam with per-group learning rates (means decay to 0.01×),
 //! densification, checkpoints. Non-finite losses or gradients skip the step with a warning;
 //! too many in a row stop the run with an error rather than produce a garbage model.
 //!
@@ -15,7 +16,9 @@ pub mod adam;
 pub mod checkpoint;
 pub mod densify;
 pub mod loss;
+pub mod loss_op;
 pub mod scene_input;
+pub mod step;
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -23,14 +26,17 @@ use std::time::Instant;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
+use crate::field::gs::op::UnsupportedDevice;
 use crate::field::gs::raster::{self, RasterError, RenderCamera};
 use crate::field::gs::sh;
 use crate::field::gs::splats::{self, Group, Splats};
 use crate::image::{Mask, RgbImage};
 use crate::scene::{Camera, Pose};
 use adam::Adam;
+use burn::tensor::Device;
 use checkpoint::{Checkpoint, CheckpointError};
 use densify::DensifyState;
+use step::{StepOutput, StepTarget};
 
 /// Configuration section `[gs]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -221,6 +227,8 @@ pub enum TrainError {
     NoCheckpoint(PathBuf),
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+    #[error(transparent)]
+    Device(#[from] UnsupportedDevice),
 }
 
 /// The scene scale gsplat uses: 1.1 × the largest distance of a camera centre from their mean.
@@ -328,12 +336,6 @@ fn initial_splats(
     )
 }
 
-struct PreparedView {
-    camera: RenderCamera,
-    target: Vec<f32>,
-    ignore: Option<Vec<bool>>,
-}
-
 fn prepare(view: &TrainView) -> Result<PreparedView, TrainError> {
     let camera = RenderCamera::new(&view.camera, &view.cam_to_world).map_err(|source| {
         TrainError::Camera {
@@ -371,6 +373,17 @@ fn prepare(view: &TrainView) -> Result<PreparedView, TrainError> {
     })
 }
 
+struct PreparedView {
+    camera: RenderCamera,
+    target: Vec<f32>,
+    ignore: Option<Vec<bool>>,
+}
+
+/// The device training runs on: burn's flex backend, with autodiff for the step's graph.
+fn training_device() -> Device {
+    Device::flex()
+}
+
 /// Trains a Gaussian splat model on `input.views`.
 pub fn train_gs(
     input: &TrainInput,
@@ -380,7 +393,20 @@ pub fn train_gs(
     if input.views.is_empty() {
         return Err(TrainError::NoViews);
     }
-    let views: Vec<PreparedView> = input.views.iter().map(prepare).collect::<Result<_, _>>()?;
+    let device = training_device();
+    let views: Vec<StepTarget> = input
+        .views
+        .iter()
+        .map(|v| {
+            let p = prepare(v)?;
+            Ok(StepTarget::new(
+                p.camera,
+                p.target,
+                p.ignore,
+                &device.clone().autodiff(),
+            ))
+        })
+        .collect::<Result<_, TrainError>>()?;
     let scale = scene_scale(&input.views);
     let (mut splats, mut adam, mut densify, start_step, init) =
         match (&opts.checkpoint, opts.resume) {
@@ -474,23 +500,18 @@ pub fn train_gs(
         } else {
             cfg.background
         };
-        let fwd = raster::render(&splats, &view.camera, degree, background);
-        let loss = loss::photometric_loss(
-            &fwd.image,
-            &view.target,
-            view.ignore.as_deref(),
-            fwd.width,
-            fwd.height,
-            cfg.ssim_lambda,
-        );
-        let grads = raster::backward(&splats, &view.camera, &fwd, &loss.d_render);
+        let StepOutput {
+            loss: loss_value,
+            psnr,
+            grads,
+        } = step::loss_and_gradients(&splats, view, degree, background, cfg.ssim_lambda, &device)?;
         step += 1;
-        if !loss.loss.is_finite() || !grads.all_finite() {
+        if !loss_value.is_finite() || !grads.all_finite() {
             skipped += 1;
             bad_run += 1;
             tracing::warn!(
                 step,
-                loss = loss.loss,
+                loss = loss_value,
                 "non-finite loss or gradient: step skipped"
             );
             if bad_run > cfg.max_bad_steps {
@@ -531,14 +552,14 @@ pub fn train_gs(
             );
         }
         ema_loss = if ema_loss.is_nan() {
-            loss.loss
+            loss_value
         } else {
-            0.9 * ema_loss + 0.1 * loss.loss
+            0.9 * ema_loss + 0.1 * loss_value
         };
         ema_psnr = if ema_psnr.is_nan() {
-            loss.psnr
+            psnr
         } else {
-            0.9 * ema_psnr + 0.1 * loss.psnr
+            0.9 * ema_psnr + 0.1 * psnr
         };
         if step.is_multiple_of(10) || step == cfg.steps {
             if let Some(b) = &bar {

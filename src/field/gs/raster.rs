@@ -8,10 +8,8 @@
 //!
 //! Backward walks each pixel's list back to front, recovering the transmittance before every
 //! splat by division (α ≤ 0.99 keeps that stable), then chains the 2D gradients through the
-//! projection to the splat parameters. One deliberate omission: the view direction used for
-//! the SH colour depends on the mean, and that path is not differentiated (gradients reach
-//! the SH coefficients, not the means, through colour), as in several 3DGS ports; with
-//! degree 0 colours the gradient is exact.
+//! projection to the splat parameters, including the path through the SH view direction
+//! (colour depends on the mean via d = (μ − c)/|μ − c|).
 //!
 //! The splat footprint is the square of half-width `ceil(k·σ_max)` with `k = sqrt(2 ln(255 o))`,
 //! the distance beyond which `o·exp(−½m²) < 1/255` anyway, so tiling drops nothing the
@@ -300,7 +298,8 @@ fn project_parts(splats: &Splats, i: usize, cam: &RenderCamera) -> Option<Projec
     })
 }
 
-fn view_dir(splats: &Splats, i: usize, cam: &RenderCamera) -> [f32; 3] {
+/// Unit direction from the camera centre to splat `i`, and the distance it was divided by.
+fn view_dir(splats: &Splats, i: usize, cam: &RenderCamera) -> ([f32; 3], f32) {
     let m = splats.mean(i);
     let d = [
         m[0] - cam.center[0],
@@ -308,12 +307,12 @@ fn view_dir(splats: &Splats, i: usize, cam: &RenderCamera) -> [f32; 3] {
         m[2] - cam.center[2],
     ];
     let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
-    [d[0] / n, d[1] / n, d[2] / n]
+    ([d[0] / n, d[1] / n, d[2] / n], n)
 }
 
 /// Colour of splat `i` seen from `cam`, before the clamp at zero.
 fn sh_color(splats: &Splats, i: usize, cam: &RenderCamera, degree: u32) -> [f32; 3] {
-    let y = sh::basis(degree, view_dir(splats, i, cam));
+    let y = sh::basis(degree, view_dir(splats, i, cam).0);
     let mut c = [0.5f32; 3];
     for (k, yk) in y.iter().enumerate().take(sh::num_coeffs(degree)) {
         let coeff = splats.sh_coeff(i, k);
@@ -665,15 +664,24 @@ fn splat_backward(
     out.opacity_logit = g[8] * proj.opacity * (1.0 - proj.opacity);
     // Colour through the clamp and the SH basis.
     let raw = sh_color(splats, i, cam, sh_degree);
-    let y = sh::basis(sh_degree, view_dir(splats, i, cam));
+    let (dir, dir_len) = view_dir(splats, i, cam);
+    let y = sh::basis(sh_degree, dir);
+    // ∂L/∂Yₖ, for the view-direction path to the mean.
+    let mut g_basis = [0.0f32; sh::MAX_COEFFS];
     for ch in 0..3 {
         if raw[ch] < 0.0 {
             continue;
         }
         for k in 0..sh::num_coeffs(sh_degree) {
             out.sh[k * 3 + ch] = y[k] * g[5 + ch];
+            g_basis[k] += splats.sh_coeff(i, k)[ch] * g[5 + ch];
         }
     }
+    // d = v/|v| with v = μ − camera centre: ∂d/∂v = (I − d dᵀ)/|v|.
+    let g_dir = sh::basis_vjp(sh_degree, dir, &g_basis);
+    let along = g_dir[0] * dir[0] + g_dir[1] * dir[1] + g_dir[2] * dir[2];
+    let g_mean_from_colour: [f32; 3] =
+        std::array::from_fn(|k| (g_dir[k] - dir[k] * along) / dir_len);
     // Conic (a, b, c) → Σ2: with C = Σ2⁻¹, ∂L/∂Σ2 = −C Gc C, where Gc is the symmetric matrix
     // gradient of C (the off-diagonal b appears twice in the quadratic form).
     let [ca, cb, cc] = proj.conic;
@@ -753,7 +761,8 @@ fn splat_backward(
     g_pcam[2] += -g[0] * cam.fx * x / z2 - g[1] * cam.fy * y_ / z2;
     // p_cam = W μ + t
     for (k, gm) in out.mean.iter_mut().enumerate() {
-        *gm = w[0][k] * g_pcam[0] + w[1][k] * g_pcam[1] + w[2][k] * g_pcam[2];
+        *gm =
+            w[0][k] * g_pcam[0] + w[1][k] * g_pcam[1] + w[2][k] * g_pcam[2] + g_mean_from_colour[k];
     }
     // Σ = (R S)(R S)ᵀ: ∂L/∂(RS) = 2 ∂L/∂Σ (R S).
     let rot = &parts.rot;
@@ -836,4 +845,4 @@ fn projection_jacobian(
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

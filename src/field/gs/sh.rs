@@ -59,6 +59,62 @@ pub fn basis(degree: u32, d: [f32; 3]) -> [f32; MAX_COEFFS] {
     y
 }
 
+/// Vector-Jacobian product of the basis: ∂/∂d of Σₖ `weights[k]`·Yₖ(d), with the basis
+/// polynomials' components of `d` treated as free (the caller chains the normalisation).
+pub fn basis_vjp(degree: u32, d: [f32; 3], weights: &[f32; MAX_COEFFS]) -> [f32; 3] {
+    let [x, y, z] = d;
+    let w = weights;
+    let mut g = [0.0f32; 3];
+    let mut add = |k: usize, dx: f32, dy: f32, dz: f32| {
+        g[0] += w[k] * dx;
+        g[1] += w[k] * dy;
+        g[2] += w[k] * dz;
+    };
+    if degree >= 1 {
+        add(1, 0.0, -C1, 0.0);
+        add(2, 0.0, 0.0, C1);
+        add(3, -C1, 0.0, 0.0);
+    }
+    if degree >= 2 {
+        add(4, C2[0] * y, C2[0] * x, 0.0);
+        add(5, 0.0, C2[1] * z, C2[1] * y);
+        add(6, -2.0 * C2[2] * x, -2.0 * C2[2] * y, 4.0 * C2[2] * z);
+        add(7, C2[3] * z, 0.0, C2[3] * x);
+        add(8, 2.0 * C2[4] * x, -2.0 * C2[4] * y, 0.0);
+    }
+    if degree >= 3 {
+        let (xx, yy, zz) = (x * x, y * y, z * z);
+        add(9, 6.0 * C3[0] * x * y, 3.0 * C3[0] * (xx - yy), 0.0);
+        add(10, C3[1] * y * z, C3[1] * x * z, C3[1] * x * y);
+        add(
+            11,
+            -2.0 * C3[2] * x * y,
+            C3[2] * (4.0 * zz - xx - 3.0 * yy),
+            8.0 * C3[2] * y * z,
+        );
+        add(
+            12,
+            -6.0 * C3[3] * x * z,
+            -6.0 * C3[3] * y * z,
+            C3[3] * (6.0 * zz - 3.0 * xx - 3.0 * yy),
+        );
+        add(
+            13,
+            C3[4] * (4.0 * zz - 3.0 * xx - yy),
+            -2.0 * C3[4] * x * y,
+            8.0 * C3[4] * x * z,
+        );
+        add(
+            14,
+            2.0 * C3[5] * x * z,
+            -2.0 * C3[5] * y * z,
+            C3[5] * (xx - yy),
+        );
+        add(15, 3.0 * C3[6] * (xx - yy), -6.0 * C3[6] * x * y, 0.0);
+    }
+    g
+}
+
 /// The DC coefficient that produces colour `rgb` (the 3DGS convention: colour = C0·dc + 0.5).
 pub fn rgb_to_dc(rgb: f32) -> f32 {
     (rgb - 0.5) / C0
@@ -101,5 +157,32 @@ mod tests {
         assert_eq!(num_coeffs(0), 1);
         assert_eq!(num_coeffs(3), 16);
         assert!((C0 * rgb_to_dc(0.8) + 0.5 - 0.8).abs() < 1e-6);
+    }
+    #[test]
+    fn basis_vjp_matches_finite_differences() {
+        let d = [0.31f32, -0.52, 0.79];
+        let weights: [f32; MAX_COEFFS] = std::array::from_fn(|k| ((k * 7 % 5) as f32 - 2.0) * 0.3);
+        let f = |d: [f32; 3]| -> f64 {
+            basis(3, d)
+                .iter()
+                .zip(&weights)
+                .map(|(a, b)| (*a as f64) * (*b as f64))
+                .sum()
+        };
+        let g = basis_vjp(3, d, &weights);
+        for axis in 0..3 {
+            let eps = 1e-3;
+            let mut p = d;
+            p[axis] += eps;
+            let mut m = d;
+            m[axis] -= eps;
+            let fd = ((f(p) - f(m)) / (2.0 * eps as f64)) as f32;
+            assert!(
+                (fd - g[axis]).abs() < 1e-3,
+                "axis {axis}: {} vs {fd}",
+                g[axis]
+            );
+        }
+        assert_eq!(basis_vjp(0, d, &weights), [0.0; 3]);
     }
 }

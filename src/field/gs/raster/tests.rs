@@ -7,7 +7,7 @@ use crate::scene::CameraModel;
 use nalgebra::{Matrix2, Matrix3, Point3, Quaternion, UnitQuaternion, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 
-fn test_camera(width: u32, height: u32, f: f64) -> (Camera, Pose) {
+pub(crate) fn test_camera(width: u32, height: u32, f: f64) -> (Camera, Pose) {
     let cam = Camera::pinhole(
         1,
         width,
@@ -26,7 +26,7 @@ fn test_camera(width: u32, height: u32, f: f64) -> (Camera, Pose) {
 }
 
 /// Random splats around the origin whose means project inside the image.
-fn random_splats(
+pub(crate) fn random_splats(
     rng: &mut impl Rng,
     n: usize,
     log_scale: (f32, f32),
@@ -305,7 +305,7 @@ fn check_gradients(splats: &Splats, degree: u32, groups: &[Group]) {
 
 /// Splats whose 1/255 contour lies outside the small image, so the rendered image is a smooth
 /// function of every parameter and finite differences are exact up to rounding.
-fn smooth_scene(degree: u32) -> Splats {
+pub(crate) fn smooth_scene(degree: u32) -> Splats {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
     random_splats(&mut rng, 5, (0.3, 0.7), (0.2, 0.7), degree)
 }
@@ -332,7 +332,12 @@ fn gradients_match_finite_differences_for_geometry_opacity_and_colour() {
 
 #[test]
 fn gradients_match_finite_differences_for_higher_sh_bands() {
-    check_gradients(&smooth_scene(3), 3, &[Group::ShDc, Group::ShRest]);
+    // Means included: at degree 3 colour depends on the mean through the view direction.
+    check_gradients(
+        &smooth_scene(3),
+        3,
+        &[Group::Means, Group::ShDc, Group::ShRest],
+    );
 }
 
 #[test]

@@ -1,0 +1,194 @@
+//! The photometric loss as a burn custom operation whose backward is the hand-written gradient
+//! of [`photometric_loss`].
+//!
+//! The loss exists twice on purpose: [`photometric_loss_tensor`] is plain burn tensor code
+//! (backend-agnostic, differentiated by burn), and this op runs the hand-written CPU version.
+//! Training uses the op because on flex burn's depthwise `conv2d` backward made the SSIM
+//! gradient cost ~600 ms per 504×378 step against ~40 ms here (benches/gs_step.rs); the tests
+//! check the two against each other and against finite differences.
+//!
+//! [`photometric_loss_tensor`]: super::loss::photometric_loss_tensor
+
+use std::sync::Arc;
+
+use burn::backend::autodiff::Autodiff;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients as AutodiffGradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::flex::FlexTensor;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Backend, Flex, TensorMetadata, backend_extension};
+use burn::tensor::{Tensor, TensorData};
+
+use super::loss::{LossOutput, photometric_loss};
+
+/// Per-pixel "ignore" flags (row-major), shared between calls.
+pub type IgnoreMask = Option<Arc<[bool]>>;
+
+#[backend_extension(Flex, Autodiff)]
+pub trait PhotometricLossOps: Backend {
+    /// `(1 − λ)·L1 + λ·(1 − SSIM)` of `render` against `target` (both `[H, W, 3]`), over the
+    /// pixels `ignore` does not drop. Returns `[1]`; differentiable in `render` only.
+    fn photometric_loss_op(
+        render: FloatTensor<Self>,
+        target: FloatTensor<Self>,
+        ignore: IgnoreMask,
+        ssim_lambda: f32,
+    ) -> FloatTensor<Self>;
+}
+
+fn values(t: FlexTensor) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("loss inputs are f32")
+}
+
+fn evaluate(
+    render: FlexTensor,
+    target: FlexTensor,
+    ignore: &IgnoreMask,
+    ssim_lambda: f32,
+) -> (LossOutput, Vec<usize>) {
+    let shape = render.shape().to_vec();
+    let (h, w) = (shape[0], shape[1]);
+    let out = photometric_loss(
+        &values(render),
+        &values(target),
+        ignore.as_deref(),
+        w,
+        h,
+        ssim_lambda,
+    );
+    (out, shape)
+}
+
+fn scalar(v: f32) -> FlexTensor {
+    FlexTensor::from_data(TensorData::new(vec![v], [1]))
+}
+
+impl PhotometricLossOps for Flex {
+    fn photometric_loss_op(
+        render: FloatTensor<Self>,
+        target: FloatTensor<Self>,
+        ignore: IgnoreMask,
+        ssim_lambda: f32,
+    ) -> FloatTensor<Self> {
+        scalar(evaluate(render, target, &ignore, ssim_lambda).0.loss)
+    }
+}
+
+#[derive(Debug)]
+struct LossBackward;
+
+impl Backward<Flex, 2> for LossBackward {
+    /// ∂loss/∂render and the render's shape.
+    type State = Arc<(Vec<f32>, Vec<usize>)>;
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 2>,
+        grads: &mut AutodiffGradients,
+        _checkpointer: &mut Checkpointer,
+    ) {
+        let upstream = values(grads.consume::<Flex>(&ops.node))[0];
+        let [render, _target] = ops.parents;
+        if let Some(node) = render {
+            let (d_render, shape) = &*ops.state;
+            let scaled: Vec<f32> = d_render.iter().map(|g| g * upstream).collect();
+            grads.register::<Flex>(
+                node.id,
+                FlexTensor::from_data(TensorData::new(scaled, shape.clone())),
+            );
+        }
+    }
+}
+
+impl<C: CheckpointStrategy> PhotometricLossOps for Autodiff<Flex, C> {
+    fn photometric_loss_op(
+        render: FloatTensor<Self>,
+        target: FloatTensor<Self>,
+        ignore: IgnoreMask,
+        ssim_lambda: f32,
+    ) -> FloatTensor<Self> {
+        let guards = [render.node(), target.node()];
+        let (out, shape) = evaluate(
+            render.into_primitive(),
+            target.into_primitive(),
+            &ignore,
+            ssim_lambda,
+        );
+        let loss = scalar(out.loss);
+        match LossBackward.prepare::<C>(guards).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => prep.finish(Arc::new((out.d_render, shape)), loss),
+            OpsKind::UnTracked(prep) => prep.finish(loss),
+        }
+    }
+}
+
+/// The loss through the op, as a tensor (see the trait).
+pub fn photometric_loss_fast(
+    render: Tensor<3>,
+    target: Tensor<3>,
+    ignore: IgnoreMask,
+    ssim_lambda: f32,
+) -> Tensor<1> {
+    Tensor::<1>::from_dispatch(
+        <burn::backend::Dispatch as PhotometricLossOps>::photometric_loss_op(
+            render.into_dispatch(),
+            target.into_dispatch(),
+            ignore,
+            ssim_lambda,
+        ),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train::loss::photometric_loss_tensor;
+    use burn::tensor::Device;
+    use rand::{Rng, SeedableRng};
+
+    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+        t.into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap()
+    }
+
+    /// The op's value and gradient against the pure-burn loss differentiated by burn, on
+    /// random images with a mask (which in turn is checked against finite differences).
+    #[test]
+    fn op_matches_the_burn_tensor_loss() {
+        let (h, w) = (13, 17);
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(8);
+        let x: Vec<f32> = (0..h * w * 3)
+            .map(|_| rng.random_range(0.05..0.95))
+            .collect();
+        let y: Vec<f32> = (0..h * w * 3)
+            .map(|_| rng.random_range(0.05..0.95))
+            .collect();
+        let ignore: Vec<bool> = (0..h * w).map(|p| p % 6 == 1).collect();
+        let valid: Vec<f32> = ignore.iter().map(|&i| if i { 0.0 } else { 1.0 }).collect();
+        let ad = Device::flex().autodiff();
+        let make = |v: &[f32], c: usize| {
+            Tensor::<3>::from_data(TensorData::new(v.to_vec(), [h, w, c]), &ad)
+        };
+        let (xa, xb) = (make(&x, 3).require_grad(), make(&x, 3).require_grad());
+        let fast = photometric_loss_fast(xa.clone(), make(&y, 3), Some(ignore.into()), 0.2);
+        let plain = photometric_loss_tensor(xb.clone(), make(&y, 3), Some(make(&valid, 1)), 0.2);
+        let (lf, lp) = (values(fast.clone())[0], values(plain.clone())[0]);
+        assert!((lf - lp).abs() < 1e-5, "{lf} vs {lp}");
+        let (gf, gp) = (
+            values(xa.grad(&(fast * 2.0).backward()).unwrap()),
+            values(xb.grad(&(plain * 2.0).backward()).unwrap()),
+        );
+        let scale = gp.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(scale > 0.0);
+        for (a, b) in gf.iter().zip(&gp) {
+            assert!((a - b).abs() < 1e-3 * scale, "{a} vs {b}");
+        }
+    }
+}
