@@ -411,6 +411,46 @@ fn power_at(p: &Projected, px: f32, py: f32) -> (f32, f32, f32) {
     (-0.5 * (a * dx * dx + c * dy * dy) - b * dx * dy, dx, dy)
 }
 
+/// Whether the AVX2 pixel loops (`simd`) can run here; otherwise the scalar loops do.
+pub(crate) fn simd_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        simd::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// A tile's pixel block (edge tiles are smaller than 16×16).
+#[derive(Clone, Copy, Debug)]
+struct TileRect {
+    x0: usize,
+    y0: usize,
+    width: usize,
+    height: usize,
+}
+
+fn tile_rect(tile: usize, cam: &RenderCamera) -> TileRect {
+    let (tx, ty) = (tile % cam.tiles_x(), tile / cam.tiles_x());
+    let (x0, y0) = (tx * TILE, ty * TILE);
+    TileRect {
+        x0,
+        y0,
+        width: TILE.min(cam.width - x0),
+        height: TILE.min(cam.height - y0),
+    }
+}
+
+/// A tile's forward results for its in-image pixels in row-major order: colour before the
+/// background, final transmittance, list entries walked.
+struct TileOut {
+    color: Vec<[f32; 3]>,
+    t: Vec<f32>,
+    n: Vec<u32>,
+}
+
 /// Renders `splats` from `cam` with SH bands up to `sh_degree` over `background`.
 pub fn render(
     splats: &Splats,
@@ -418,19 +458,31 @@ pub fn render(
     sh_degree: u32,
     background: [f32; 3],
 ) -> Rendered {
+    render_with(splats, cam, sh_degree, background, simd_available())
+}
+
+/// [`render`] with the pixel loops chosen by the caller (the tests compare both).
+pub(crate) fn render_with(
+    splats: &Splats,
+    cam: &RenderCamera,
+    sh_degree: u32,
+    background: [f32; 3],
+    use_simd: bool,
+) -> Rendered {
     let projected = project(splats, cam, sh_degree);
     let tile_lists = bin_tiles(&projected, cam);
     let (w, h) = (cam.width, cam.height);
     let tx_count = cam.tiles_x();
-    struct TileOut {
-        color: Vec<[f32; 3]>,
-        t: Vec<f32>,
-        n: Vec<u32>,
-    }
     let tiles: Vec<TileOut> = tile_lists
         .par_iter()
         .enumerate()
         .map(|(tile, list)| {
+            #[cfg(target_arch = "x86_64")]
+            if use_simd {
+                // SAFETY: `use_simd` is only true where `simd::available()` said so.
+                return unsafe { simd::forward_tile(&projected, list, tile_rect(tile, cam)) };
+            }
+            let _ = use_simd;
             let (tx, ty) = (tile % tx_count, tile / tx_count);
             let mut out = TileOut {
                 color: Vec::with_capacity(TILE * TILE),
@@ -513,18 +565,46 @@ type Grad2d = [f32; 9];
 /// Backward pass: gradients of the loss for every parameter given `d_image` = ∂L/∂image
 /// (same layout as `Rendered::image`).
 pub fn backward(splats: &Splats, cam: &RenderCamera, fwd: &Rendered, d_image: &[f32]) -> Gradients {
+    backward_with(splats, cam, fwd, d_image, simd_available())
+}
+
+/// [`backward`] with the pixel loops chosen by the caller; use the same choice as the
+/// forward pass (the backward divides out the forward's exact α values).
+pub(crate) fn backward_with(
+    splats: &Splats,
+    cam: &RenderCamera,
+    fwd: &Rendered,
+    d_image: &[f32],
+    use_simd: bool,
+) -> Gradients {
     let (w, h) = (fwd.width, fwd.height);
     let tx_count = cam.tiles_x();
     let projected = &fwd.projected;
+    #[cfg(target_arch = "x86_64")]
+    let inputs = simd::BackwardInputs {
+        width: w,
+        final_t: &fwd.final_t,
+        n_walked: &fwd.n_walked,
+        d_image,
+        background: fwd.background,
+    };
     let per_tile: Vec<Vec<Grad2d>> = fwd
         .tile_lists
         .par_iter()
         .enumerate()
         .map(|(tile, list)| {
-            let mut g = vec![[0.0f32; 9]; list.len()];
             if list.is_empty() {
-                return g;
+                return Vec::new();
             }
+            #[cfg(target_arch = "x86_64")]
+            if use_simd {
+                // SAFETY: `use_simd` is only true where `simd::available()` said so.
+                return unsafe {
+                    simd::backward_tile(projected, list, tile_rect(tile, cam), &inputs)
+                };
+            }
+            let _ = use_simd;
+            let mut g = vec![[0.0f32; 9]; list.len()];
             let (tx, ty) = (tile % tx_count, tile / tx_count);
             for py in ty * TILE..((ty + 1) * TILE).min(h) {
                 for px in tx * TILE..((tx + 1) * TILE).min(w) {
@@ -843,6 +923,9 @@ fn projection_jacobian(
     }
     mm
 }
+
+#[cfg(target_arch = "x86_64")]
+mod simd;
 
 #[cfg(test)]
 pub(crate) mod tests;

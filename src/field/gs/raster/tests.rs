@@ -352,3 +352,67 @@ fn mean2d_gradient_norm_is_reported_for_visible_splats() {
     assert!(g.mean2d_norm.iter().any(|v| *v > 0.0));
     assert!(g.all_finite());
 }
+
+/// The AVX2 pixel loops against the scalar ones on scenes dense enough that pixels saturate
+/// (so early termination and the walked counts matter) and with partial tiles on both edges.
+#[test]
+fn simd_and_scalar_pixel_loops_agree() {
+    if !simd_available() {
+        eprintln!("no AVX2/FMA on this CPU: only the scalar loops exist here");
+        return;
+    }
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(21);
+    let (cam, pose) = test_camera(53, 37, 45.0);
+    let rc = RenderCamera::new(&cam, &pose).unwrap();
+    for (degree, n, opacity) in [(0, 200, (0.05, 0.95)), (3, 600, (0.6, 0.99))] {
+        let splats = random_splats(&mut rng, n, (-3.0, -1.2), opacity, degree);
+        let bg = [0.2, 0.5, 0.3];
+        let scalar = render_with(&splats, &rc, degree, bg, false);
+        let vector = render_with(&splats, &rc, degree, bg, true);
+        let max_err = scalar
+            .image
+            .iter()
+            .zip(&vector.image)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(max_err < 1e-4, "forward differs by {max_err}");
+        let same_walk = scalar
+            .n_walked
+            .iter()
+            .zip(&vector.n_walked)
+            .filter(|(a, b)| a == b)
+            .count();
+        assert!(
+            same_walk as f64 >= 0.99 * scalar.n_walked.len() as f64,
+            "walked counts differ at {} pixels",
+            scalar.n_walked.len() - same_walk
+        );
+        if opacity.0 > 0.5 {
+            let saturated = vector.final_t.iter().filter(|&&t| t < 1e-3).count();
+            assert!(
+                saturated > 100,
+                "the dense scene must saturate pixels ({saturated})"
+            );
+        }
+        let weights: Vec<f32> = (0..scalar.image.len())
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let gs = backward_with(&splats, &rc, &scalar, &weights, false);
+        let gv = backward_with(&splats, &rc, &vector, &weights, true);
+        for g in Group::ALL {
+            let (a, b) = (gs.group(g), gv.group(g));
+            let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            let worst = a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
+            assert!(
+                worst <= 2e-3 * scale + 1e-6,
+                "{}: {worst} of {scale}",
+                g.name()
+            );
+        }
+        assert_eq!(gs.visible, gv.visible);
+    }
+}
