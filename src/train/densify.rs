@@ -169,7 +169,7 @@ fn prune(
     adam: &mut Adam,
 ) -> usize {
     // gsplat prunes oversized splats only after the first opacity reset; with resets off, never.
-    let check_size = cfg.reset_every > 0 && step > cfg.reset_every;
+    let check_size = cfg.prune_scale3d > 0.0 && cfg.reset_every > 0 && step > cfg.reset_every;
     let keep: Vec<bool> = (0..splats.len())
         .map(|i| {
             let transparent = splats.opacity(i) < cfg.prune_opacity;
@@ -266,5 +266,49 @@ mod tests {
         refine(100, &cfg, 1.0, &mut splats, &mut adam, &mut state, &mut rng).unwrap();
         assert_eq!(splats.len(), 13);
         assert!((0..13).all(|i| splats.opacity(i) <= cfg.prune_opacity * 2.0 + 1e-6));
+    }
+    #[test]
+    fn oversized_splats_are_pruned_after_the_first_reset_only_when_asked() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(6);
+        let pts: Vec<[f32; 3]> = (0..3).map(|i| [i as f32, 0.0, 0.0]).collect();
+        let base = {
+            let mut s = from_points(&pts, &[], 0.5, &mut rng);
+            for i in 0..3 {
+                let size: f32 = if i == 1 { 2.0 } else { 0.01 };
+                s.get_mut(Group::LogScales, i)
+                    .iter_mut()
+                    .for_each(|v| *v = size.ln());
+            }
+            s
+        };
+        let run = |prune_scale3d: f32, step: u64| {
+            let mut splats = base.clone();
+            let mut adam = Adam::new(3, 1e-15);
+            let mut state = DensifyState::new(3);
+            let cfg = GsConfig {
+                refine_start: 0,
+                refine_every: 10,
+                refine_stop: 1000,
+                reset_every: 100,
+                prune_scale3d,
+                ..GsConfig::default()
+            };
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+            refine(
+                step,
+                &cfg,
+                1.0,
+                &mut splats,
+                &mut adam,
+                &mut state,
+                &mut rng,
+            )
+            .unwrap()
+            .pruned
+        };
+        assert_eq!(run(0.1, 110), 1, "2.0 > 0.1 × scene scale after the reset");
+        assert_eq!(run(0.1, 90), 0, "not before the first reset");
+        assert_eq!(run(0.0, 110), 0, "0 turns the rule off (the default)");
+        assert_eq!(GsConfig::default().prune_scale3d, 0.0);
     }
 }

@@ -68,7 +68,10 @@ pub struct GsConfig {
     /// Splats larger than this × scene scale are split rather than cloned.
     pub grow_scale3d: f32,
     pub prune_opacity: f32,
-    /// Splats larger than this × scene scale are pruned (after the first opacity reset).
+    /// Splats larger than this × scene scale are pruned (after the first opacity reset); 0 turns
+    /// this off, the default: gsplat's 0.1 pruned fern's background at every refinement after
+    /// the reset at step 3000 and its training PSNR fell from 28.4 to 22.4 dB by step 4100,
+    /// where without it it rose to 27.8 dB by 3300 (held-out 26.40 dB at 3400).
     pub prune_scale3d: f32,
     pub max_splats: usize,
     pub init_opacity: f32,
@@ -110,7 +113,7 @@ impl Default for GsConfig {
             grow_grad2d: 2e-4,
             grow_scale3d: 0.01,
             prune_opacity: 0.005,
-            prune_scale3d: 0.1,
+            prune_scale3d: 0.0,
             max_splats: 400_000,
             init_opacity: 0.1,
             init_random_count: 20_000,
