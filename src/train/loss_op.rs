@@ -22,6 +22,7 @@ use burn::backend::{Backend, Flex, TensorMetadata, backend_extension};
 use burn::tensor::{Tensor, TensorData};
 
 use super::loss::{LossOutput, photometric_loss};
+use crate::field::gs::op::flex_values as values;
 
 /// Per-pixel "ignore" flags (row-major), shared between calls.
 pub type IgnoreMask = Option<Arc<[bool]>>;
@@ -36,13 +37,6 @@ pub trait PhotometricLossOps: Backend {
         ignore: IgnoreMask,
         ssim_lambda: f32,
     ) -> FloatTensor<Self>;
-}
-
-fn values(t: FlexTensor) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("loss inputs are f32")
 }
 
 fn evaluate(
@@ -147,16 +141,10 @@ pub fn photometric_loss_fast(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::field::gs::op::tensor_values as values;
     use crate::train::loss::photometric_loss_tensor;
     use burn::tensor::Device;
     use rand::{Rng, SeedableRng};
-
-    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-        t.into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .unwrap()
-    }
 
     /// The op's value and gradient against the pure-burn loss differentiated by burn, on
     /// random images with a mask (which in turn is checked against finite differences).

@@ -10,7 +10,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 
 use super::loss::psnr_from_mse;
 use super::loss_op::{IgnoreMask, photometric_loss_fast};
-use crate::field::gs::op::{RasterSettings, SplatTensors, UnsupportedDevice};
+use crate::field::gs::op::{RasterSettings, SplatTensors, UnsupportedDevice, tensor_values};
 use crate::field::gs::raster::{Gradients, RenderCamera};
 use crate::field::gs::splats::{Group, Splats};
 
@@ -128,14 +128,6 @@ fn masked_psnr(rendered: &[f32], target: &StepTarget) -> f32 {
         }
     }
     psnr_from_mse(sq / count.max(1) as f64) as f32
-}
-
-fn tensor_values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    // Every tensor here is f32 and built by this crate.
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("f32 tensor")
 }
 
 #[cfg(test)]

@@ -63,13 +63,20 @@ pub trait SplatRasterOps: Backend {
     ) -> FloatTensor<Self>;
 }
 
-fn flex_values(t: FlexTensor) -> Vec<f32> {
-    // Input tensors come from `TensorData` built by this module or from burn ops on f32
-    // tensors; anything else is a programming error, not bad user input.
-    t.into_data()
-        .convert::<f32>()
+/// The values of a tensor this crate built (always f32; anything else is a programming error,
+/// not bad user input), for the CPU kernels and for reading gradients back.
+pub(crate) fn data_values(data: TensorData) -> Vec<f32> {
+    data.convert::<f32>()
         .try_into_vec::<f32>()
-        .expect("splat tensors are f32")
+        .expect("the crate's tensors are f32")
+}
+
+pub(crate) fn flex_values(t: FlexTensor) -> Vec<f32> {
+    data_values(t.into_data())
+}
+
+pub(crate) fn tensor_values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    data_values(t.into_data())
 }
 
 fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FlexTensor {

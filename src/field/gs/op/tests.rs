@@ -1,6 +1,7 @@
 //! The op against the rasteriser it wraps, and the whole chain (op → burn loss) against
 //! central finite differences.
 
+use super::tensor_values as values;
 use super::*;
 use crate::field::gs::raster::tests::{smooth_scene, test_camera};
 use crate::field::gs::sh;
@@ -14,13 +15,6 @@ fn settings(degree: u32) -> RasterSettings {
         sh_degree: degree,
         background: [0.3, 0.2, 0.6],
     }
-}
-
-fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .unwrap()
 }
 
 #[test]

@@ -91,6 +91,11 @@ unsafe fn hsum(v: __m256) -> f32 {
     _mm_cvtss_f32(_mm_add_ss(quad, _mm_shuffle_ps::<1>(quad, quad)))
 }
 
+/// Pixel-centre x of a segment's first and last lane.
+fn segment_span(x: usize, lanes: usize) -> (f32, f32) {
+    (x as f32 + 0.5, (x + lanes - 1) as f32 + 0.5)
+}
+
 /// Lane offsets 0..8 as floats, plus 0.5 for pixel centres.
 #[inline(always)]
 unsafe fn lane_centres(x: usize) -> __m256 {
@@ -152,10 +157,7 @@ pub(super) unsafe fn forward_tile(
         for sx in (0..rect.width).step_by(LANES) {
             let lanes = LANES.min(rect.width - sx);
             let px = lane_centres(rect.x0 + sx);
-            let (x_first, x_last) = (
-                (rect.x0 + sx) as f32 + 0.5,
-                (rect.x0 + sx + lanes - 1) as f32 + 0.5,
-            );
+            let (x_first, x_last) = segment_span(rect.x0 + sx, lanes);
             let mut t = _mm256_set1_ps(1.0);
             let mut acc = [_mm256_setzero_ps(); 3];
             // All-ones in lanes still compositing; lanes past the image edge start finished.
@@ -246,10 +248,7 @@ pub(super) unsafe fn backward_tile(
         for sx in (0..rect.width).step_by(LANES) {
             let lanes = LANES.min(rect.width - sx);
             let px = lane_centres(rect.x0 + sx);
-            let (x_first, x_last) = (
-                (rect.x0 + sx) as f32 + 0.5,
-                (rect.x0 + sx + lanes - 1) as f32 + 0.5,
-            );
+            let (x_first, x_last) = segment_span(rect.x0 + sx, lanes);
             let mut n_arr = [0i32; LANES];
             let mut t_arr = [1.0f32; LANES];
             let mut dc_arr = [[0.0f32; LANES]; 3];
