@@ -12,7 +12,7 @@ use super::loss::psnr_from_mse;
 use super::loss_op::{IgnoreMask, photometric_loss_fast};
 use crate::field::gs::op::{RasterSettings, SplatTensors, UnsupportedDevice, tensor_values};
 use crate::field::gs::raster::{Gradients, RenderCamera};
-use crate::field::gs::splats::{Group, Splats};
+use crate::field::gs::splats::Splats;
 
 /// A training view's target and mask as tensors, built once per run.
 #[derive(Clone, Debug)]
@@ -76,35 +76,7 @@ pub fn loss_and_gradients(
         ssim_lambda,
     );
     let loss_value = tensor_values(loss.clone().detach())[0];
-    let grads = loss.backward();
-    let n = splats.len();
-    let group_grad = |t: &Tensor<2>, g: Group| {
-        t.grad(&grads)
-            .map(tensor_values)
-            .unwrap_or_else(|| vec![0.0; n * g.stride()])
-    };
-    let opacity = leaves
-        .opacity_logits
-        .grad(&grads)
-        .map(tensor_values)
-        .unwrap_or_else(|| vec![0.0; n]);
-    let probe = leaves
-        .probe
-        .grad(&grads)
-        .map(tensor_values)
-        .unwrap_or_else(|| vec![0.0; n * 2]);
-    let grads = Gradients {
-        data: [
-            group_grad(&leaves.means, Group::Means),
-            group_grad(&leaves.log_scales, Group::LogScales),
-            group_grad(&leaves.quats, Group::Quats),
-            opacity,
-            group_grad(&leaves.sh_dc, Group::ShDc),
-            group_grad(&leaves.sh_rest, Group::ShRest),
-        ],
-        mean2d_norm: probe.iter().step_by(2).copied().collect(),
-        visible: probe.iter().skip(1).step_by(2).map(|&v| v > 0.5).collect(),
-    };
+    let grads = leaves.gradients(&loss.backward());
     Ok(StepOutput {
         loss: loss_value,
         psnr: masked_psnr(&rendered, target),
@@ -134,6 +106,7 @@ fn masked_psnr(rendered: &[f32], target: &StepTarget) -> f32 {
 mod tests {
     use super::*;
     use crate::field::gs::raster::{self, tests::smooth_scene, tests::test_camera};
+    use crate::field::gs::splats::Group;
     use crate::train::loss::photometric_loss;
     use rand::{Rng, SeedableRng};
 

@@ -34,7 +34,7 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, DispatchDevice, Flex, backend_extension};
 use burn::tensor::{Device, Tensor, TensorData};
 
-use super::raster::{self, RenderCamera, Rendered};
+use super::raster::{self, Gradients, RenderCamera, Rendered};
 use super::splats::{Group, Splats};
 
 /// What the rasteriser needs besides the splats.
@@ -281,6 +281,31 @@ impl SplatTensors {
             sh_rest: leaf2(splats.group(Group::ShRest).to_vec(), Group::ShRest.stride()),
             probe: leaf2(vec![0.0; n * 2], 2),
         })
+    }
+
+    /// After `backward()`: every group's gradient (zeros for a leaf that got none) and the
+    /// probe's densification statistics, in the rasteriser's own layout.
+    pub fn gradients(&self, grads: &burn::tensor::Gradients) -> Gradients {
+        let n = self.means.dims()[0];
+        let read = |g: Option<Tensor<2>>, width: usize| {
+            g.map(tensor_values).unwrap_or_else(|| vec![0.0; n * width])
+        };
+        let probe = read(self.probe.grad(grads), 2);
+        Gradients {
+            data: [
+                read(self.means.grad(grads), 3),
+                read(self.log_scales.grad(grads), 3),
+                read(self.quats.grad(grads), 4),
+                self.opacity_logits
+                    .grad(grads)
+                    .map(tensor_values)
+                    .unwrap_or_else(|| vec![0.0; n]),
+                read(self.sh_dc.grad(grads), 3),
+                read(self.sh_rest.grad(grads), Group::ShRest.stride()),
+            ],
+            mean2d_norm: probe.iter().step_by(2).copied().collect(),
+            visible: probe.iter().skip(1).step_by(2).map(|&v| v > 0.5).collect(),
+        }
     }
 
     /// Renders through the custom op: `[H, W, 3]`, differentiable when the inputs track

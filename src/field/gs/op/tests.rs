@@ -51,22 +51,14 @@ fn backward_is_the_rasterisers_backward_and_the_probe_carries_densify_statistics
         &raster::render(&splats, &s.camera, 3, s.background),
         &weights,
     );
-    let got = [
-        values(tensors.means.grad(&grads).unwrap()),
-        values(tensors.log_scales.grad(&grads).unwrap()),
-        values(tensors.quats.grad(&grads).unwrap()),
-        values(tensors.opacity_logits.grad(&grads).unwrap()),
-        values(tensors.sh_dc.grad(&grads).unwrap()),
-        values(tensors.sh_rest.grad(&grads).unwrap()),
-    ];
+    assert!(tensors.means.grad(&grads).is_some() && tensors.probe.grad(&grads).is_some());
+    let read = tensors.gradients(&grads);
+    let got = &read.data;
     for (group, (got, want)) in Group::ALL.iter().zip(got.iter().zip(&direct.data)) {
         assert_eq!(got, want, "group {}", group.name());
     }
-    let probe = values(tensors.probe.grad(&grads).unwrap());
-    for i in 0..splats.len() {
-        assert_eq!(probe[2 * i], direct.mean2d_norm[i]);
-        assert_eq!(probe[2 * i + 1], if direct.visible[i] { 1.0 } else { 0.0 });
-    }
+    assert_eq!(read.mean2d_norm, direct.mean2d_norm);
+    assert_eq!(read.visible, direct.visible);
     assert!(direct.visible.iter().all(|&v| v));
     assert!(direct.mean2d_norm.iter().any(|&v| v > 0.0));
 }
@@ -100,14 +92,7 @@ fn op_and_loss_chain_matches_finite_differences() {
     let valid_t = Tensor::<3>::from_data(TensorData::new(valid.clone(), [h, w, 1]), &ad);
     let loss = photometric_loss_tensor(tensors.render(&s), target_t, Some(valid_t), 0.2);
     let grads = loss.backward();
-    let analytic = [
-        values(tensors.means.grad(&grads).unwrap()),
-        values(tensors.log_scales.grad(&grads).unwrap()),
-        values(tensors.quats.grad(&grads).unwrap()),
-        values(tensors.opacity_logits.grad(&grads).unwrap()),
-        values(tensors.sh_dc.grad(&grads).unwrap()),
-        values(tensors.sh_rest.grad(&grads).unwrap()),
-    ];
+    let analytic = tensors.gradients(&grads).data;
     let eps = 1e-3f32;
     let mut checked = 0;
     for (gi, group) in Group::ALL.iter().enumerate() {
