@@ -3,7 +3,7 @@
 //! The entry point, [`train_gs`], takes images, cameras, poses and optional ignore masks
 //! directly (no files), so `homer train` can hand over views read from disk and the removal
 //! pipeline its inpainted views alike. The loop: pick a training view, render through the
-//! rasteriser's burn op, photometric loss in burn, burn autodiff (the op's backward is
+//! rasteriser's burn op, the photometric loss op, burn autodiff (both ops' backwards are
 //! hand-written; see `step`), Adam with per-group learning rates (means decay to 0.01×),
 //! densification, checkpoints. Non-finite losses or gradients skip the step with a warning;
 //! too many in a row stop the run with an error rather than produce a garbage model.
