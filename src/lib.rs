@@ -13,6 +13,7 @@ pub mod homm;
 pub mod image;
 pub mod inpaint;
 pub mod models;
+pub mod points;
 pub mod progress;
 pub mod render;
 pub mod report;

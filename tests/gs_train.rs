@@ -77,7 +77,65 @@ fn config(steps: u64) -> GsConfig {
         reset_every: 0,
         checkpoint_every: 0,
         lr_means: 1.6e-3,
+        // The intervals above are absolute steps, the same for every run length used here.
+        schedule_steps: 0,
         ..GsConfig::default()
+    }
+}
+
+fn psnr_on(model: &Splats, views: &[TrainView]) -> f64 {
+    held_out_psnr(model, views)
+}
+
+/// A run exactly one opacity-reset interval long: before the schedule fix the reset fired
+/// after the last step and the model came out transparent (fern: 5.83 dB held-out after a
+/// 3000-step run whose training PSNR was 27.5 dB). Now the model written is an optimised one,
+/// so held-out PSNR stays near the training views' PSNR.
+#[test]
+fn a_run_one_reset_interval_long_ends_on_an_optimised_model() {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(2);
+    let gt = ground_truth(&mut rng);
+    let train = views(&gt, 12, 0.0);
+    let test = views(&gt, 4, 0.4);
+    let input = TrainInput {
+        views: train.clone(),
+        points: Vec::new(),
+    };
+    for (name, cfg) in [
+        (
+            "absolute",
+            GsConfig {
+                reset_every: 300,
+                ..config(300)
+            },
+        ),
+        (
+            "scaled",
+            GsConfig {
+                schedule_steps: 300,
+                reset_every: 300,
+                ..config(300)
+            },
+        ),
+    ] {
+        let trained = train_gs(&input, &cfg, &TrainOptions::default()).unwrap();
+        let (train_psnr, test_psnr) = (
+            psnr_on(&trained.splats, &train),
+            held_out_psnr(&trained.splats, &test),
+        );
+        eprintln!("{name}: training views {train_psnr:.2} dB, held-out {test_psnr:.2} dB");
+        assert!(
+            train_psnr > 20.0,
+            "{name}: training PSNR {train_psnr:.2} dB"
+        );
+        assert!(
+            test_psnr > train_psnr - 4.0,
+            "{name}: held-out {test_psnr:.2} dB vs training {train_psnr:.2} dB"
+        );
+        let max_opacity = (0..trained.splats.len())
+            .map(|i| trained.splats.opacity(i))
+            .fold(0.0f32, f32::max);
+        assert!(max_opacity > 0.5, "{name}: the model is transparent");
     }
 }
 

@@ -170,6 +170,7 @@ pub(super) fn train_with_config(
         "resumed_from": trained.resumed_from,
         "skipped_steps": trained.skipped_steps,
         "scene_scale": trained.scene_scale,
+        "schedule": trained.schedule,
     });
     homer::fsutil::write_json_atomic(&args.out.join("metrics.json"), &metrics)?;
     if let serde_json::Value::Object(map) = &metrics {

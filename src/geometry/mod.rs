@@ -1,5 +1,6 @@
 //! Plane-to-plane geometry for the pose-free mask propagation (HoMM): homographies, their robust
-//! estimation from matches, and the shape-context distance between masks.
+//! estimation from matches, and the shape-context distance between masks; and, for captures
+//! whose poses are known but which ship no points, triangulation of matched pixels.
 //!
 //! Everything here works in continuous pixel coordinates with pixel centres at integer + 0.5
 //! (COLMAP's convention, the same as `scene::Camera`), so a homography estimated from matcher
@@ -9,6 +10,7 @@ pub mod homography;
 pub mod hungarian;
 pub mod ransac;
 pub mod shape_context;
+pub mod triangulate;
 
 pub use homography::{Homography, fit_homography_dlt};
 pub use ransac::{Degeneracy, HomographyError, HomographyFit, RansacParams, estimate_homography};

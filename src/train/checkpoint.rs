@@ -1,6 +1,9 @@
 //! Training checkpoints: splats, Adam moments, densification statistics and the step, in one
 //! little-endian binary file written atomically, so a killed run resumes exactly where its
-//! last checkpoint left off (`--resume`). The format is private to homer and versioned.
+//! last checkpoint left off (`--resume`). The format is private to homer and versioned:
+//! version 2 adds the run length the checkpoint was written for (a resume with another
+//! `--steps` recomputes the schedule and says so) and the screen-size statistic; version 1
+//! files still load, with those unknown.
 
 use std::path::{Path, PathBuf};
 
@@ -10,13 +13,15 @@ use crate::field::gs::splats::{Group, Splats};
 use crate::fsutil::{self, WriteError};
 
 const MAGIC: &[u8; 8] = b"HOMERGS\0";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 /// Everything a resumed run needs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Checkpoint {
     /// Steps completed.
     pub step: u64,
+    /// The run length (`--steps`) of the run that wrote it; 0 = unknown (version 1).
+    pub planned_steps: u64,
     pub splats: Splats,
     pub adam: Adam,
     pub densify: DensifyState,
@@ -47,6 +52,7 @@ pub fn save(ck: &Checkpoint, path: &Path) -> Result<(), CheckpointError> {
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&VERSION.to_le_bytes());
     out.extend_from_slice(&ck.step.to_le_bytes());
+    out.extend_from_slice(&ck.planned_steps.to_le_bytes());
     out.extend_from_slice(&ck.adam.t.to_le_bytes());
     out.extend_from_slice(&ck.adam.eps.to_le_bytes());
     for g in Group::ALL {
@@ -57,6 +63,7 @@ pub fn save(ck: &Checkpoint, path: &Path) -> Result<(), CheckpointError> {
     put_f32s(&mut out, &ck.densify.grad_accum);
     let counts: Vec<f32> = ck.densify.count.iter().map(|&c| c as f32).collect();
     put_f32s(&mut out, &counts);
+    put_f32s(&mut out, &ck.densify.max_radius2d);
     Ok(fsutil::write_atomic(path, &out)?)
 }
 
@@ -111,12 +118,13 @@ pub fn load(path: &Path) -> Result<Checkpoint, CheckpointError> {
         return Err(bad("wrong magic bytes"));
     }
     let version = u32::from_le_bytes(r.take(4)?.try_into().unwrap_or([0; 4]));
-    if version != VERSION {
+    if version == 0 || version > VERSION {
         return Err(bad(&format!(
-            "version {version}, this build reads {VERSION}"
+            "version {version}, this build reads 1 to {VERSION}"
         )));
     }
     let step = r.u64()?;
+    let planned_steps = if version >= 2 { r.u64()? } else { 0 };
     let t = r.u64()?;
     let eps = f32::from_le_bytes(r.take(4)?.try_into().unwrap_or([0; 4]));
     let mut splats = Splats::default();
@@ -142,14 +150,24 @@ pub fn load(path: &Path) -> Result<Checkpoint, CheckpointError> {
     }
     let grad_accum = r.f32s()?;
     let count: Vec<u32> = r.f32s()?.iter().map(|&c| c as u32).collect();
-    if grad_accum.len() != n || count.len() != n {
+    let max_radius2d = if version >= 2 {
+        r.f32s()?
+    } else {
+        vec![0.0; n]
+    };
+    if grad_accum.len() != n || count.len() != n || max_radius2d.len() != n {
         return Err(bad("densification statistics do not match the splat count"));
     }
     Ok(Checkpoint {
         step,
+        planned_steps,
         splats,
         adam,
-        densify: DensifyState { grad_accum, count },
+        densify: DensifyState {
+            grad_accum,
+            count,
+            max_radius2d,
+        },
     })
 }
 
@@ -168,9 +186,14 @@ mod tests {
         adam.t = 17;
         adam.m[0][4] = 0.25;
         let mut densify = DensifyState::new(6);
-        densify.accumulate(&[0.5; 6], &[true, false, true, true, false, true]);
+        densify.accumulate(
+            &[0.5; 6],
+            &[true, false, true, true, false, true],
+            &[0.1, 0.0, 0.2, 0.3, 0.0, 0.05],
+        );
         let ck = Checkpoint {
             step: 321,
+            planned_steps: 7000,
             splats,
             adam,
             densify,
@@ -183,5 +206,37 @@ mod tests {
         std::fs::write(&path, &bytes[..bytes.len() - 10]).unwrap();
         let err = load(&path).unwrap_err().to_string();
         assert!(err.contains("truncated") && err.contains("ck.bin"), "{err}");
+    }
+
+    #[test]
+    fn version_1_files_still_load() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(10);
+        let splats = from_points(&[[0.0, 1.0, 2.0]; 2], &[[0.5; 3]; 2], 0.1, &mut rng);
+        let ck = Checkpoint {
+            step: 5,
+            planned_steps: 9,
+            splats,
+            adam: Adam::new(2, 1e-15),
+            densify: DensifyState::new(2),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("ck.bin");
+        save(&ck, &path).unwrap();
+        // Rewrite as version 1: no planned steps after the step, no radius statistic at the end.
+        let bytes = std::fs::read(&path).unwrap();
+        let mut v1 = bytes[..8].to_vec();
+        v1.extend_from_slice(&1u32.to_le_bytes());
+        v1.extend_from_slice(&bytes[12..20]);
+        v1.extend_from_slice(&bytes[28..bytes.len() - (8 + 2 * 4)]);
+        std::fs::write(&path, &v1).unwrap();
+        let back = load(&path).unwrap();
+        assert_eq!((back.step, back.planned_steps), (5, 0));
+        assert_eq!(back.splats, ck.splats);
+        assert_eq!(back.densify.max_radius2d, vec![0.0; 2]);
+        let mut future = bytes.clone();
+        future[8..12].copy_from_slice(&3u32.to_le_bytes());
+        std::fs::write(&path, &future).unwrap();
+        let err = load(&path).unwrap_err().to_string();
+        assert!(err.contains("version 3"), "{err}");
     }
 }

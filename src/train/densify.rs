@@ -2,15 +2,20 @@
 //! screen-space mean gradient (NDC units) over the views that saw it; every `refine_every`
 //! steps inside [refine_start, refine_stop) grow splats whose mean gradient exceeds
 //! `grow_grad2d` — clone the small ones, split the large ones in two samples of themselves
-//! with scales / 1.6 — then prune the nearly transparent and, after the first opacity reset,
-//! the oversized; every `reset_every` steps clamp all opacities to 2 × the prune threshold.
-//! A cap on the splat count keeps growth to the highest-gradient candidates.
+//! with scales / 1.6 — then prune the nearly transparent, after the first opacity reset the
+//! oversized in 3D (off by default), and those whose projected radius exceeded a fraction of
+//! the image in some view since the last refinement (the screen-space rule, which catches the
+//! near-camera floaters that a 3D size rule misses and that 3D rule's scene-scale threshold
+//! cannot tell from a large background splat); every `reset_every` steps clamp all opacities
+//! to 2 × the prune threshold. When each of these happens is the run's [`Schedule`]. A cap on
+//! the splat count keeps growth to the highest-gradient candidates.
 
 use rand::Rng;
 use rand_distr_free::standard_normal;
 
 use super::GsConfig;
 use super::adam::Adam;
+use super::schedule::Schedule;
 use crate::field::gs::splats::{Group, Splats, logit};
 
 /// Running statistics between refinements.
@@ -18,6 +23,8 @@ use crate::field::gs::splats::{Group, Splats, logit};
 pub struct DensifyState {
     pub grad_accum: Vec<f32>,
     pub count: Vec<u32>,
+    /// Largest projected radius (fraction of the larger image side) since the last refinement.
+    pub max_radius2d: Vec<f32>,
 }
 
 /// What one refinement did.
@@ -33,14 +40,18 @@ impl DensifyState {
         Self {
             grad_accum: vec![0.0; n],
             count: vec![0; n],
+            max_radius2d: vec![0.0; n],
         }
     }
 
-    pub fn accumulate(&mut self, mean2d_norm: &[f32], visible: &[bool]) {
+    pub fn accumulate(&mut self, mean2d_norm: &[f32], visible: &[bool], radius2d: &[f32]) {
         for i in 0..self.count.len().min(visible.len()) {
             if visible[i] {
                 self.grad_accum[i] += mean2d_norm[i];
                 self.count[i] += 1;
+            }
+            if let Some(&r) = radius2d.get(i) {
+                self.max_radius2d[i] = self.max_radius2d[i].max(r);
             }
         }
     }
@@ -60,9 +71,11 @@ mod rand_distr_free {
     }
 }
 
-/// Runs the refinement scheduled for `step` (1-based count of completed steps), if any.
+/// Runs what `schedule` plans after the optimisation step of 0-based `index`, if anything.
+#[allow(clippy::too_many_arguments)]
 pub fn refine(
-    step: u64,
+    index: u64,
+    schedule: &Schedule,
     cfg: &GsConfig,
     scene_scale: f32,
     splats: &mut Splats,
@@ -71,13 +84,16 @@ pub fn refine(
     rng: &mut impl Rng,
 ) -> Option<RefineReport> {
     let mut report = None;
-    if step > cfg.refine_start && step < cfg.refine_stop && step.is_multiple_of(cfg.refine_every) {
-        let mut r = grow(cfg, scene_scale, splats, adam, state, rng);
-        r.pruned = prune(step, cfg, scene_scale, splats, adam);
+    if schedule.refines_after(index) {
+        let (mut r, origins) = grow(cfg, scene_scale, splats, adam, state, rng);
+        // Clones and split children inherit their source's screen size, as in gsplat.
+        let radii: Vec<f32> = origins.iter().map(|&o| state.max_radius2d[o]).collect();
+        let size_check = schedule.after_first_reset(index);
+        r.pruned = prune(cfg, size_check, scene_scale, &radii, splats, adam);
         state.reset(splats.len());
         report = Some(r);
     }
-    if step < cfg.refine_stop && cfg.reset_every > 0 && step.is_multiple_of(cfg.reset_every) {
+    if schedule.resets_after(index) {
         let cap = logit(cfg.prune_opacity * 2.0);
         splats
             .group_mut(Group::OpacityLogits)
@@ -95,7 +111,7 @@ fn grow(
     adam: &mut Adam,
     state: &DensifyState,
     rng: &mut impl Rng,
-) -> RefineReport {
+) -> (RefineReport, Vec<usize>) {
     let n = splats.len();
     let mut candidates: Vec<(usize, f32)> = (0..n)
         .filter_map(|i| {
@@ -154,27 +170,41 @@ fn grow(
     }
     splats.retain(&keep);
     adam.retain(&keep);
-    RefineReport {
-        cloned: clone_idx.len(),
-        split: split_idx.len(),
-        pruned: 0,
-    }
+    // Which splat of before the growth each splat of after it came from.
+    let origins: Vec<usize> = (0..n)
+        .chain(clone_idx.iter().copied())
+        .chain(doubled.iter().copied())
+        .zip(&keep)
+        .filter_map(|(o, &k)| k.then_some(o))
+        .collect();
+    (
+        RefineReport {
+            cloned: clone_idx.len(),
+            split: split_idx.len(),
+            pruned: 0,
+        },
+        origins,
+    )
 }
 
+/// `after_first_reset` gates the 3D size rule as gsplat does (with resets off, never);
+/// `radii[i]` is splat i's largest projected radius since the last refinement.
 fn prune(
-    step: u64,
     cfg: &GsConfig,
+    after_first_reset: bool,
     scene_scale: f32,
+    radii: &[f32],
     splats: &mut Splats,
     adam: &mut Adam,
 ) -> usize {
-    // gsplat prunes oversized splats only after the first opacity reset; with resets off, never.
-    let check_size = cfg.prune_scale3d > 0.0 && cfg.reset_every > 0 && step > cfg.reset_every;
+    let check_size = cfg.prune_scale3d > 0.0 && after_first_reset;
+    let check_screen = cfg.prune_scale2d > 0.0;
     let keep: Vec<bool> = (0..splats.len())
         .map(|i| {
             let transparent = splats.opacity(i) < cfg.prune_opacity;
             let huge = check_size && splats.max_scale(i) > cfg.prune_scale3d * scene_scale;
-            !(transparent || huge)
+            let huge_on_screen = check_screen && radii[i] > cfg.prune_scale2d;
+            !(transparent || huge || huge_on_screen)
         })
         .collect();
     let removed = keep.iter().filter(|k| !**k).count();
@@ -203,6 +233,17 @@ mod tests {
     use crate::field::gs::splats::from_points;
     use rand::SeedableRng;
 
+    /// The configuration's intervals taken as absolute steps, in a run long enough that the
+    /// recovery stretch is far away.
+    fn absolute(cfg: GsConfig) -> (GsConfig, Schedule) {
+        let cfg = GsConfig {
+            schedule_steps: 0,
+            ..cfg
+        };
+        let schedule = Schedule::new(&cfg, 1_000_000);
+        (cfg, schedule)
+    }
+
     #[test]
     fn grows_high_gradient_splats_and_prunes_transparent_ones() {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
@@ -220,15 +261,25 @@ mod tests {
         splats.group_mut(Group::OpacityLogits)[2] = logit(0.001);
         let mut adam = Adam::new(4, 1e-15);
         let mut state = DensifyState::new(4);
-        state.accumulate(&[1.0, 1.0, 0.0, 0.0], &[true; 4]);
-        let cfg = GsConfig {
+        state.accumulate(&[1.0, 1.0, 0.0, 0.0], &[true; 4], &[0.01; 4]);
+        let (cfg, schedule) = absolute(GsConfig {
             refine_start: 0,
             refine_every: 10,
             refine_stop: 1000,
             reset_every: 500,
             ..GsConfig::default()
-        };
-        let r = refine(10, &cfg, 1.0, &mut splats, &mut adam, &mut state, &mut rng).unwrap();
+        });
+        let r = refine(
+            10,
+            &schedule,
+            &cfg,
+            1.0,
+            &mut splats,
+            &mut adam,
+            &mut state,
+            &mut rng,
+        )
+        .unwrap();
         assert_eq!(
             r,
             RefineReport {
@@ -254,16 +305,26 @@ mod tests {
         let mut splats = from_points(&pts, &[], 0.9, &mut rng);
         let mut adam = Adam::new(10, 1e-15);
         let mut state = DensifyState::new(10);
-        state.accumulate(&[1.0; 10], &[true; 10]);
-        let cfg = GsConfig {
+        state.accumulate(&[1.0; 10], &[true; 10], &[0.01; 10]);
+        let (cfg, schedule) = absolute(GsConfig {
             refine_start: 0,
             refine_every: 100,
             refine_stop: 1000,
             reset_every: 100,
             max_splats: 13,
             ..GsConfig::default()
-        };
-        refine(100, &cfg, 1.0, &mut splats, &mut adam, &mut state, &mut rng).unwrap();
+        });
+        refine(
+            100,
+            &schedule,
+            &cfg,
+            1.0,
+            &mut splats,
+            &mut adam,
+            &mut state,
+            &mut rng,
+        )
+        .unwrap();
         assert_eq!(splats.len(), 13);
         assert!((0..13).all(|i| splats.opacity(i) <= cfg.prune_opacity * 2.0 + 1e-6));
     }
@@ -285,17 +346,18 @@ mod tests {
             let mut splats = base.clone();
             let mut adam = Adam::new(3, 1e-15);
             let mut state = DensifyState::new(3);
-            let cfg = GsConfig {
+            let (cfg, schedule) = absolute(GsConfig {
                 refine_start: 0,
                 refine_every: 10,
                 refine_stop: 1000,
                 reset_every: 100,
                 prune_scale3d,
                 ..GsConfig::default()
-            };
+            });
             let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
             refine(
                 step,
+                &schedule,
                 &cfg,
                 1.0,
                 &mut splats,
@@ -310,5 +372,57 @@ mod tests {
         assert_eq!(run(0.1, 90), 0, "not before the first reset");
         assert_eq!(run(0.0, 110), 0, "0 turns the rule off (the default)");
         assert_eq!(GsConfig::default().prune_scale3d, 0.0);
+    }
+
+    #[test]
+    fn splats_too_large_on_screen_are_pruned_and_growth_keeps_their_sizes() {
+        let pts: Vec<[f32; 3]> = (0..4).map(|i| [i as f32, 0.0, 0.0]).collect();
+        let base = from_points(&pts, &[], 0.5, &mut rand_pcg::Pcg64::seed_from_u64(8));
+        let run = |prune_scale2d: f32| {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
+            let mut splats = base.clone();
+            let mut adam = Adam::new(4, 1e-15);
+            let mut state = DensifyState::new(4);
+            // Splat 1 covered 40 % of the image in some view; splat 0 will be cloned (high
+            // gradient, small) and its clone must inherit its (small) screen size.
+            state.accumulate(&[1.0, 0.0, 0.0, 0.0], &[true; 4], &[0.02, 0.05, 0.01, 0.0]);
+            state.accumulate(&[1.0, 0.0, 0.0, 0.0], &[true; 4], &[0.01, 0.4, 0.01, 0.0]);
+            splats
+                .get_mut(Group::LogScales, 0)
+                .iter_mut()
+                .for_each(|s| *s = (0.001f32).ln());
+            let (cfg, schedule) = absolute(GsConfig {
+                refine_start: 0,
+                refine_every: 10,
+                refine_stop: 1000,
+                reset_every: 0,
+                prune_scale2d,
+                ..GsConfig::default()
+            });
+            let r = refine(
+                10,
+                &schedule,
+                &cfg,
+                1.0,
+                &mut splats,
+                &mut adam,
+                &mut state,
+                &mut rng,
+            )
+            .unwrap();
+            (r, splats.len(), state.max_radius2d.len())
+        };
+        let (on, len_on, stats_on) = run(0.15);
+        assert_eq!((on.cloned, on.pruned), (1, 1));
+        assert_eq!((len_on, stats_on), (4, 4));
+        let (off, len_off, _) = run(0.0);
+        assert_eq!((off.cloned, off.pruned), (1, 0));
+        assert_eq!(len_off, 5);
+        // A culled splat (radius 0) never counts as large.
+        let (tight, _, _) = run(0.03);
+        assert_eq!(
+            tight.pruned, 1,
+            "only splat 1 (0.4) exceeds 0.03; the clone kept 0.02"
+        );
     }
 }

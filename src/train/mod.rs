@@ -18,6 +18,7 @@ pub mod densify;
 pub mod loss;
 pub mod loss_op;
 pub mod scene_input;
+pub mod schedule;
 pub mod step;
 
 use std::path::PathBuf;
@@ -36,6 +37,7 @@ use adam::Adam;
 use burn::tensor::Device;
 use checkpoint::{Checkpoint, CheckpointError};
 use densify::DensifyState;
+use schedule::Schedule;
 use step::{StepOutput, StepTarget};
 
 /// Configuration section `[gs]`.
@@ -47,7 +49,7 @@ pub struct GsConfig {
     pub time_limit_s: f64,
     pub seed: u64,
     pub sh_degree: u32,
-    /// A new SH band is switched on every this many steps.
+    /// A new SH band is switched on every this many steps (of the reference schedule).
     pub sh_degree_interval: u64,
     pub ssim_lambda: f32,
     /// Means' learning rate, multiplied by the scene scale; decays to `lr_means_final` × itself.
@@ -59,11 +61,18 @@ pub struct GsConfig {
     pub lr_sh0: f32,
     pub lr_shn: f32,
     pub adam_eps: f32,
+    /// The run length `refine_*`, `reset_every` and `sh_degree_interval` are written for; a
+    /// run of `steps` steps scales them by `steps / schedule_steps` (gsplat's `steps_scaler`).
+    /// 0 takes them as absolute step counts. See `schedule`.
+    pub schedule_steps: u64,
     pub refine_start: u64,
     pub refine_stop: u64,
     pub refine_every: u64,
     /// Opacity reset period (0 = never).
     pub reset_every: u64,
+    /// No refinement and no opacity reset in the last this many steps of a run (absolute,
+    /// not scaled: recovering from a reset takes a number of steps, not a fraction of a run).
+    pub recovery_steps: u64,
     pub grow_grad2d: f32,
     /// Splats larger than this × scene scale are split rather than cloned.
     pub grow_scale3d: f32,
@@ -73,6 +82,13 @@ pub struct GsConfig {
     /// the reset at step 3000 and its training PSNR fell from 28.4 to 22.4 dB by step 4100,
     /// where without it it rose to 27.8 dB by 3300 (held-out 26.40 dB at 3400).
     pub prune_scale3d: f32,
+    /// Splats whose projected radius exceeded this fraction of the larger image side in any
+    /// view since the last refinement are pruned (gsplat's `prune_scale2d`); 0 turns it off.
+    pub prune_scale2d: f32,
+    /// How the scene scale (means' learning rate, grow/prune size thresholds) is measured:
+    /// `cameras` = 1.1 × camera spread (gsplat), `depth` = also at least the views' median
+    /// scene depth (forward-facing captures, whose depth dwarfs the camera spread).
+    pub scene_scale: SceneScaleMode,
     pub max_splats: usize,
     pub init_opacity: f32,
     /// Splats sampled in the training frustums when the scene has no sparse points.
@@ -106,14 +122,18 @@ impl Default for GsConfig {
             lr_sh0: 2.5e-3,
             lr_shn: 2.5e-3 / 20.0,
             adam_eps: 1e-15,
+            schedule_steps: 30_000,
             refine_start: 500,
             refine_stop: 15_000,
             refine_every: 100,
             reset_every: 3000,
+            recovery_steps: 500,
             grow_grad2d: 2e-4,
             grow_scale3d: 0.01,
             prune_opacity: 0.005,
             prune_scale3d: 0.0,
+            prune_scale2d: 0.0,
+            scene_scale: SceneScaleMode::Cameras,
             max_splats: 400_000,
             init_opacity: 0.1,
             init_random_count: 20_000,
@@ -124,6 +144,14 @@ impl Default for GsConfig {
             checkpoint_every: 1000,
         }
     }
+}
+
+/// See [`GsConfig::scene_scale`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SceneScaleMode {
+    Cameras,
+    Depth,
 }
 
 /// One posed image to train on (or to evaluate against).
@@ -195,6 +223,8 @@ pub struct Trained {
     pub init: &'static str,
     pub seconds: f64,
     pub history: Vec<StepLog>,
+    /// The refinement schedule this run used (recomputed for the run's length on resume).
+    pub schedule: Schedule,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -253,6 +283,49 @@ pub fn scene_scale(views: &[TrainView]) -> f32 {
         .fold(0.0, f64::max);
     // A single camera (or all at one spot) has no extent: fall back to unit scale.
     if max > 1e-9 { (1.1 * max) as f32 } else { 1.0 }
+}
+
+/// A scene scale that also fits forward-facing captures: at least 1.1 × the median distance of
+/// the scene's content from the camera centres' mean (from the sparse points when there are
+/// any, else from each view's near/far bounds as √(near·far)), never below the camera-spread
+/// scale. On LLFF-style captures the depth (tens to hundreds of units) dwarfs the camera
+/// spread, and a camera-spread scale makes every grown splat "large" (split, never cloned) and
+/// the means' learning rate too small to move far splats.
+pub fn depth_aware_scene_scale(input: &TrainInput) -> f32 {
+    let cameras = scene_scale(&input.views);
+    let n = input.views.len().max(1) as f64;
+    let mean = input
+        .views
+        .iter()
+        .fold(nalgebra::Vector3::zeros(), |acc, v| {
+            acc + v.cam_to_world.translation
+        })
+        / n;
+    let mut depths: Vec<f64> = if input.points.is_empty() {
+        input
+            .views
+            .iter()
+            .filter_map(|v| v.near_far)
+            .filter(|&(near, far)| near > 0.0 && far > near && far.is_finite())
+            .map(|(near, far)| (near * far).sqrt())
+            .collect()
+    } else {
+        input
+            .points
+            .iter()
+            .map(|(p, _)| {
+                let p = nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                (p - mean).norm()
+            })
+            .filter(|d| d.is_finite())
+            .collect()
+    };
+    if depths.is_empty() {
+        return cameras;
+    }
+    depths.sort_by(f64::total_cmp);
+    let median = depths[depths.len() / 2];
+    cameras.max((1.1 * median) as f32)
 }
 
 /// Renders `splats` as an image for a scene camera.
@@ -410,7 +483,11 @@ pub fn train_gs(
             ))
         })
         .collect::<Result<_, TrainError>>()?;
-    let scale = scene_scale(&input.views);
+    let scale = match cfg.scene_scale {
+        SceneScaleMode::Cameras => scene_scale(&input.views),
+        SceneScaleMode::Depth => depth_aware_scene_scale(input),
+    };
+    let schedule = Schedule::new(cfg, cfg.steps);
     let (mut splats, mut adam, mut densify, start_step, init) =
         match (&opts.checkpoint, opts.resume) {
             (Some(path), true) => {
@@ -424,6 +501,17 @@ pub fn train_gs(
                     "resuming from {}",
                     path.display()
                 );
+                if ck.planned_steps != cfg.steps {
+                    let was = if ck.planned_steps == 0 {
+                        "an unknown run length".to_string()
+                    } else {
+                        format!("{} steps", ck.planned_steps)
+                    };
+                    tracing::info!(
+                        "the checkpoint was written for {was}; schedule recomputed for {}",
+                        schedule.describe()
+                    );
+                }
                 (
                     ck.splats,
                     ck.adam,
@@ -450,6 +538,7 @@ pub fn train_gs(
                 (s, Adam::new(n, cfg.adam_eps), DensifyState::new(n), 0, how)
             }
         };
+    tracing::info!("schedule: {}", schedule.describe());
     // A resumed run draws a different but reproducible random stream from the same seed.
     let mut rng =
         rand_pcg::Pcg64::seed_from_u64(cfg.seed.wrapping_add(start_step.wrapping_mul(0x9E37_79B9)));
@@ -473,6 +562,7 @@ pub fn train_gs(
             checkpoint::save(
                 &Checkpoint {
                     step,
+                    planned_steps: cfg.steps,
                     splats: splats.clone(),
                     adam: adam.clone(),
                     densify: densify.clone(),
@@ -491,8 +581,7 @@ pub fn train_gs(
             );
             break;
         }
-        let degree =
-            ((step / cfg.sh_degree_interval.max(1)) as u32).min(cfg.sh_degree.min(sh::MAX_DEGREE));
+        let degree = schedule.sh_degree(step, cfg.sh_degree.min(sh::MAX_DEGREE));
         let view = &views[rng.random_range(0..views.len())];
         let background = if cfg.random_background {
             [
@@ -526,7 +615,7 @@ pub fn train_gs(
             continue;
         }
         bad_run = 0;
-        densify.accumulate(&grads.mean2d_norm, &grads.visible);
+        densify.accumulate(&grads.mean2d_norm, &grads.visible, &grads.radius2d);
         let mut lrs = [0.0f32; 6];
         lrs[Group::Means.index()] =
             adam::exponential_lr(cfg.lr_means * scale, cfg.lr_means_final, step, cfg.steps);
@@ -537,7 +626,8 @@ pub fn train_gs(
         lrs[Group::ShRest.index()] = cfg.lr_shn;
         adam.step(&mut splats.data, &grads.data, &lrs);
         if let Some(r) = densify::refine(
-            step,
+            step - 1,
+            &schedule,
             cfg,
             scale,
             &mut splats,
@@ -600,8 +690,7 @@ pub fn train_gs(
             splats.len()
         ));
     }
-    let degree = (((step.max(1) - 1) / cfg.sh_degree_interval.max(1)) as u32)
-        .min(cfg.sh_degree.min(sh::MAX_DEGREE));
+    let degree = schedule.sh_degree(step.max(1) - 1, cfg.sh_degree.min(sh::MAX_DEGREE));
     Ok(Trained {
         splats,
         sh_degree: degree,
@@ -612,6 +701,7 @@ pub fn train_gs(
         init,
         seconds: started.elapsed().as_secs_f64(),
         history,
+        schedule,
     })
 }
 

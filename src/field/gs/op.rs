@@ -15,8 +15,9 @@
 //!
 //! Densification needs the per-splat norm of the screen-space mean gradient, which is not a
 //! gradient of any input. It leaves the backward through a *probe*: a `[N, 2]` zero tensor
-//! passed with the parameters whose "gradient" the backward sets to (‖∂L/∂μ₂‖, visible). Only
-//! the probe carries it; every other input receives its true gradient.
+//! passed with the parameters whose "gradient" the backward sets to (‖∂L/∂μ₂‖, r), r the
+//! projected radius as a fraction of the larger image side (0 = culled, so r > 0 = visible),
+//! which the screen-space size rule needs. Only the probe carries it; every other input receives its true gradient.
 
 // burn's extension API names the splat inputs one by one; a struct would need its own
 // dispatch mapping for no gain.
@@ -166,8 +167,8 @@ impl Backward<Flex, 7> for RasterBackward {
             let stats: Vec<f32> = g
                 .mean2d_norm
                 .iter()
-                .zip(&g.visible)
-                .flat_map(|(&norm, &visible)| [norm, if visible { 1.0 } else { 0.0 }])
+                .zip(&g.radius2d)
+                .flat_map(|(&norm, &radius)| [norm, radius])
                 .collect();
             grads.register::<Flex>(node.id, flex_tensor(stats, vec![n, 2]));
         }
@@ -304,7 +305,8 @@ impl SplatTensors {
                 read(self.sh_rest.grad(grads), Group::ShRest.stride()),
             ],
             mean2d_norm: probe.iter().step_by(2).copied().collect(),
-            visible: probe.iter().skip(1).step_by(2).map(|&v| v > 0.5).collect(),
+            visible: probe.iter().skip(1).step_by(2).map(|&r| r > 0.0).collect(),
+            radius2d: probe.iter().skip(1).step_by(2).copied().collect(),
         }
     }
 

@@ -158,6 +158,9 @@ pub struct Gradients {
     pub data: [Vec<f32>; 6],
     pub mean2d_norm: Vec<f32>,
     pub visible: Vec<bool>,
+    /// Projected radius as a fraction of the larger image side (0 when culled), for the
+    /// screen-space size rule of densification.
+    pub radius2d: Vec<f32>,
 }
 
 impl Gradients {
@@ -687,6 +690,8 @@ pub(crate) fn backward_with(
     }
     let mut mean2d_norm = vec![0.0; n];
     let mut visible = vec![false; n];
+    let mut radius2d = vec![0.0; n];
+    let side = w.max(h).max(1) as f32;
     for (i, sg) in per_splat.iter().enumerate() {
         data[0][i * 3..i * 3 + 3].copy_from_slice(&sg.mean);
         data[1][i * 3..i * 3 + 3].copy_from_slice(&sg.log_scale);
@@ -695,6 +700,7 @@ pub(crate) fn backward_with(
         data[4][i * 3..i * 3 + 3].copy_from_slice(&sg.sh[..3]);
         data[5][i * 45..i * 45 + 45].copy_from_slice(&sg.sh[3..]);
         visible[i] = projected[i].radius > 0.0;
+        radius2d[i] = projected[i].radius.max(0.0) / side;
         let gx = g2d[i][0] * 0.5 * w as f32;
         let gy = g2d[i][1] * 0.5 * h as f32;
         mean2d_norm[i] = (gx * gx + gy * gy).sqrt();
@@ -703,6 +709,7 @@ pub(crate) fn backward_with(
         data,
         mean2d_norm,
         visible,
+        radius2d,
     }
 }
 

@@ -59,6 +59,7 @@ fn backward_is_the_rasterisers_backward_and_the_probe_carries_densify_statistics
     }
     assert_eq!(read.mean2d_norm, direct.mean2d_norm);
     assert_eq!(read.visible, direct.visible);
+    assert_eq!(read.radius2d, direct.radius2d);
     assert!(direct.visible.iter().all(|&v| v));
     assert!(direct.mean2d_norm.iter().any(|&v| v > 0.0));
 }

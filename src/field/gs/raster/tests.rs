@@ -351,6 +351,14 @@ fn mean2d_gradient_norm_is_reported_for_visible_splats() {
     assert!(g.visible.iter().all(|v| *v));
     assert!(g.mean2d_norm.iter().any(|v| *v > 0.0));
     assert!(g.all_finite());
+    // The size statistic is the projected radius over the larger image side.
+    for (r, p) in g.radius2d.iter().zip(&fwd.projected) {
+        assert!(
+            (r - p.radius / 24.0).abs() < 1e-6 && *r > 0.0,
+            "{r} vs {}",
+            p.radius
+        );
+    }
 }
 
 /// The AVX2 pixel loops against the scalar ones on scenes dense enough that pixels saturate
