@@ -10,6 +10,7 @@ mod demo;
 mod eval;
 mod info;
 mod masks;
+mod points;
 mod remove;
 mod render;
 mod synth;
@@ -89,6 +90,8 @@ enum Command {
     Train(train::TrainArgs),
     /// Render a trained model at a scene's test poses or along a camera path.
     Render(render::RenderArgs),
+    /// Write the sparse points a splat run starts from (the scene's, or triangulated) as PLY.
+    Points(points::PointsArgs),
     /// Score a folder of renders against ground truth (PSNR, SSIM; full image and mask bbox).
     Eval(eval::EvalArgs),
 }
@@ -105,6 +108,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Train(args) => train::run(&cli.common, args),
         Command::Render(args) => render::run(&cli.common, args),
         Command::Eval(args) => eval::run(&cli.common, args),
+        Command::Points(args) => points::run(&cli.common, args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -13,6 +13,9 @@
 //! a blurred one full of floaters.
 
 pub mod ply;
+pub mod resolve;
+
+pub use resolve::{InitMode, PointsOrigin, ResolveError, resolve_points};
 
 use std::collections::HashMap;
 use std::time::Instant;

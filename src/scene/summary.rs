@@ -36,6 +36,8 @@ pub struct SceneSummary {
     pub cameras: Vec<CameraSummary>,
     pub views_with_masks: usize,
     pub points: usize,
+    /// Where splat training's initial points come from under the default `gs.init = "auto"`.
+    pub points_source: String,
     /// Near/far range over all views, when the source gives bounds.
     pub near_far: Option<(f64, f64)>,
 }
@@ -76,6 +78,13 @@ impl Scene {
             cameras,
             views_with_masks: self.views.iter().filter(|v| v.mask_path.is_some()).count(),
             points: self.points.len(),
+            points_source: if self.points.is_empty() {
+                "none in the scene: splat training triangulates its own from matches between \
+                 the training views (gs.init = \"auto\"; `homer points` writes them)"
+                    .into()
+            } else {
+                "the scene's COLMAP points3D".into()
+            },
             near_far,
         }
     }
@@ -113,6 +122,6 @@ impl fmt::Display for SceneSummary {
             "masks        {} of {} views",
             self.views_with_masks, self.views
         )?;
-        write!(f, "points       {}", self.points)
+        write!(f, "points       {} ({})", self.points, self.points_source)
     }
 }

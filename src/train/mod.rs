@@ -45,6 +45,11 @@ use step::{StepOutput, StepTarget};
 #[serde(default, deny_unknown_fields)]
 pub struct GsConfig {
     pub steps: u64,
+    /// Where the initial splats come from: `auto` (the scene's sparse points, else points
+    /// homer triangulates, see `points`), `sparse`, `triangulate`, `random`. The points are
+    /// chosen when the training input is built ([`crate::points::resolve_points`]); training
+    /// itself only tells points from none, and `random` ignores any it is given.
+    pub init: crate::points::InitMode,
     /// Stop early after this many seconds of training (0 = no limit).
     pub time_limit_s: f64,
     pub seed: u64,
@@ -109,6 +114,7 @@ impl Default for GsConfig {
     fn default() -> Self {
         Self {
             steps: 7000,
+            init: crate::points::InitMode::Auto,
             time_limit_s: 0.0,
             seed: 0,
             sh_degree: 3,
@@ -389,7 +395,7 @@ fn initial_splats(
     scale: f32,
     rng: &mut impl Rng,
 ) -> (Splats, &'static str) {
-    if input.points.is_empty() {
+    if input.points.is_empty() || cfg.init == crate::points::InitMode::Random {
         return (
             random_frustum_init(input, cfg, scale, rng),
             "random in the training frustums",
@@ -408,7 +414,7 @@ fn initial_splats(
     let colors: Vec<[f32; 3]> = pts.iter().map(|p| p.1).collect();
     (
         splats::from_points(&positions, &colors, cfg.init_opacity, rng),
-        "scene sparse points",
+        "sparse points",
     )
 }
 
