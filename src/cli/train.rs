@@ -101,8 +101,13 @@ pub(super) fn train_with_config(
             scene_input::train_input(&scene, args.ignore_masks)
         })
         .context("reading the training views")?;
-    super::points::choose_points(config, &mut input, Some(&args.out.join("points")), &mut report)
-        .context("choosing the initial points")?;
+    super::points::choose_points(
+        config,
+        &mut input,
+        Some(&args.out.join("points")),
+        &mut report,
+    )
+    .context("choosing the initial points")?;
     if let Some(prompts_path) = &args.prompts {
         let prompts = Prompts::load(prompts_path)?;
         remove_before_training(config, &mut input, &prompts, &args.out, &mut report)

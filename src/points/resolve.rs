@@ -94,7 +94,8 @@ pub fn cache_paths(dir: &Path) -> (PathBuf, PathBuf) {
 
 fn read_cache(dir: &Path, key: &str) -> Option<(Vec<([f32; 3], [f32; 3])>, TriangulationStats)> {
     let (ply_path, json_path) = cache_paths(dir);
-    let record: CacheRecord = serde_json::from_str(&std::fs::read_to_string(json_path).ok()?).ok()?;
+    let record: CacheRecord =
+        serde_json::from_str(&std::fs::read_to_string(json_path).ok()?).ok()?;
     if record.key != key {
         return None;
     }
@@ -288,7 +289,10 @@ mod tests {
         )
         .unwrap();
         assert_eq!(p.len(), 100);
-        assert!(matches!(origin, PointsOrigin::Triangulated { cached: false, .. }));
+        assert!(matches!(
+            origin,
+            PointsOrigin::Triangulated { cached: false, .. }
+        ));
         let calls = m.calls.load(Ordering::SeqCst);
         assert!(calls > 0);
         let (again, origin) = resolve_points(
@@ -301,9 +305,20 @@ mod tests {
             false,
         )
         .unwrap();
-        assert!(matches!(origin, PointsOrigin::Triangulated { cached: true, count: 100, .. }));
+        assert!(matches!(
+            origin,
+            PointsOrigin::Triangulated {
+                cached: true,
+                count: 100,
+                ..
+            }
+        ));
         assert_eq!(again.len(), 100);
-        assert_eq!(m.calls.load(Ordering::SeqCst), calls, "the cache was not used");
+        assert_eq!(
+            m.calls.load(Ordering::SeqCst),
+            calls,
+            "the cache was not used"
+        );
         // Other settings: the cache does not apply.
         let other = PointsConfig {
             neighbours: 1,
@@ -319,7 +334,10 @@ mod tests {
             false,
         )
         .unwrap();
-        assert!(matches!(origin, PointsOrigin::Triangulated { cached: false, .. }));
+        assert!(matches!(
+            origin,
+            PointsOrigin::Triangulated { cached: false, .. }
+        ));
     }
 
     #[test]
@@ -340,6 +358,9 @@ mod tests {
         let PointsOrigin::Random { reason } = origin else {
             panic!("expected a fallback, got {origin:?}");
         };
-        assert!(reason.contains("20 points") && reason.contains("min_points"), "{reason}");
+        assert!(
+            reason.contains("20 points") && reason.contains("min_points"),
+            "{reason}"
+        );
     }
 }
