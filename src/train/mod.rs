@@ -70,6 +70,9 @@ pub struct GsConfig {
     /// run of `steps` steps scales them by `steps / schedule_steps` (gsplat's `steps_scaler`).
     /// 0 takes them as absolute step counts. See `schedule`.
     pub schedule_steps: u64,
+    /// The intervals (`refine_every`, `reset_every`, `sh_degree_interval`) scale with the run
+    /// down to this fraction of their reference and no further (see `schedule`).
+    pub min_interval_scale: f32,
     pub refine_start: u64,
     pub refine_stop: u64,
     pub refine_every: u64,
@@ -129,6 +132,7 @@ impl Default for GsConfig {
             lr_shn: 2.5e-3 / 20.0,
             adam_eps: 1e-15,
             schedule_steps: 30_000,
+            min_interval_scale: 0.25,
             refine_start: 500,
             refine_stop: 15_000,
             refine_every: 100,

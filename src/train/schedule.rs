@@ -1,10 +1,13 @@
 //! The refinement schedule of one splat-training run: when to grow and prune, when to reset
 //! opacities, when to switch on the next SH band.
 //!
-//! The `[gs]` section writes these intervals for a reference run of `schedule_steps` steps
-//! (gsplat's 30 000 by default) and every run scales them to its own length, as gsplat's
-//! `steps_scaler` does: a 7000-step run refines until step 3500, not 15 000. Two guards hold
-//! for every run length, whatever the configuration says:
+//! The `[gs]` section writes these for a reference run of `schedule_steps` steps (gsplat's
+//! 30 000 by default) and every run scales them to its own length, as gsplat's `steps_scaler`
+//! does: a 7000-step run refines until step 3500, not 15 000. The *intervals* (refine every,
+//! reset every, next SH band every) shrink with the run only down to `min_interval_scale` of
+//! their reference (0.25): scaled all the way, a 1000-step run would densify every 3 steps, on
+//! statistics from 3 views, and reset opacities every 100 steps, faster than a reset recovers.
+//! Two guards hold for every run length, whatever the configuration says:
 //!
 //! - nothing refines or resets after the last optimisation step (the model written is always
 //!   an optimised one), and
@@ -51,8 +54,13 @@ impl Schedule {
             steps as f64 / cfg.schedule_steps as f64
         };
         let scaled = |v: u64| (v as f64 * scale).round() as u64;
+        let interval_scale = if cfg.schedule_steps == 0 {
+            1.0
+        } else {
+            scale.max(cfg.min_interval_scale as f64)
+        };
         // Intervals never fall to 0: an interval of 0 steps means "every step" to a modulo.
-        let interval = |v: u64| scaled(v).max(1);
+        let interval = |v: u64| ((v as f64 * interval_scale).round() as u64).max(1);
         Self {
             steps,
             scale,
@@ -136,6 +144,18 @@ mod tests {
             ),
             (500, 15_000, 100, 3000)
         );
+        let half = Schedule::new(&cfg, 15_000);
+        assert_eq!(
+            (
+                half.refine_start,
+                half.refine_stop,
+                half.refine_every,
+                half.reset_every,
+                half.sh_degree_interval
+            ),
+            (250, 7500, 50, 1500, 500)
+        );
+        // Below a quarter of the reference, the stretches keep shrinking but the intervals stop.
         let short = Schedule::new(&cfg, 3000);
         assert_eq!(
             (
@@ -145,8 +165,16 @@ mod tests {
                 short.reset_every,
                 short.sh_degree_interval
             ),
-            (50, 1500, 10, 300, 100)
+            (50, 1500, 25, 750, 250)
         );
+        let fully = Schedule::new(
+            &GsConfig {
+                min_interval_scale: 0.0,
+                ..GsConfig::default()
+            },
+            3000,
+        );
+        assert_eq!((fully.refine_every, fully.reset_every), (10, 300));
         let absolute = Schedule::new(
             &GsConfig {
                 schedule_steps: 0,
