@@ -17,5 +17,6 @@ pub mod progress;
 pub mod render;
 pub mod report;
 pub mod scene;
+pub mod serve;
 pub mod synth;
 pub mod train;

@@ -10,6 +10,7 @@ mod demo;
 mod eval;
 mod info;
 mod masks;
+mod prompt;
 mod remove;
 mod render;
 mod synth;
@@ -85,6 +86,8 @@ enum Command {
     Masks(masks::MasksArgs),
     /// Remove the prompted objects from every view: masks, then inpainting across views.
     Remove(remove::RemoveArgs),
+    /// Mark the objects on a view in the browser, see the masks, propagate and remove them.
+    Prompt(prompt::PromptArgs),
     /// Train a radiance field on a scene's training views and score its held-out views.
     Train(train::TrainArgs),
     /// Render a trained model at a scene's test poses or along a camera path.
@@ -102,6 +105,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Info(args) => info::run(&cli.common, args),
         Command::Masks(args) => masks::run(&cli.common, args),
         Command::Remove(args) => remove::run(&cli.common, args),
+        Command::Prompt(args) => prompt::run(&cli.common, args),
         Command::Train(args) => train::run(&cli.common, args),
         Command::Render(args) => render::run(&cli.common, args),
         Command::Eval(args) => eval::run(&cli.common, args),

@@ -76,6 +76,19 @@ impl Prompts {
         Self::from_json(&text, &path.display().to_string())
     }
 
+    /// The prompt file's text (pretty JSON, keys as documented above, empty optional keys left
+    /// out); `from_json` reads it back equal (serde_json writes f64 values round-trip exact).
+    pub fn to_json(&self) -> String {
+        // Plain data (strings, finite-or-not f64 arrays, vectors): serialising cannot fail, and a
+        // non-finite value is written as `null`, which `from_json` then rejects, naming the field.
+        serde_json::to_string_pretty(self).unwrap_or_default() + "\n"
+    }
+
+    /// Writes the prompt file to `path` atomically (temporary name, then rename).
+    pub fn save(&self, path: &Path) -> Result<(), crate::fsutil::WriteError> {
+        crate::fsutil::write_atomic(path, self.to_json().as_bytes())
+    }
+
     /// Parses and validates; `origin` names the source in errors.
     pub fn from_json(text: &str, origin: &str) -> Result<Self, PromptError> {
         let prompts: Prompts = serde_json::from_str(text).map_err(|e| PromptError::Parse {
@@ -248,6 +261,55 @@ mod tests {
         let n = sp.coarse.unwrap().count();
         assert!((40..=55).contains(&n), "{n}");
         assert_eq!(p.segment_prompt(0, 64, 64).negative, vec![[50.0, 50.0]]);
+    }
+
+    #[test]
+    fn written_files_read_back_equal() {
+        let p = Prompts {
+            view: "IMG 0042.png".into(),
+            objects: vec![
+                ObjectPrompt {
+                    bbox: Some([10.25, 5.5, 600.125, 400.0]),
+                    polygon: Vec::new(),
+                    points: vec![[100.5, 200.5], [0.1 + 0.2, 1.0 / 3.0]],
+                },
+                ObjectPrompt {
+                    bbox: None,
+                    polygon: vec![[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]],
+                    points: Vec::new(),
+                },
+            ],
+            keep_points: vec![[50.0, 50.0]],
+        };
+        let text = p.to_json();
+        assert_eq!(Prompts::from_json(&text, "t").unwrap(), p);
+        // Empty optional keys are left out, as a hand-written file would.
+        assert!(!text.contains("polygon\": []") && text.contains("\"box\""), "{text}");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("prompts.json");
+        p.save(&path).unwrap();
+        assert_eq!(Prompts::load(&path).unwrap(), p);
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn round_trip_holds_for_any_coordinates(
+            x in proptest::collection::vec(0.0f64..5000.0, 6),
+            k in 1usize..4,
+            keep in proptest::collection::vec((0.0f64..5000.0, 0.0f64..5000.0), 0..3),
+        ) {
+            let objects = (0..k).map(|i| ObjectPrompt {
+                bbox: (i % 2 == 0).then(|| [x[0], x[1], x[0] + x[2] + 1e-3, x[1] + x[3] + 1e-3]),
+                polygon: Vec::new(),
+                points: vec![[x[4], x[5]]],
+            }).collect();
+            let p = Prompts {
+                view: format!("v{k}.png"),
+                objects,
+                keep_points: keep.into_iter().map(|(a, b)| [a, b]).collect(),
+            };
+            proptest::prop_assert_eq!(Prompts::from_json(&p.to_json(), "t").unwrap(), p);
+        }
     }
 
     #[test]

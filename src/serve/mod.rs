@@ -1,0 +1,341 @@
+//! `homer prompt`'s local web server: a page where a person marks the objects to remove on one
+//! view, sees the segmenter's masks as they click, propagates them (HoMM) and runs the removal.
+//!
+//! Why it is built this way:
+//! * `tiny_http` (a small blocking HTTP/1.1 server) and a few worker threads instead of an async
+//!   stack: one person uses the page, the work behind each request is CPU-bound, and the build
+//!   stays light.
+//! * The server borrows everything it works with ([`Workspace`]: the views and their images;
+//!   [`Models`]: segmenter, matcher, config, removal) and runs inside `std::thread::scope`, so the
+//!   segmenter's prepared images (the expensive per-view step: SAM's encoder, the graph cut's
+//!   edge weights) can be cached per view as plain borrows of those images (`cache`).
+//! * Long work (propagation, removal) runs on one job thread, one job at a time (`jobs`); a
+//!   second request while one runs is answered 409 "busy", and the page polls `/api/job`.
+//! * The removal itself is whatever the caller hands in as a [`Remover`]: the binary passes the
+//!   same function `homer remove` runs, so the page and the command write the same outputs.
+//! * Every request's failure is a typed [`http::ApiError`] turned into a 4xx/5xx JSON message;
+//!   files are served only from the output folder (by relative path, checked) and views only by
+//!   name from the loaded scene, never by a path the client gives.
+//!
+//! The page (`assets/`) is plain HTML, CSS and JavaScript compiled into the binary.
+
+mod assets;
+mod cache;
+mod encode;
+mod http;
+mod jobs;
+mod routes;
+mod state;
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use crate::homm::HommConfig;
+use crate::image::RgbImage;
+use crate::models::matcher::Matcher;
+use crate::models::segmenter::Segmenter;
+use crate::scene::{LoadOptions, Scene, Split};
+
+pub use encode::{rle_decode, rle_encode};
+pub use jobs::JobProgress;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    #[error("loading scene {path}: {source}")]
+    Scene {
+        path: PathBuf,
+        source: crate::scene::SceneError,
+    },
+    #[error("scene {0} has no views")]
+    NoViews(PathBuf),
+    #[error("output folder {out} would be inside the scene's input folder {input}: choose another --out")]
+    OutInsideInput { out: PathBuf, input: PathBuf },
+    #[error(transparent)]
+    Write(#[from] crate::fsutil::WriteError),
+    #[error("cannot listen on {addr}: {message}")]
+    Bind { addr: String, message: String },
+    #[error("{0}")]
+    Prompt(#[from] crate::homm::PromptError),
+    #[error("the initial prompt file {path}: view {view} is not one of the scene's views")]
+    PromptView { path: PathBuf, view: String },
+}
+
+/// Which views the page works on.
+#[derive(Clone, Debug, Default)]
+pub struct WorkspaceOptions {
+    /// Image folder under the scene (e.g. `images_4`); default: the loader's choice.
+    pub images: Option<String>,
+    /// Include test views too (by default only training views when the scene has a split, as
+    /// `homer masks` does: test views are the ones photographed without the objects).
+    pub all_views: bool,
+    /// A prompt file to start from (else `out/prompts.json` when it exists).
+    pub prompts: Option<PathBuf>,
+}
+
+/// The scene's views as the server uses them: names and images in scene order, and the folder
+/// where the page's outputs go.
+pub struct Workspace {
+    pub scene_dir: PathBuf,
+    pub out_dir: PathBuf,
+    pub names: Vec<String>,
+    pub images: Vec<RgbImage>,
+    /// The prompt file the page starts from, when one was given or is already saved.
+    pub initial_prompts: Option<crate::homm::Prompts>,
+}
+
+/// Where `Save` writes the prompt file (and where a later start picks it up).
+pub const PROMPT_FILE: &str = "prompts.json";
+
+impl Workspace {
+    /// Loads the scene and the images of the views taking part, and creates `out_dir`.
+    pub fn load(
+        scene_dir: &Path,
+        out_dir: &Path,
+        options: &WorkspaceOptions,
+    ) -> Result<Self, ServeError> {
+        let scene = Scene::load(
+            scene_dir,
+            &LoadOptions {
+                image_folder: options.images.clone(),
+            },
+        )
+        .map_err(|source| ServeError::Scene {
+            path: scene_dir.to_path_buf(),
+            source,
+        })?;
+        let has_split = scene.views.iter().any(|v| v.split == Split::Train)
+            && scene.views.iter().any(|v| v.split == Split::Test);
+        let indices: Vec<usize> = (0..scene.views.len())
+            .filter(|&i| options.all_views || !has_split || scene.views[i].split == Split::Train)
+            .collect();
+        if indices.is_empty() {
+            return Err(ServeError::NoViews(scene_dir.to_path_buf()));
+        }
+        check_out_dir(out_dir, &scene)?;
+        crate::fsutil::ensure_dir(out_dir)?;
+        let bar = crate::progress::bar(indices.len() as u64, "load views");
+        let mut images = Vec::with_capacity(indices.len());
+        for &i in &indices {
+            images.push(
+                scene
+                    .load_image(i)
+                    .map_err(|source| ServeError::Scene {
+                        path: scene.views[i].image_path.clone(),
+                        source,
+                    })?,
+            );
+            bar.inc(1);
+        }
+        bar.finish_and_clear();
+        let names: Vec<String> = indices.iter().map(|&i| scene.views[i].name.clone()).collect();
+        let saved = out_dir.join(PROMPT_FILE);
+        let initial = match &options.prompts {
+            Some(p) => Some((p.clone(), crate::homm::Prompts::load(p)?)),
+            None if saved.is_file() => Some((saved.clone(), crate::homm::Prompts::load(&saved)?)),
+            None => None,
+        };
+        if let Some((path, p)) = &initial
+            && !names.contains(&p.view)
+        {
+            return Err(ServeError::PromptView {
+                path: path.clone(),
+                view: p.view.clone(),
+            });
+        }
+        Ok(Self {
+            scene_dir: scene_dir.to_path_buf(),
+            out_dir: out_dir.to_path_buf(),
+            names,
+            images,
+            initial_prompts: initial.map(|(_, p)| p),
+        })
+    }
+
+    /// Index of the view called `name`.
+    pub fn view_index(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|n| n == name)
+    }
+}
+
+/// Outputs never go into the scene's own folders (the "never overwrite inputs" rule).
+fn check_out_dir(out: &Path, scene: &Scene) -> Result<(), ServeError> {
+    let canon = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    // The output folder may not exist yet: compare its nearest existing ancestor.
+    let mut probe = out.to_path_buf();
+    let mut tail = Vec::new();
+    while !probe.exists() {
+        match (probe.file_name(), probe.parent()) {
+            (Some(name), Some(parent)) => {
+                tail.push(name.to_os_string());
+                probe = parent.to_path_buf();
+            }
+            _ => break,
+        }
+    }
+    let mut resolved = canon(if probe.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        &probe
+    });
+    resolved.extend(tail.iter().rev());
+    for input in [&scene.root, &scene.image_dir] {
+        let input = canon(input);
+        if resolved == input || (input != canon(&scene.root) && resolved.starts_with(&input)) {
+            return Err(ServeError::OutInsideInput {
+                out: out.to_path_buf(),
+                input,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// What a removal produced, for the page: where each view's inpainted image is and the report,
+/// as paths relative to the output folder (served under `/out/`).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct RemoveOutcome {
+    /// `(view name, inpainted image path relative to the output folder)`.
+    pub inpainted: Vec<(String, PathBuf)>,
+    pub report: Option<PathBuf>,
+    /// One line for the page (what the command would have printed).
+    pub message: String,
+}
+
+/// Runs a removal for the page: the prompted objects out of every view, outputs under `out`.
+/// The binary passes `homer remove`'s own function; tests pass their own.
+pub trait Remover: Send + Sync {
+    fn remove(
+        &self,
+        images: &[RgbImage],
+        names: &[String],
+        prompts: &crate::homm::Prompts,
+        out: &Path,
+        progress: &JobProgress,
+    ) -> Result<RemoveOutcome, Box<dyn std::error::Error + Send + Sync>>;
+}
+
+impl<F> Remover for F
+where
+    F: Fn(
+            &[RgbImage],
+            &[String],
+            &crate::homm::Prompts,
+            &Path,
+            &JobProgress,
+        ) -> Result<RemoveOutcome, Box<dyn std::error::Error + Send + Sync>>
+        + Send
+        + Sync,
+{
+    fn remove(
+        &self,
+        images: &[RgbImage],
+        names: &[String],
+        prompts: &crate::homm::Prompts,
+        out: &Path,
+        progress: &JobProgress,
+    ) -> Result<RemoveOutcome, Box<dyn std::error::Error + Send + Sync>> {
+        self(images, names, prompts, out, progress)
+    }
+}
+
+/// The models the page uses: the configured segmenter and matcher (the page's overlay and
+/// propagation use exactly these), HoMM's config, and the removal.
+pub struct Models {
+    pub segmenter: Box<dyn Segmenter>,
+    pub matcher: Box<dyn Matcher>,
+    pub homm: HommConfig,
+    pub remover: Box<dyn Remover>,
+}
+
+/// Server knobs (defaults suit one person on a laptop).
+#[derive(Clone, Debug)]
+pub struct ServeOptions {
+    /// Views whose prepared image is kept (least recently used dropped first).
+    pub cached_views: usize,
+    /// Threads answering requests (segmenting is CPU-bound; a few keep thumbnails flowing while a
+    /// mask is computed).
+    pub workers: usize,
+    /// Largest request body accepted, bytes.
+    pub max_body: usize,
+}
+
+impl Default for ServeOptions {
+    fn default() -> Self {
+        Self {
+            cached_views: 8,
+            workers: 4,
+            max_body: 1 << 20,
+        }
+    }
+}
+
+/// A bound listening socket (bind first, so the caller can print the address, port 0 included).
+pub struct Listener {
+    server: tiny_http::Server,
+    addr: std::net::SocketAddr,
+}
+
+impl Listener {
+    pub fn bind(host: &str, port: u16) -> Result<Self, ServeError> {
+        let addr = if host.contains(':') && !host.starts_with('[') {
+            format!("[{host}]:{port}")
+        } else {
+            format!("{host}:{port}")
+        };
+        let server = tiny_http::Server::http(&addr).map_err(|e| ServeError::Bind {
+            addr: addr.clone(),
+            message: e.to_string(),
+        })?;
+        let bound = server.server_addr().to_ip().ok_or_else(|| ServeError::Bind {
+            addr: addr.clone(),
+            message: "not an IP socket".into(),
+        })?;
+        Ok(Self {
+            server,
+            addr: bound,
+        })
+    }
+
+    pub fn local_addr(&self) -> std::net::SocketAddr {
+        self.addr
+    }
+
+    /// `http://host:port/` as a person would type it.
+    pub fn url(&self) -> String {
+        format!("http://{}/", self.addr)
+    }
+}
+
+/// Serves the page until `stop` is set (checked every 100 ms). Blocks; the job thread and the
+/// request workers all end before it returns.
+pub fn serve(
+    listener: &Listener,
+    workspace: &Workspace,
+    models: &Models,
+    options: &ServeOptions,
+    stop: &AtomicBool,
+) {
+    let state = state::State::new(workspace, models, options, listener.addr);
+    let (jobs_tx, jobs_rx) = std::sync::mpsc::channel();
+    std::thread::scope(|scope| {
+        let state = &state;
+        scope.spawn(move || state.run_jobs(jobs_rx, stop));
+        for _ in 0..options.workers.max(1) {
+            let tx = jobs_tx.clone();
+            scope.spawn(move || {
+                while !stop.load(Ordering::Relaxed) {
+                    match listener.server.recv_timeout(Duration::from_millis(100)) {
+                        Ok(Some(request)) => routes::answer(state, &tx, request),
+                        Ok(None) => {}
+                        Err(e) => {
+                            tracing::warn!("accepting a request: {e}");
+                            std::thread::sleep(Duration::from_millis(50));
+                        }
+                    }
+                }
+            });
+        }
+        drop(jobs_tx);
+    });
+}
