@@ -1,0 +1,384 @@
+//! `homer::serve` over real HTTP on 127.0.0.1 (port 0) with a generated scene: every endpoint's
+//! contract, bad input answered with a clear 4xx and a message (never a panic, never a file from
+//! outside the output folder), the overlay equal to HoMM's own source-view masks, and jobs run
+//! off the request threads, one at a time.
+
+mod prompt_util;
+
+use std::net::SocketAddr;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Duration;
+
+use homer::homm::{HommConfig, Prompts, propagate_masks};
+use homer::image::{Mask, RgbImage};
+use homer::models::matcher_builtin::BuiltinMatcher;
+use homer::models::segment_builtin::BuiltinSegmenter;
+use homer::serve::{
+    JobProgress, Listener, Models, RemoveOutcome, Remover, ServeOptions, Workspace,
+    WorkspaceOptions, rle_decode,
+};
+use prompt_util::{get, post_json, q, request, send, wait_job};
+
+/// What the test remover does: wait for the gate then succeed, fail, or panic.
+#[derive(Default)]
+struct Control {
+    mode: AtomicU8,
+    gate: Mutex<bool>,
+    opened: Condvar,
+}
+
+struct TestRemover(Arc<Control>);
+
+impl Remover for TestRemover {
+    fn remove(
+        &self,
+        images: &[RgbImage],
+        names: &[String],
+        _prompts: &Prompts,
+        out: &Path,
+        progress: &JobProgress,
+    ) -> Result<RemoveOutcome, Box<dyn std::error::Error + Send + Sync>> {
+        progress.phase("waiting for the test");
+        progress.steps(1, 2);
+        let c = &self.0;
+        let mut open = c.gate.lock().unwrap();
+        while !*open {
+            let (g, timeout) = c.opened.wait_timeout(open, Duration::from_secs(30)).unwrap();
+            open = g;
+            if timeout.timed_out() {
+                return Err("the test never opened the gate".into());
+            }
+        }
+        drop(open); // before a deliberate panic, so it does not poison the test's gate
+        match c.mode.load(Ordering::SeqCst) {
+            1 => return Err(std::io::Error::other("inpainter exploded").into()),
+            2 => panic!("remover panicked on purpose"),
+            _ => {}
+        }
+        let mut inpainted = Vec::new();
+        for (name, image) in names.iter().zip(images) {
+            let rel = Path::new("inpainted").join(name);
+            homer::image::save_rgb(image, &out.join(&rel))?;
+            inpainted.push((name.clone(), rel));
+        }
+        std::fs::write(out.join("report.json"), "{\"command\": \"remove\"}")?;
+        Ok(RemoveOutcome {
+            inpainted,
+            report: Some("report.json".into()),
+            message: format!("{} views", names.len()),
+        })
+    }
+}
+
+struct Running {
+    addr: SocketAddr,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    control: Arc<Control>,
+    names: Vec<String>,
+    images: Vec<RgbImage>,
+    _dir: tempfile::TempDir,
+    out: std::path::PathBuf,
+    synth: homer::synth::SynthScene,
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        *self.control.gate.lock().unwrap() = true;
+        self.control.opened.notify_all();
+        if let Some(t) = self.thread.take() {
+            t.join().unwrap();
+        }
+    }
+}
+
+fn start() -> Running {
+    let dir = tempfile::tempdir().unwrap();
+    let scene_dir = dir.path().join("scene");
+    let synth = prompt_util::scene(&scene_dir, 256, 192);
+    let out = dir.path().join("out");
+    // A file beside the output folder that must never be served.
+    std::fs::write(dir.path().join("secret.txt"), "SECRET").unwrap();
+    let ws = Workspace::load(&scene_dir, &out, &WorkspaceOptions::default()).unwrap();
+    let (names, images) = (ws.names.clone(), ws.images.clone());
+    let control = Arc::new(Control::default());
+    let homm = HommConfig::default();
+    let models = Models {
+        segmenter: Box::new(BuiltinSegmenter::new(homm.builtin.clone())),
+        matcher: Box::new(BuiltinMatcher::new(homm.builtin_matcher.clone())),
+        homm,
+        remover: Box::new(TestRemover(control.clone())),
+    };
+    let listener = Listener::bind("127.0.0.1", 0).unwrap();
+    let addr = listener.local_addr();
+    assert!(addr.ip().is_loopback() && addr.port() != 0);
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    let thread = std::thread::spawn(move || {
+        homer::serve::serve(&listener, &ws, &models, &ServeOptions::default(), &s)
+    });
+    Running {
+        addr,
+        stop,
+        thread: Some(thread),
+        control,
+        names,
+        images,
+        out,
+        _dir: dir,
+        synth,
+    }
+}
+
+fn reference_models() -> (HommConfig, BuiltinSegmenter, BuiltinMatcher) {
+    let homm = HommConfig::default();
+    let seg = BuiltinSegmenter::new(homm.builtin.clone());
+    let mat = BuiltinMatcher::new(homm.builtin_matcher.clone());
+    (homm, seg, mat)
+}
+
+fn decode_object(res: &serde_json::Value, k: usize) -> Mask {
+    let runs: Vec<u32> = serde_json::from_value(res["objects"][k]["rle"].clone()).unwrap();
+    rle_decode(
+        res["width"].as_u64().unwrap() as u32,
+        res["height"].as_u64().unwrap() as u32,
+        &runs,
+    )
+    .unwrap()
+}
+
+#[test]
+fn endpoints_answer_their_contract_and_refuse_bad_input() {
+    let r = start();
+    let a = r.addr;
+    let prompts = prompt_util::prompts_for(&r.synth);
+    let body = serde_json::to_string(&prompts).unwrap();
+
+    // The page and its assets.
+    let page = get(a, "/");
+    assert_eq!(page.status, 200);
+    assert!(page.header("Content-Type").unwrap().starts_with("text/html"));
+    assert!(page.text().contains("/app.js"));
+    assert!(get(a, "/app.js").text().contains("/api/segment"));
+    assert_eq!(get(a, "/app.css").status, 200);
+
+    // The scene: training views only (the scene has a split), sizes, models.
+    let scene = get(a, "/api/scene").json();
+    let views = scene["views"].as_array().unwrap();
+    assert_eq!(views.len(), 5);
+    assert_eq!(views[0]["name"], r.names[0].as_str());
+    assert_eq!((views[0]["width"].as_u64(), views[0]["height"].as_u64()), (Some(256), Some(192)));
+    assert_eq!(scene["segmenter"], "builtin-graphcut");
+    assert!(scene["prompts"].is_null());
+
+    // Views by name: thumbnail and full image as JPEG, of the right size.
+    let thumb = get(a, &format!("/api/thumb?view={}", q(&r.names[1])));
+    assert_eq!((thumb.status, thumb.header("Content-Type")), (200, Some("image/jpeg")));
+    let full = get(a, &format!("/api/image?view={}", q(&r.names[1])));
+    let decoded = image::load_from_memory(&full.body).unwrap();
+    assert_eq!((decoded.width(), decoded.height()), (256, 192));
+
+    // Prepare caches: the second time is free.
+    let prep = format!("{{\"view\": \"{}\"}}", prompts.view);
+    let first = post_json(a, "/api/prepare", &prep).json();
+    assert_eq!(first["cached"], false);
+    assert_eq!(post_json(a, "/api/prepare", &prep).json()["cached"], true);
+
+    // The overlay is exactly HoMM's source-view result for the same prompts.
+    let seg = post_json(a, "/api/segment", &body);
+    assert_eq!(seg.status, 200, "{}", seg.text());
+    let seg = seg.json();
+    assert_eq!(seg["timing"]["cached"], true);
+    let overlay = decode_object(&seg, 0);
+    let v = r.names.iter().position(|n| *n == prompts.view).unwrap();
+    let (homm, s, m) = reference_models();
+    let reference = propagate_masks(
+        std::slice::from_ref(&r.images[v]),
+        std::slice::from_ref(&r.names[v]),
+        &prompts,
+        &m,
+        &s,
+        &homm,
+    )
+    .unwrap();
+    assert_eq!(overlay, reference.object_masks[0][0]);
+    let truth = &r.synth.views.iter().find(|x| x.name == prompts.view).unwrap().object_masks[0];
+    assert!(overlay.iou(truth) > 0.8, "IoU {}", overlay.iou(truth));
+    assert_eq!(seg["objects"][0]["pixels"], overlay.count());
+
+    // Bad input: each a 4xx with a message that says what is wrong.
+    let mut other_view = prompts.clone();
+    other_view.view = "no_such_view.png".into();
+    let mut outside = prompts.clone();
+    outside.objects[0].points.push([900.0, 10.0]);
+    let mut inverted = prompts.clone();
+    inverted.objects[0].bbox = Some([50.0, 50.0, 10.0, 60.0]);
+    let cases: Vec<(Resp, u16, &str)> = vec![
+        (post_json(a, "/api/segment", &serde_json::to_string(&other_view).unwrap()), 404, "no_such_view.png"),
+        (post_json(a, "/api/segment", &serde_json::to_string(&outside).unwrap()), 400, "objects[0].points"),
+        (post_json(a, "/api/segment", &serde_json::to_string(&inverted).unwrap()), 400, "objects[0].box"),
+        (post_json(a, "/api/segment", "{\"view\": \"x\", \"objects\": [}"), 400, "malformed JSON"),
+        (post_json(a, "/api/segment", "[1, 2]"), 400, "malformed JSON"),
+        (post_json(a, "/api/segment", &format!("{{\"view\": \"{}\", \"objects\": [{{\"pointz\": [[1,1]]}}]}}", prompts.view)), 400, "pointz"),
+        (post_json(a, "/api/segment", &format!("{{\"view\": \"{}\", \"objects\": []}}", prompts.view)), 400, "objects"),
+        (post_json(a, "/api/prepare", "{\"view\": \"../secret.txt\"}"), 404, "../secret.txt"),
+        (request(a, "POST", "/api/segment", Some("text/plain"), body.as_bytes()), 415, "Content-Type"),
+        (request(a, "POST", "/api/segment", None, body.as_bytes()), 415, "application/json"),
+        (get(a, "/api/segment"), 405, "POST"),
+        (post_json(a, "/api/scene", "{}"), 405, "GET"),
+        (request(a, "DELETE", "/api/prompts", None, b""), 405, "GET, POST"),
+        (get(a, "/api/nothing"), 404, "/api/nothing"),
+        (get(a, "/../secret.txt"), 404, "no such page"),
+        (get(a, "/api/thumb"), 400, "view"),
+        (get(a, "/api/thumb?view=..%2Fsecret.txt"), 404, "not one of the scene's"),
+        (get(a, "/api/image?view=%zz"), 400, "percent"),
+        (get(a, "/api/mask?view=x"), 404, "x"),
+        (get(a, &format!("/api/mask?view={}", q(&r.names[0]))), 404, "Propagate"),
+        (get(a, "/api/propagation"), 404, "Propagate"),
+        (get(a, "/api/prompts"), 404, "Save"),
+        (get(a, "/out/../secret.txt"), 400, ".."),
+        (get(a, "/out/%2e%2e/secret.txt"), 400, ".."),
+        (get(a, "/out/inpainted/%2E%2E/%2E%2E/secret.txt"), 400, ".."),
+        (get(a, "/out//etc/passwd"), 400, "relative"),
+        (get(a, "/out/..%5Csecret.txt"), 400, "backslash"),
+        (get(a, "/out/nothing.png"), 404, "nothing.png"),
+        (post_json(a, "/api/prompts/check", "{\"view\": 3}"), 400, "loaded file"),
+        (post_json(a, "/api/remove", "{"), 400, "malformed"),
+        (post_json(a, "/api/propagate", &serde_json::to_string(&other_view).unwrap()), 404, "not one of"),
+    ];
+    for (i, (resp, status, needle)) in cases.iter().enumerate() {
+        assert_eq!(resp.status, *status, "case {i}: {}", resp.text());
+        let msg = resp.error();
+        assert!(msg.contains(needle), "case {i}: `{msg}` should mention `{needle}`");
+        assert!(!resp.text().contains("SECRET"));
+    }
+    // Raw targets a browser would normalise, and a path escaping through a link.
+    for raw in [
+        "GET /out/../secret.txt HTTP/1.1\r\n",
+        "GET /out/./../secret.txt HTTP/1.1\r\n",
+        "GET /out/../../../../../../etc/passwd HTTP/1.1\r\n",
+    ] {
+        let resp = send(a, format!("{raw}Host: {a}\r\nConnection: close\r\n\r\n").as_bytes());
+        assert_eq!(resp.status, 400, "{raw}: {}", resp.text());
+        assert!(!resp.text().contains("SECRET") && !resp.text().contains("root:"));
+    }
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink(r._dir.path().join("secret.txt"), r.out.join("link.txt")).unwrap();
+        let resp = get(a, "/out/link.txt");
+        assert_eq!(resp.status, 403, "{}", resp.text());
+        assert!(!resp.text().contains("SECRET"));
+    }
+    // Too large a body; a request for another host name (DNS rebinding).
+    let huge = vec![b' '; (1 << 20) + 10];
+    let resp = request(a, "POST", "/api/segment", Some("application/json"), &huge);
+    assert_eq!(resp.status, 413, "{}", resp.text());
+    let resp = send(
+        a,
+        b"GET /api/scene HTTP/1.1\r\nHost: evil.example:80\r\nConnection: close\r\n\r\n",
+    );
+    assert_eq!(resp.status, 403);
+    assert!(resp.error().contains("evil.example"));
+
+    // Save writes the prompt file the other commands read; the page can load it back.
+    let saved = post_json(a, "/api/prompts", &body);
+    assert_eq!(saved.status, 200, "{}", saved.text());
+    assert_eq!(Prompts::load(&r.out.join("prompts.json")).unwrap(), prompts);
+    let loaded: Prompts = serde_json::from_value(get(a, "/api/prompts").json()).unwrap();
+    assert_eq!(loaded, prompts);
+    assert_eq!(get(a, "/api/scene").json()["prompts"]["view"], prompts.view.as_str());
+    let served = get(a, "/out/prompts.json");
+    assert_eq!(Prompts::from_json(&served.text(), "served").unwrap(), prompts);
+    let bad_save = post_json(a, "/api/prompts", &serde_json::to_string(&outside).unwrap());
+    assert_eq!(bad_save.status, 400);
+    assert_eq!(Prompts::load(&r.out.join("prompts.json")).unwrap(), prompts, "a bad save keeps the file");
+    // A file opened in the page is checked against the scene, not only parsed.
+    let checked = post_json(a, "/api/prompts/check", &prompts.to_json());
+    assert_eq!(serde_json::from_value::<Prompts>(checked.json()).unwrap(), prompts);
+    let wrong = post_json(a, "/api/prompts/check", &outside.to_json());
+    assert_eq!(wrong.status, 400);
+
+    // After all that the server still answers.
+    assert_eq!(get(a, "/api/job").json()["state"], "idle");
+}
+
+use prompt_util::Resp;
+
+#[test]
+fn jobs_run_off_the_request_threads_one_at_a_time() {
+    let r = start();
+    let a = r.addr;
+    let prompts = prompt_util::prompts_for(&r.synth);
+    let body = serde_json::to_string(&prompts).unwrap();
+
+    // Propagation: 202, then the masks equal HoMM run directly on the same views.
+    let started = post_json(a, "/api/propagate", &body);
+    assert_eq!(started.status, 202, "{}", started.text());
+    let id = started.json()["job"].as_u64().unwrap();
+    let job = wait_job(a, id, Duration::from_secs(120));
+    assert_eq!(job["state"], "done", "{job}");
+    let summary = get(a, "/api/propagation").json();
+    assert_eq!(summary["views"].as_array().unwrap().len(), r.names.len());
+    assert_eq!(summary["source"], prompts.view.as_str());
+    assert_eq!(summary["prompts"]["view"], prompts.view.as_str());
+    let (homm, s, m) = reference_models();
+    let reference = propagate_masks(&r.images, &r.names, &prompts, &m, &s, &homm).unwrap();
+    for (v, name) in r.names.iter().enumerate() {
+        let png = get(a, &format!("/api/mask?view={}&kind=png", q(name)));
+        assert_eq!(png.header("Content-Type"), Some("image/png"));
+        let mask = Mask::from_gray(&image::load_from_memory(&png.body).unwrap().to_luma8());
+        assert_eq!(mask, reference.union_masks[v], "view {name}");
+        assert_eq!(summary["views"][v]["pixels"], mask.count());
+        let thumb = get(a, &format!("/api/mask?view={}", q(name)));
+        assert_eq!((thumb.status, thumb.header("Content-Type")), (200, Some("image/jpeg")));
+    }
+    let obj = get(a, &format!("/api/mask?view={}&kind=png&object=0", q(&r.names[0])));
+    assert_eq!(obj.status, 200);
+    assert_eq!(get(a, &format!("/api/mask?view={}&object=5", q(&r.names[0]))).status, 404);
+    assert_eq!(get(a, &format!("/api/mask?view={}&kind=gif", q(&r.names[0]))).status, 400);
+
+    // A removal waits on the gate: a second job is refused as busy, the page keeps answering.
+    let started = post_json(a, "/api/remove", &body);
+    assert_eq!(started.status, 202, "{}", started.text());
+    let id = started.json()["job"].as_u64().unwrap();
+    let busy = post_json(a, "/api/remove", &body);
+    assert_eq!(busy.status, 409);
+    assert!(busy.error().contains("busy") && busy.error().contains("remove"), "{}", busy.error());
+    assert_eq!(post_json(a, "/api/propagate", &body).status, 409);
+    let seg = post_json(a, "/api/segment", &body);
+    assert_eq!(seg.status, 200, "segmenting goes on during a job");
+    // The job reports its phase and steps.
+    let job = loop {
+        let j = get(a, "/api/job").json();
+        if j["phase"] == "waiting for the test" {
+            break j;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!((job["state"].as_str(), job["done"].as_u64(), job["total"].as_u64()), (Some("running"), Some(1), Some(2)));
+    assert_eq!(job["kind"], "remove");
+    *r.control.gate.lock().unwrap() = true;
+    r.control.opened.notify_all();
+    let job = wait_job(a, id, Duration::from_secs(30));
+    assert_eq!(job["state"], "done", "{job}");
+    let result = &job["result"];
+    assert_eq!(result["report"], "report.json");
+    let first = &result["inpainted"][0];
+    let after = get(a, &format!("/out/{}", first["path"].as_str().unwrap()));
+    assert_eq!((after.status, after.header("Content-Type")), (200, Some("image/png")));
+    assert_eq!(get(a, "/out/report.json").json()["command"], "remove");
+
+    // A failing removal and a panicking one: the job says so, the server goes on.
+    for (mode, needle) in [(1u8, "inpainter exploded"), (2, "remover panicked on purpose")] {
+        r.control.mode.store(mode, Ordering::SeqCst);
+        let started = post_json(a, "/api/remove", &body);
+        assert_eq!(started.status, 202);
+        let job = wait_job(a, started.json()["job"].as_u64().unwrap(), Duration::from_secs(30));
+        assert_eq!(job["state"], "failed");
+        assert!(job["error"].as_str().unwrap().contains(needle), "{job}");
+    }
+    assert_eq!(get(a, "/api/scene").status, 200);
+}
