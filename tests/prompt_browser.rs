@@ -133,6 +133,7 @@ fn page_marks_propagates_and_saves_in_chromium() {
     assert_eq!(seen["view"], expected.view.as_str());
     assert_eq!(seen["overlay_pixels"], width as u64 * height as u64, "the canvas holds the full view");
     let train = synth.views.iter().filter(|v| v.split == Split::Train).count();
+    assert_eq!(seen["view_thumbnails"], train as u64, "a thumbnail per view");
     assert_eq!(seen["mask_thumbnails"], train as u64, "a mask thumbnail per view");
     assert_eq!(seen["source_marked"], 1);
     assert!(seen["status_after_save"].as_str().unwrap().contains("prompts.json"), "{seen}");

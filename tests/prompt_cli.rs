@@ -72,6 +72,7 @@ fn bad_setups_fail_before_serving() {
     prompt_util::scene(&scene_dir, 64, 48);
     let wrong = dir.path().join("wrong.json");
     std::fs::write(&wrong, r#"{"view": "nope.png", "objects": [{"points": [[1, 1]]}]}"#).unwrap();
+    let (o, o2, missing) = (dir.path().join("o"), dir.path().join("o2"), dir.path().join("missing"));
     let cases: Vec<(Vec<&OsStr>, &str)> = vec![
         (
             vec![OsStr::new("--scene"), scene_dir.as_os_str(), OsStr::new("--out"), scene_dir.as_os_str()],
@@ -82,14 +83,14 @@ fn bad_setups_fail_before_serving() {
                 OsStr::new("--scene"),
                 scene_dir.as_os_str(),
                 OsStr::new("--out"),
-                dir.path().join("o").as_os_str(),
+                o.as_os_str(),
                 OsStr::new("--prompts"),
                 wrong.as_os_str(),
             ],
             "nope.png",
         ),
         (
-            vec![OsStr::new("--scene"), dir.path().join("missing").as_os_str()],
+            vec![OsStr::new("--scene"), missing.as_os_str()],
             "missing",
         ),
         (
@@ -97,7 +98,7 @@ fn bad_setups_fail_before_serving() {
                 OsStr::new("--scene"),
                 scene_dir.as_os_str(),
                 OsStr::new("--out"),
-                dir.path().join("o2").as_os_str(),
+                o2.as_os_str(),
                 OsStr::new("--host"),
                 OsStr::new("256.1.1.1"),
             ],

@@ -1,10 +1,9 @@
 //! The HTTP plumbing the routes share: typed request errors that become a status and a JSON
-//! message, replies, the request target (path and query, percent-decoded), bodies read with a
-//! size limit, and the one function that maps a client-given relative path into the output
+//! message, replies, the request target (path and query, percent-decoded), JSON bodies, and the
+//! one function that maps a client-given relative path into the output
 //! folder (the only place a client path touches the filesystem).
 
 use std::collections::HashMap;
-use std::io::Read;
 use std::path::{Component, Path, PathBuf};
 
 /// A request the server will not or cannot answer; `status` is the HTTP status.
@@ -125,21 +124,6 @@ pub fn percent_decode(s: &str, plus_is_space: bool) -> Result<String, ApiError> 
         }
     }
     String::from_utf8(out).map_err(|_| ApiError::bad_request(format!("`{s}` is not UTF-8")))
-}
-
-/// Reads a request body of at most `limit` bytes.
-pub fn read_body(reader: &mut dyn std::io::Read, limit: usize) -> Result<Vec<u8>, ApiError> {
-    let mut body = Vec::new();
-    std::io::Read::take(reader, limit as u64 + 1)
-        .read_to_end(&mut body)
-        .map_err(|e| ApiError::bad_request(format!("reading the request body: {e}")))?;
-    if body.len() > limit {
-        return Err(ApiError::new(
-            413,
-            format!("request body over the limit of {limit} bytes"),
-        ));
-    }
-    Ok(body)
 }
 
 /// Parses a JSON body into `T`, with serde's message (line, column, field) on failure.

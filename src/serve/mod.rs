@@ -2,9 +2,9 @@
 //! view, sees the segmenter's masks as they click, propagates them (HoMM) and runs the removal.
 //!
 //! Why it is built this way:
-//! * `tiny_http` (a small blocking HTTP/1.1 server) and a few worker threads instead of an async
-//!   stack: one person uses the page, the work behind each request is CPU-bound, and the build
-//!   stays light.
+//! * Blocking I/O, a thread per connection and `httparse` for the requests (`conn`) instead of an
+//!   async stack: one person uses the page, the work behind each request is CPU-bound, and the
+//!   build stays light. (`conn` says why not tiny_http's connection handling.)
 //! * The server borrows everything it works with ([`Workspace`]: the views and their images;
 //!   [`Models`]: segmenter, matcher, config, removal) and runs inside `std::thread::scope`, so the
 //!   segmenter's prepared images (the expensive per-view step: SAM's encoder, the graph cut's
@@ -21,6 +21,7 @@
 
 mod assets;
 mod cache;
+mod conn;
 mod encode;
 mod http;
 mod jobs;
@@ -28,8 +29,7 @@ mod routes;
 mod state;
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::sync::atomic::{AtomicBool, AtomicUsize};
 
 use crate::homm::HommConfig;
 use crate::image::RgbImage;
@@ -253,9 +253,6 @@ pub struct Models {
 pub struct ServeOptions {
     /// Views whose prepared image is kept (least recently used dropped first).
     pub cached_views: usize,
-    /// Threads answering requests (segmenting is CPU-bound; a few keep thumbnails flowing while a
-    /// mask is computed).
-    pub workers: usize,
     /// Largest request body accepted, bytes.
     pub max_body: usize,
 }
@@ -264,7 +261,6 @@ impl Default for ServeOptions {
     fn default() -> Self {
         Self {
             cached_views: 8,
-            workers: 4,
             max_body: 1 << 20,
         }
     }
@@ -272,8 +268,7 @@ impl Default for ServeOptions {
 
 /// A bound listening socket (bind first, so the caller can print the address, port 0 included).
 pub struct Listener {
-    server: tiny_http::Server,
-    addr: std::net::SocketAddr,
+    bound: conn::Bound,
 }
 
 impl Listener {
@@ -283,32 +278,25 @@ impl Listener {
         } else {
             format!("{host}:{port}")
         };
-        let server = tiny_http::Server::http(&addr).map_err(|e| ServeError::Bind {
+        let bound = conn::Bound::bind(&addr).map_err(|e| ServeError::Bind {
             addr: addr.clone(),
             message: e.to_string(),
         })?;
-        let bound = server.server_addr().to_ip().ok_or_else(|| ServeError::Bind {
-            addr: addr.clone(),
-            message: "not an IP socket".into(),
-        })?;
-        Ok(Self {
-            server,
-            addr: bound,
-        })
+        Ok(Self { bound })
     }
 
     pub fn local_addr(&self) -> std::net::SocketAddr {
-        self.addr
+        self.bound.addr
     }
 
     /// `http://host:port/` as a person would type it.
     pub fn url(&self) -> String {
-        format!("http://{}/", self.addr)
+        format!("http://{}/", self.bound.addr)
     }
 }
 
-/// Serves the page until `stop` is set (checked every 100 ms). Blocks; the job thread and the
-/// request workers all end before it returns.
+/// Serves the page until `stop` is set (checked every 10 ms). Blocks; the job thread and every
+/// connection end before it returns (a running job is finished first).
 pub fn serve(
     listener: &Listener,
     workspace: &Workspace,
@@ -316,26 +304,13 @@ pub fn serve(
     options: &ServeOptions,
     stop: &AtomicBool,
 ) {
-    let state = state::State::new(workspace, models, options, listener.addr);
+    let state = state::State::new(workspace, models, options, listener.bound.addr);
     let (jobs_tx, jobs_rx) = std::sync::mpsc::channel();
+    let live = AtomicUsize::new(0);
+    let handle = |request: conn::Request| routes::answer(&state, &jobs_tx, request);
     std::thread::scope(|scope| {
         let state = &state;
         scope.spawn(move || state.run_jobs(jobs_rx, stop));
-        for _ in 0..options.workers.max(1) {
-            let tx = jobs_tx.clone();
-            scope.spawn(move || {
-                while !stop.load(Ordering::Relaxed) {
-                    match listener.server.recv_timeout(Duration::from_millis(100)) {
-                        Ok(Some(request)) => routes::answer(state, &tx, request),
-                        Ok(None) => {}
-                        Err(e) => {
-                            tracing::warn!("accepting a request: {e}");
-                            std::thread::sleep(Duration::from_millis(50));
-                        }
-                    }
-                }
-            });
-        }
-        drop(jobs_tx);
+        conn::accept_loop(scope, &listener.bound, options.max_body, stop, &live, &handle);
     });
 }

@@ -24,21 +24,21 @@
 
 use std::sync::mpsc::Sender;
 
-use super::http::{ApiError, Reply, Target, json_body, read_body, resolve_under};
+use super::conn::Request;
+use super::http::{ApiError, Reply, Target, json_body, resolve_under};
 use super::jobs::JobKind;
 use super::state::{JobRequest, State};
 use super::{PROMPT_FILE, assets, encode};
 use crate::homm::Prompts;
 
 /// Answers one request; never panics (a handler's panic becomes a 500).
-pub fn answer<'s>(state: &'s State<'_>, jobs: &Sender<JobRequest<'s>>, mut request: tiny_http::Request) {
-    let method = request.method().clone();
-    let url = request.url().to_string();
+pub fn answer<'s>(state: &'s State<'_>, jobs: &Sender<JobRequest<'s>>, request: Request) -> Reply {
     let start = std::time::Instant::now();
     let reply = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        route(state, jobs, &mut request)
+        route(state, jobs, &request)
     }))
     .unwrap_or_else(|_| Err(ApiError::internal("internal error (see the server's log)")));
+    let (method, url) = (&request.method, &request.target);
     let reply = match reply {
         Ok(r) => r,
         Err(e) => {
@@ -55,31 +55,18 @@ pub fn answer<'s>(state: &'s State<'_>, jobs: &Sender<JobRequest<'s>>, mut reque
         reply.status,
         start.elapsed().as_secs_f64() * 1e3
     );
-    let headers = [
-        ("Content-Type", reply.content_type),
-        ("Cache-Control", "no-store"),
-        ("X-Content-Type-Options", "nosniff"),
-    ];
-    let mut response = tiny_http::Response::from_data(reply.body).with_status_code(reply.status);
-    for (k, v) in headers {
-        if let Ok(h) = tiny_http::Header::from_bytes(k.as_bytes(), v.as_bytes()) {
-            response.add_header(h);
-        }
-    }
-    if let Err(e) = request.respond(response) {
-        tracing::debug!("{method} {url}: client went away: {e}");
-    }
+    reply
 }
 
 fn route<'s>(
     state: &'s State<'_>,
     jobs: &Sender<JobRequest<'s>>,
-    request: &mut tiny_http::Request,
+    request: &Request,
 ) -> Result<Reply, ApiError> {
     check_host(state, request)?;
-    let target = Target::parse(request.url())?;
-    let get = *request.method() == tiny_http::Method::Get;
-    let post = *request.method() == tiny_http::Method::Post;
+    let target = Target::parse(&request.target)?;
+    let get = request.method == "GET";
+    let post = request.method == "POST";
     let path = target.path.as_str();
     if let Some(rel) = path.strip_prefix("/out/") {
         return if get {
@@ -146,17 +133,15 @@ fn route<'s>(
     }
     // POST: JSON bodies only.
     let json = request
-        .headers()
-        .iter()
-        .find(|h| h.field.equiv("Content-Type"))
-        .is_some_and(|h| h.value.as_str().trim_start().starts_with("application/json"));
+        .header("Content-Type")
+        .is_some_and(|v| v.trim_start().starts_with("application/json"));
     if !json {
         return Err(ApiError::new(
             415,
             "POST bodies must be JSON with Content-Type: application/json",
         ));
     }
-    let body = read_body(request.as_reader(), state.options.max_body)?;
+    let body = &request.body;
     match path {
         "/api/prepare" => {
             #[derive(serde::Deserialize)]
@@ -164,7 +149,7 @@ fn route<'s>(
             struct Prepare {
                 view: String,
             }
-            let req: Prepare = json_body(&body)?;
+            let req: Prepare = json_body(body)?;
             let v = state.view(&req.view)?;
             let lookup = state
                 .cache
@@ -177,7 +162,7 @@ fn route<'s>(
             })))
         }
         "/api/segment" => {
-            let prompts: Prompts = json_body(&body)?;
+            let prompts: Prompts = json_body(body)?;
             let v = state.check_prompts(&prompts)?;
             let (masks, timing) = state.segment_source(v, &prompts)?;
             let (w, h) = state.ws.images[v].dimensions();
@@ -194,7 +179,7 @@ fn route<'s>(
             })))
         }
         "/api/propagate" | "/api/remove" => {
-            let prompts: Prompts = json_body(&body)?;
+            let prompts: Prompts = json_body(body)?;
             state.check_prompts(&prompts)?;
             let kind = if path == "/api/remove" {
                 JobKind::Remove
@@ -227,7 +212,7 @@ fn route<'s>(
             ))
         }
         "/api/prompts" => {
-            let prompts: Prompts = json_body(&body)?;
+            let prompts: Prompts = json_body(body)?;
             state.check_prompts(&prompts)?;
             let path = state.ws.out_dir.join(PROMPT_FILE);
             prompts
@@ -241,7 +226,7 @@ fn route<'s>(
             })))
         }
         "/api/prompts/check" => {
-            let text = std::str::from_utf8(&body)
+            let text = std::str::from_utf8(body)
                 .map_err(|_| ApiError::bad_request("the prompt file is not UTF-8"))?;
             let prompts = Prompts::from_json(text, "loaded file")
                 .map_err(|e| ApiError::bad_request(e.to_string()))?;
@@ -256,15 +241,11 @@ fn method_not_allowed(path: &str, allowed: &str) -> ApiError {
     ApiError::new(405, format!("{path} answers {allowed} only"))
 }
 
-fn check_host(state: &State<'_>, request: &tiny_http::Request) -> Result<(), ApiError> {
+fn check_host(state: &State<'_>, request: &Request) -> Result<(), ApiError> {
     if state.hosts.is_empty() {
         return Ok(());
     }
-    let host = request
-        .headers()
-        .iter()
-        .find(|h| h.field.equiv("Host"))
-        .map(|h| h.value.as_str().to_ascii_lowercase());
+    let host = request.header("Host").map(str::to_ascii_lowercase);
     match host {
         Some(h) if state.hosts.iter().any(|a| *a == h) => Ok(()),
         Some(h) => Err(ApiError::new(

@@ -50,7 +50,6 @@ pub struct SegmentTiming {
 pub struct State<'a> {
     pub ws: &'a Workspace,
     pub models: &'a Models,
-    pub options: &'a ServeOptions,
     pub cache: PreparedCache<'a>,
     pub jobs: Jobs,
     pub propagated: RwLock<Option<Arc<Propagated>>>,
@@ -65,7 +64,7 @@ impl<'a> State<'a> {
     pub fn new(
         ws: &'a Workspace,
         models: &'a Models,
-        options: &'a ServeOptions,
+        options: &ServeOptions,
         addr: std::net::SocketAddr,
     ) -> Self {
         let hosts = if addr.ip().is_unspecified() {
@@ -81,7 +80,6 @@ impl<'a> State<'a> {
         Self {
             ws,
             models,
-            options,
             cache: PreparedCache::new(models.segmenter.as_ref(), &ws.images, options.cached_views),
             jobs: Jobs::new(),
             propagated: RwLock::new(None),

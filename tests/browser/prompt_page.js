@@ -47,6 +47,12 @@ async function main() {
       }
     }
     result.view = await page.evaluate(() => document.body.dataset.view);
+    // Every view's thumbnail arrives (a lost request would leave one blank).
+    await page.waitForFunction(() => {
+      const imgs = [...document.querySelectorAll(".thumb img")];
+      return imgs.length > 0 && imgs.every((i) => i.complete && i.naturalWidth > 0);
+    }, null, { timeout: 20000 });
+    result.view_thumbnails = await page.$$eval(".thumb img", (i) => i.length);
     const geometry = await page.$eval("#canvas", (c) => {
       const r = c.getBoundingClientRect();
       return { left: r.left, top: r.top, width: r.width, height: r.height, cw: c.width, ch: c.height };

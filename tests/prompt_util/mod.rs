@@ -196,6 +196,9 @@ impl PromptProcess {
                 }
             }
         };
+        // Keep reading what it prints (a removal prints a line): a closed pipe would make the
+        // server's next print fail.
+        std::thread::spawn(move || for _ in lines {});
         let addr: SocketAddr = url
             .trim_start_matches("http://")
             .trim_end_matches('/')

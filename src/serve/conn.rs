@@ -1,0 +1,236 @@
+//! Connections: accept on a std `TcpListener`, one thread per connection, one request per
+//! connection (`Connection: close`), requests parsed by `httparse` (the parser hyper uses).
+//!
+//! Why not a server crate's connection handling: the first version used `tiny_http` 0.12, and
+//! headless Chromium loading the page left some thumbnail requests unanswered for good (seen in
+//! 2 of 4 cold page loads, Chromium's net log showing the request sent on a fresh socket and no
+//! byte back). tiny_http hands each connection to a task pool whose "is a thread idle" check can
+//! queue a new connection behind threads that a browser's idle keep-alive sockets hold open, so
+//! that connection is never read. A thread per connection and no keep-alive has no such state:
+//! every accepted socket is read at once, and loopback connections cost nothing to reopen.
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Duration;
+
+use super::http::{ApiError, Reply};
+
+/// Most bytes of request line plus headers.
+const MAX_HEAD: usize = 32 * 1024;
+/// Connections served at once; more are answered 503 at once.
+const MAX_CONNECTIONS: usize = 64;
+
+/// One parsed request.
+pub struct Request {
+    pub method: String,
+    /// The request target as sent (path and query, still percent-encoded).
+    pub target: String,
+    pub headers: Vec<(String, String)>,
+    pub body: Vec<u8>,
+}
+
+impl Request {
+    /// The first header called `name` (case-insensitive).
+    pub fn header(&self, name: &str) -> Option<&str> {
+        self.headers
+            .iter()
+            .find(|(k, _)| k.eq_ignore_ascii_case(name))
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+/// A bound listening socket.
+pub struct Bound {
+    pub listener: TcpListener,
+    pub addr: SocketAddr,
+}
+
+impl Bound {
+    pub fn bind(addr: &str) -> std::io::Result<Self> {
+        let listener = TcpListener::bind(addr)?;
+        // Non-blocking accept, so the loop can notice `stop`.
+        listener.set_nonblocking(true)?;
+        let addr = listener.local_addr()?;
+        Ok(Self { listener, addr })
+    }
+}
+
+/// Accepts connections until `stop` is set, handling each on its own scoped thread with
+/// `handle` (which turns a request into a reply). Returns when every connection has ended.
+pub fn accept_loop<'scope, 'env, H>(
+    scope: &'scope std::thread::Scope<'scope, 'env>,
+    bound: &'env Bound,
+    max_body: usize,
+    stop: &'env AtomicBool,
+    live: &'env AtomicUsize,
+    handle: &'env H,
+) where
+    H: Fn(Request) -> Reply + Sync,
+{
+    while !stop.load(Ordering::Relaxed) {
+        match bound.listener.accept() {
+            Ok((stream, _)) => {
+                if live.fetch_add(1, Ordering::SeqCst) >= MAX_CONNECTIONS {
+                    live.fetch_sub(1, Ordering::SeqCst);
+                    let _ = write_reply(
+                        stream,
+                        &Reply::error(&ApiError::new(503, "too many connections; try again")),
+                    );
+                    continue;
+                }
+                scope.spawn(move || {
+                    serve_connection(stream, max_body, handle);
+                    live.fetch_sub(1, Ordering::SeqCst);
+                });
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Err(e) => {
+                tracing::warn!("accepting a connection: {e}");
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+    }
+}
+
+fn serve_connection<H: Fn(Request) -> Reply>(stream: TcpStream, max_body: usize, handle: &H) {
+    // Accepted sockets can inherit non-blocking mode on some platforms.
+    let setup = stream
+        .set_nonblocking(false)
+        .and_then(|()| stream.set_read_timeout(Some(Duration::from_secs(30))))
+        .and_then(|()| stream.set_write_timeout(Some(Duration::from_secs(60))))
+        // Header and body go out in one write, but no Nagle delay either way.
+        .and_then(|()| stream.set_nodelay(true));
+    if let Err(e) = setup {
+        tracing::debug!("setting up a connection: {e}");
+        return;
+    }
+    let mut stream = stream;
+    let reply = match read_request(&mut stream, max_body) {
+        Ok(request) => handle(request),
+        Err(e) => Reply::error(&e),
+    };
+    if let Err(e) = write_reply(stream, &reply) {
+        tracing::debug!("writing a reply: {e}");
+    }
+}
+
+/// Reads and parses one request: head up to [`MAX_HEAD`], body by `Content-Length` up to
+/// `max_body`.
+fn read_request(stream: &mut TcpStream, max_body: usize) -> Result<Request, ApiError> {
+    let io = |e: std::io::Error| ApiError::bad_request(format!("reading the request: {e}"));
+    let mut buf = Vec::with_capacity(4096);
+    let mut chunk = [0u8; 4096];
+    let head_end = loop {
+        if let Some(p) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
+            break p + 4;
+        }
+        if buf.len() > MAX_HEAD {
+            return Err(ApiError::new(431, "request headers too large"));
+        }
+        let n = stream.read(&mut chunk).map_err(io)?;
+        if n == 0 {
+            return Err(ApiError::bad_request("connection closed before the request ended"));
+        }
+        buf.extend_from_slice(&chunk[..n]);
+    };
+    let mut headers = [httparse::EMPTY_HEADER; 64];
+    let mut parsed = httparse::Request::new(&mut headers);
+    match parsed.parse(&buf[..head_end]) {
+        Ok(httparse::Status::Complete(_)) => {}
+        Ok(httparse::Status::Partial) => return Err(ApiError::bad_request("incomplete request")),
+        Err(e) => return Err(ApiError::bad_request(format!("malformed request: {e}"))),
+    }
+    let method = parsed.method.unwrap_or("").to_string();
+    let target = parsed.path.unwrap_or("").to_string();
+    let headers: Vec<(String, String)> = parsed
+        .headers
+        .iter()
+        .map(|h| {
+            (
+                h.name.to_string(),
+                String::from_utf8_lossy(h.value).trim().to_string(),
+            )
+        })
+        .collect();
+    let find = |name: &str| {
+        headers
+            .iter()
+            .find(|(k, _)| k.eq_ignore_ascii_case(name))
+            .map(|(_, v)| v.as_str())
+    };
+    if find("Transfer-Encoding").is_some() {
+        return Err(ApiError::new(
+            411,
+            "chunked request bodies are not accepted: send Content-Length",
+        ));
+    }
+    let length: usize = match find("Content-Length") {
+        None => 0,
+        Some(v) => v
+            .parse()
+            .map_err(|_| ApiError::bad_request(format!("bad Content-Length `{v}`")))?,
+    };
+    if length > max_body {
+        return Err(ApiError::new(
+            413,
+            format!("request body of {length} bytes is over the limit of {max_body} bytes"),
+        ));
+    }
+    let mut body = buf[head_end..].to_vec();
+    if body.len() < length {
+        let mut rest = vec![0u8; length - body.len()];
+        stream.read_exact(&mut rest).map_err(io)?;
+        body.extend_from_slice(&rest);
+    }
+    body.truncate(length);
+    Ok(Request {
+        method,
+        target,
+        headers,
+        body,
+    })
+}
+
+fn reason(status: u16) -> &'static str {
+    match status {
+        200 => "OK",
+        202 => "Accepted",
+        400 => "Bad Request",
+        403 => "Forbidden",
+        404 => "Not Found",
+        405 => "Method Not Allowed",
+        409 => "Conflict",
+        411 => "Length Required",
+        413 => "Payload Too Large",
+        415 => "Unsupported Media Type",
+        431 => "Request Header Fields Too Large",
+        500 => "Internal Server Error",
+        503 => "Service Unavailable",
+        _ => "",
+    }
+}
+
+fn write_reply(mut stream: TcpStream, reply: &Reply) -> std::io::Result<()> {
+    let mut out = format!(
+        "HTTP/1.1 {} {}\r\nContent-Type: {}\r\nContent-Length: {}\r\nConnection: close\r\n\
+         Cache-Control: no-store\r\nX-Content-Type-Options: nosniff\r\n\r\n",
+        reply.status,
+        reason(reply.status),
+        reply.content_type,
+        reply.body.len()
+    )
+    .into_bytes();
+    out.extend_from_slice(&reply.body);
+    stream.write_all(&out)?;
+    stream.flush()?;
+    // Half-close, then let the client finish: closing with unread input would reset the
+    // connection and could lose the reply.
+    let _ = stream.shutdown(std::net::Shutdown::Write);
+    let mut sink = [0u8; 1024];
+    let _ = stream.set_read_timeout(Some(Duration::from_secs(2)));
+    while matches!(stream.read(&mut sink), Ok(n) if n > 0) {}
+    Ok(())
+}
