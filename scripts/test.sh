@@ -6,4 +6,6 @@ scripts/setup.sh
 source scripts/env.sh
 # The ONNX tests must run here, not skip: set-up fetched the runtime.
 export HOMER_REQUIRE_ORT=1
+# The browser test of `homer prompt` must run, not skip: .ci/run installs chromium, set-up playwright-core.
+export HOMER_REQUIRE_BROWSER=1
 cargo test --locked "$@"
