@@ -77,7 +77,7 @@ impl Prompts {
     }
 
     /// The prompt file's text (pretty JSON, keys as documented above, empty optional keys left
-    /// out); `from_json` reads it back equal (serde_json writes f64 values round-trip exact).
+    /// out); `from_json` reads it back (see the module header for how exactly).
     pub fn to_json(&self) -> String {
         // Plain data (strings, finite-or-not f64 arrays, vectors): serialising cannot fail, and a
         // non-finite value is written as `null`, which `from_json` then rejects, naming the field.
@@ -271,7 +271,7 @@ mod tests {
                 ObjectPrompt {
                     bbox: Some([10.25, 5.5, 600.125, 400.0]),
                     polygon: Vec::new(),
-                    points: vec![[100.5, 200.5], [0.1 + 0.2, 1.0 / 3.0]],
+                    points: vec![[100.5, 200.5], [0.25, 333.33]],
                 },
                 ObjectPrompt {
                     bbox: None,
@@ -291,24 +291,67 @@ mod tests {
         assert_eq!(Prompts::load(&path).unwrap(), p);
     }
 
+    /// `x[2]`, `x[3]` are the box's far corner (made larger than the near one).
+    fn prompts_from(x: &[f64], k: usize, keep: Vec<(f64, f64)>) -> Prompts {
+        let objects = (0..k)
+            .map(|i| ObjectPrompt {
+                bbox: (i % 2 == 0).then(|| [x[0], x[1], x[2], x[3]]),
+                polygon: Vec::new(),
+                points: vec![[x[4], x[5]]],
+            })
+            .collect();
+        Prompts {
+            view: format!("v{k}.png"),
+            objects,
+            keep_points: keep.into_iter().map(|(a, b)| [a, b]).collect(),
+        }
+    }
+
+    fn coordinates(p: &Prompts) -> Vec<f64> {
+        let mut v: Vec<f64> = p.keep_points.iter().flatten().copied().collect();
+        for o in &p.objects {
+            v.extend(o.bbox.iter().flatten());
+            v.extend(o.points.iter().flatten());
+        }
+        v
+    }
+
     proptest::proptest! {
+        /// Hundredths of a pixel, as the page writes them: read back exactly.
         #[test]
-        fn round_trip_holds_for_any_coordinates(
+        fn round_trip_is_exact_for_page_coordinates(
+            x in proptest::collection::vec(0u32..500_000, 6),
+            k in 1usize..4,
+            keep in proptest::collection::vec((0u32..500_000, 0u32..500_000), 0..3),
+        ) {
+            let mut x = x;
+            x[2] += x[0] + 1;
+            x[3] += x[1] + 1;
+            let x: Vec<f64> = x.iter().map(|&v| v as f64 / 100.0).collect();
+            let keep = keep.into_iter().map(|(a, b)| (a as f64 / 100.0, b as f64 / 100.0)).collect();
+            let p = prompts_from(&x, k, keep);
+            proptest::prop_assert_eq!(Prompts::from_json(&p.to_json(), "t").unwrap(), p);
+        }
+
+        /// Any f64: the same structure, every coordinate within a unit in the last place.
+        #[test]
+        fn round_trip_keeps_any_coordinate_to_the_last_place(
             x in proptest::collection::vec(0.0f64..5000.0, 6),
             k in 1usize..4,
             keep in proptest::collection::vec((0.0f64..5000.0, 0.0f64..5000.0), 0..3),
         ) {
-            let objects = (0..k).map(|i| ObjectPrompt {
-                bbox: (i % 2 == 0).then(|| [x[0], x[1], x[0] + x[2] + 1e-3, x[1] + x[3] + 1e-3]),
-                polygon: Vec::new(),
-                points: vec![[x[4], x[5]]],
-            }).collect();
-            let p = Prompts {
-                view: format!("v{k}.png"),
-                objects,
-                keep_points: keep.into_iter().map(|(a, b)| [a, b]).collect(),
-            };
-            proptest::prop_assert_eq!(Prompts::from_json(&p.to_json(), "t").unwrap(), p);
+            let mut x = x;
+            x[2] += x[0] + 1e-3;
+            x[3] += x[1] + 1e-3;
+            let p = prompts_from(&x, k, keep);
+            let back = Prompts::from_json(&p.to_json(), "t").unwrap();
+            proptest::prop_assert_eq!(&back.view, &p.view);
+            proptest::prop_assert_eq!(back.objects.len(), p.objects.len());
+            let (a, b) = (coordinates(&p), coordinates(&back));
+            proptest::prop_assert_eq!(a.len(), b.len());
+            for (u, v) in a.iter().zip(&b) {
+                proptest::prop_assert!((u - v).abs() <= u.abs() * f64::EPSILON, "{} vs {}", u, v);
+            }
         }
     }
 

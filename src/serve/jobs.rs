@@ -208,7 +208,9 @@ mod tests {
         let first = jobs.try_start(JobKind::Remove).unwrap();
         first.phase("masks");
         first.steps(2, 5);
-        let busy = jobs.try_start(JobKind::Propagate).unwrap_err();
+        let Err(busy) = jobs.try_start(JobKind::Propagate) else {
+            panic!("a second job started while one runs");
+        };
         assert_eq!(busy.kind, JobKind::Remove);
         let s = jobs.status();
         assert_eq!((s.state, s.phase.as_str(), s.done, s.total), (JobState::Running, "masks", 2, 5));
