@@ -40,7 +40,8 @@ fn tools() -> Result<(PathBuf, PathBuf), String> {
     let playwright = std::env::var("HOMER_PLAYWRIGHT_CORE")
         .map(PathBuf::from)
         .unwrap_or_else(|_| {
-            Path::new(env!("CARGO_MANIFEST_DIR")).join(".cache/playwright/node_modules/playwright-core")
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join(".cache/playwright/node_modules/playwright-core")
         });
     if !playwright.join("package.json").is_file() {
         return Err(format!(
@@ -92,13 +93,21 @@ fn page_marks_propagates_and_saves_in_chromium() {
     // What a person would mark on the view showing the object: its box, a point at its centre
     // (a pixel centre, +0.5), and a keep point in a corner outside the box.
     let expected = prompt_util::prompts_for(&synth);
-    let view = synth.views.iter().find(|v| v.name == expected.view).unwrap();
+    let view = synth
+        .views
+        .iter()
+        .find(|v| v.name == expected.view)
+        .unwrap();
     let truth = &view.object_masks[0];
     let bbox = ObjectPrompt::from_mask(truth).unwrap().bbox.unwrap();
     let (cx, cy) = truth.eroded(2).centroid().unwrap();
     let point = [cx.floor() + 0.5, cy.floor() + 0.5];
     assert!(truth.get(point[0] as i64, point[1] as i64));
-    let keep = if bbox[0] > 8.0 { [3.5, 3.5] } else { [width as f64 - 3.5, height as f64 - 3.5] };
+    let keep = if bbox[0] > 8.0 {
+        [3.5, 3.5]
+    } else {
+        [width as f64 - 3.5, height as f64 - 3.5]
+    };
     let marks = serde_json::json!({
         "view": expected.view, "box": bbox, "point": point, "keep": keep,
         "extra_clicks": extra_clicks,
@@ -128,32 +137,66 @@ fn page_marks_propagates_and_saves_in_chromium() {
             .expect("the script prints its result"),
     )
     .unwrap();
-    eprintln!("{width}×{height}: {}", serde_json::to_string_pretty(&seen["overlay_ms"]).unwrap());
-    assert_eq!(seen["errors"].as_array().unwrap().len(), 0, "page errors: {seen}");
+    eprintln!(
+        "{width}×{height}: {}",
+        serde_json::to_string_pretty(&seen["overlay_ms"]).unwrap()
+    );
+    assert_eq!(
+        seen["errors"].as_array().unwrap().len(),
+        0,
+        "page errors: {seen}"
+    );
     assert_eq!(seen["view"], expected.view.as_str());
-    assert_eq!(seen["overlay_pixels"], width as u64 * height as u64, "the canvas holds the full view");
-    let train = synth.views.iter().filter(|v| v.split == Split::Train).count();
-    assert_eq!(seen["view_thumbnails"], train as u64, "a thumbnail per view");
-    assert_eq!(seen["mask_thumbnails"], train as u64, "a mask thumbnail per view");
+    assert_eq!(
+        seen["overlay_pixels"],
+        width as u64 * height as u64,
+        "the canvas holds the full view"
+    );
+    let train = synth
+        .views
+        .iter()
+        .filter(|v| v.split == Split::Train)
+        .count();
+    assert_eq!(
+        seen["view_thumbnails"], train as u64,
+        "a thumbnail per view"
+    );
+    assert_eq!(
+        seen["mask_thumbnails"], train as u64,
+        "a mask thumbnail per view"
+    );
     assert_eq!(seen["source_marked"], 1);
-    assert!(seen["status_after_save"].as_str().unwrap().contains("prompts.json"), "{seen}");
+    assert!(
+        seen["status_after_save"]
+            .as_str()
+            .unwrap()
+            .contains("prompts.json"),
+        "{seen}"
+    );
 
     // The saved prompt file: the drawn box and point, in image pixels, the keep point undone.
     let saved = Prompts::load(&out.join("prompts.json")).unwrap();
     assert_eq!(saved.view, expected.view);
     assert_eq!(saved.objects.len(), 1);
-    assert!(saved.keep_points.is_empty(), "the undone keep point is gone: {saved:?}");
+    assert!(
+        saved.keep_points.is_empty(),
+        "the undone keep point is gone: {saved:?}"
+    );
     // One CSS pixel in image pixels: how far a pointer position can be off after rounding.
     let c = &seen["canvas"];
     let px = c["cw"].as_f64().unwrap() / c["width"].as_f64().unwrap();
     let got_box = saved.objects[0].bbox.expect("a box");
     for i in 0..4 {
-        assert!((got_box[i] - bbox[i]).abs() <= px + 1e-6, "box {got_box:?} vs drawn {bbox:?}");
+        assert!(
+            (got_box[i] - bbox[i]).abs() <= px + 1e-6,
+            "box {got_box:?} vs drawn {bbox:?}"
+        );
     }
     let got = saved.objects[0].points.as_slice();
     assert_eq!(got.len(), 1, "{got:?}");
     assert!(
-        (got[0][0] - point[0]).abs() <= px / 2.0 + 1e-6 && (got[0][1] - point[1]).abs() <= px / 2.0 + 1e-6,
+        (got[0][0] - point[0]).abs() <= px / 2.0 + 1e-6
+            && (got[0][1] - point[1]).abs() <= px / 2.0 + 1e-6,
         "point {:?} vs clicked {point:?}",
         got[0]
     );
@@ -184,14 +227,19 @@ fn page_marks_propagates_and_saves_in_chromium() {
         .collect();
     for name in &names {
         let file = Path::new(name).with_extension("png");
-        let from_cli = homer::image::load_mask(&masks_out.join("masks/union").join(&file), None).unwrap();
+        let from_cli =
+            homer::image::load_mask(&masks_out.join("masks/union").join(&file), None).unwrap();
         let shown = get(server.addr, &format!("/api/mask?view={}&kind=png", q(name)));
         let shown = Mask::from_gray(&image::load_from_memory(&shown.body).unwrap().to_luma8());
-        assert_eq!(from_cli, shown, "view {name}: the page's mask and homer masks' differ");
+        assert_eq!(
+            from_cli, shown,
+            "view {name}: the page's mask and homer masks' differ"
+        );
     }
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(masks_out.join("masks/summary.json")).unwrap())
-            .unwrap();
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(masks_out.join("masks/summary.json")).unwrap(),
+    )
+    .unwrap();
     let mean = summary["evaluation"]["mean"].as_f64().unwrap();
     eprintln!("IoU of the saved prompts' masks against the scene's: mean {mean:.3}");
     assert!(mean > 0.8, "mean IoU {mean}");

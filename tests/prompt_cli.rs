@@ -25,13 +25,20 @@ fn remove_from_the_page_writes_what_homer_remove_writes() {
         ],
         &dir.path().join("prompt.log"),
     );
-    assert!(server.addr.ip().is_loopback(), "binds to 127.0.0.1 by default");
+    assert!(
+        server.addr.ip().is_loopback(),
+        "binds to 127.0.0.1 by default"
+    );
     let a = server.addr;
     let prompts = prompt_util::prompts_for(&synth);
     let body = serde_json::to_string(&prompts).unwrap();
     let started = post_json(a, "/api/remove", &body);
     assert_eq!(started.status, 202, "{}", started.text());
-    assert_eq!(post_json(a, "/api/remove", &body).status, 409, "one removal at a time");
+    assert_eq!(
+        post_json(a, "/api/remove", &body).status,
+        409,
+        "one removal at a time"
+    );
     let id = started.json()["job"].as_u64().unwrap();
     let job = wait_job(a, id, Duration::from_secs(300));
     assert_eq!(job["state"], "done", "{job}\n{}", server.log_text());
@@ -55,13 +62,21 @@ fn remove_from_the_page_writes_what_homer_remove_writes() {
         let mask_name = std::path::Path::new(name).with_extension("png");
         assert!(out.join("masks/union").join(&mask_name).is_file());
     }
-    let report = get(a, &format!("/out/{}", job["result"]["report"].as_str().unwrap())).json();
+    let report = get(
+        a,
+        &format!("/out/{}", job["result"]["report"].as_str().unwrap()),
+    )
+    .json();
     assert_eq!(report["command"], "remove");
     assert!(out.join("masks/summary.json").is_file());
     // The inpainted source view differs from the original inside the object, as a removal must.
     let src = names.iter().position(|n| *n == prompts.view).unwrap();
     let before = get(a, &format!("/api/image?view={}", q(&names[src]))).body;
-    let after = get(a, &format!("/out/{}", inpainted[src]["path"].as_str().unwrap())).body;
+    let after = get(
+        a,
+        &format!("/out/{}", inpainted[src]["path"].as_str().unwrap()),
+    )
+    .body;
     assert_ne!(before, after);
 }
 
@@ -71,11 +86,24 @@ fn bad_setups_fail_before_serving() {
     let scene_dir = dir.path().join("scene");
     prompt_util::scene(&scene_dir, 64, 48);
     let wrong = dir.path().join("wrong.json");
-    std::fs::write(&wrong, r#"{"view": "nope.png", "objects": [{"points": [[1, 1]]}]}"#).unwrap();
-    let (o, o2, missing) = (dir.path().join("o"), dir.path().join("o2"), dir.path().join("missing"));
+    std::fs::write(
+        &wrong,
+        r#"{"view": "nope.png", "objects": [{"points": [[1, 1]]}]}"#,
+    )
+    .unwrap();
+    let (o, o2, missing) = (
+        dir.path().join("o"),
+        dir.path().join("o2"),
+        dir.path().join("missing"),
+    );
     let cases: Vec<(Vec<&OsStr>, &str)> = vec![
         (
-            vec![OsStr::new("--scene"), scene_dir.as_os_str(), OsStr::new("--out"), scene_dir.as_os_str()],
+            vec![
+                OsStr::new("--scene"),
+                scene_dir.as_os_str(),
+                OsStr::new("--out"),
+                scene_dir.as_os_str(),
+            ],
             "inside the scene",
         ),
         (
@@ -89,10 +117,7 @@ fn bad_setups_fail_before_serving() {
             ],
             "nope.png",
         ),
-        (
-            vec![OsStr::new("--scene"), missing.as_os_str()],
-            "missing",
-        ),
+        (vec![OsStr::new("--scene"), missing.as_os_str()], "missing"),
         (
             vec![
                 OsStr::new("--scene"),
@@ -114,7 +139,10 @@ fn bad_setups_fail_before_serving() {
             .unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{args:?} should fail");
-        assert!(err.contains(needle), "{args:?}: `{err}` should mention `{needle}`");
+        assert!(
+            err.contains(needle),
+            "{args:?}: `{err}` should mention `{needle}`"
+        );
         assert!(!err.contains("panicked"), "{err}");
     }
 }

@@ -45,7 +45,10 @@ impl Remover for TestRemover {
         let c = &self.0;
         let mut open = c.gate.lock().unwrap();
         while !*open {
-            let (g, timeout) = c.opened.wait_timeout(open, Duration::from_secs(30)).unwrap();
+            let (g, timeout) = c
+                .opened
+                .wait_timeout(open, Duration::from_secs(30))
+                .unwrap();
             open = g;
             if timeout.timed_out() {
                 return Err("the test never opened the gate".into());
@@ -160,7 +163,11 @@ fn endpoints_answer_their_contract_and_refuse_bad_input() {
     // The page and its assets.
     let page = get(a, "/");
     assert_eq!(page.status, 200);
-    assert!(page.header("Content-Type").unwrap().starts_with("text/html"));
+    assert!(
+        page.header("Content-Type")
+            .unwrap()
+            .starts_with("text/html")
+    );
     assert!(page.text().contains("/app.js"));
     assert!(get(a, "/app.js").text().contains("/api/segment"));
     assert_eq!(get(a, "/app.css").status, 200);
@@ -170,13 +177,19 @@ fn endpoints_answer_their_contract_and_refuse_bad_input() {
     let views = scene["views"].as_array().unwrap();
     assert_eq!(views.len(), 5);
     assert_eq!(views[0]["name"], r.names[0].as_str());
-    assert_eq!((views[0]["width"].as_u64(), views[0]["height"].as_u64()), (Some(256), Some(192)));
+    assert_eq!(
+        (views[0]["width"].as_u64(), views[0]["height"].as_u64()),
+        (Some(256), Some(192))
+    );
     assert_eq!(scene["segmenter"], "builtin-graphcut");
     assert!(scene["prompts"].is_null());
 
     // Views by name: thumbnail and full image as JPEG, of the right size.
     let thumb = get(a, &format!("/api/thumb?view={}", q(&r.names[1])));
-    assert_eq!((thumb.status, thumb.header("Content-Type")), (200, Some("image/jpeg")));
+    assert_eq!(
+        (thumb.status, thumb.header("Content-Type")),
+        (200, Some("image/jpeg"))
+    );
     let full = get(a, &format!("/api/image?view={}", q(&r.names[1])));
     let decoded = image::load_from_memory(&full.body).unwrap();
     assert_eq!((decoded.width(), decoded.height()), (256, 192));
@@ -205,7 +218,13 @@ fn endpoints_answer_their_contract_and_refuse_bad_input() {
     )
     .unwrap();
     assert_eq!(overlay, reference.object_masks[0][0]);
-    let truth = &r.synth.views.iter().find(|x| x.name == prompts.view).unwrap().object_masks[0];
+    let truth = &r
+        .synth
+        .views
+        .iter()
+        .find(|x| x.name == prompts.view)
+        .unwrap()
+        .object_masks[0];
     assert!(overlay.iou(truth) > 0.8, "IoU {}", overlay.iou(truth));
     assert_eq!(seg["objects"][0]["pixels"], overlay.count());
 
@@ -217,26 +236,103 @@ fn endpoints_answer_their_contract_and_refuse_bad_input() {
     let mut inverted = prompts.clone();
     inverted.objects[0].bbox = Some([50.0, 50.0, 10.0, 60.0]);
     let cases: Vec<(Resp, u16, &str)> = vec![
-        (post_json(a, "/api/segment", &serde_json::to_string(&other_view).unwrap()), 404, "no_such_view.png"),
-        (post_json(a, "/api/segment", &serde_json::to_string(&outside).unwrap()), 400, "objects[0].points"),
-        (post_json(a, "/api/segment", &serde_json::to_string(&inverted).unwrap()), 400, "objects[0].box"),
-        (post_json(a, "/api/segment", "{\"view\": \"x\", \"objects\": [}"), 400, "malformed JSON"),
-        (post_json(a, "/api/segment", "[1, 2]"), 400, "malformed JSON"),
-        (post_json(a, "/api/segment", &format!("{{\"view\": \"{}\", \"objects\": [{{\"pointz\": [[1,1]]}}]}}", prompts.view)), 400, "pointz"),
-        (post_json(a, "/api/segment", &format!("{{\"view\": \"{}\", \"objects\": []}}", prompts.view)), 400, "objects"),
-        (post_json(a, "/api/prepare", "{\"view\": \"../secret.txt\"}"), 404, "../secret.txt"),
-        (request(a, "POST", "/api/segment", Some("text/plain"), body.as_bytes()), 415, "Content-Type"),
-        (request(a, "POST", "/api/segment", None, body.as_bytes()), 415, "application/json"),
+        (
+            post_json(
+                a,
+                "/api/segment",
+                &serde_json::to_string(&other_view).unwrap(),
+            ),
+            404,
+            "no_such_view.png",
+        ),
+        (
+            post_json(a, "/api/segment", &serde_json::to_string(&outside).unwrap()),
+            400,
+            "objects[0].points",
+        ),
+        (
+            post_json(
+                a,
+                "/api/segment",
+                &serde_json::to_string(&inverted).unwrap(),
+            ),
+            400,
+            "objects[0].box",
+        ),
+        (
+            post_json(a, "/api/segment", "{\"view\": \"x\", \"objects\": [}"),
+            400,
+            "malformed JSON",
+        ),
+        (
+            post_json(a, "/api/segment", "[1, 2]"),
+            400,
+            "malformed JSON",
+        ),
+        (
+            post_json(
+                a,
+                "/api/segment",
+                &format!(
+                    "{{\"view\": \"{}\", \"objects\": [{{\"pointz\": [[1,1]]}}]}}",
+                    prompts.view
+                ),
+            ),
+            400,
+            "pointz",
+        ),
+        (
+            post_json(
+                a,
+                "/api/segment",
+                &format!("{{\"view\": \"{}\", \"objects\": []}}", prompts.view),
+            ),
+            400,
+            "objects",
+        ),
+        (
+            post_json(a, "/api/prepare", "{\"view\": \"../secret.txt\"}"),
+            404,
+            "../secret.txt",
+        ),
+        (
+            request(
+                a,
+                "POST",
+                "/api/segment",
+                Some("text/plain"),
+                body.as_bytes(),
+            ),
+            415,
+            "Content-Type",
+        ),
+        (
+            request(a, "POST", "/api/segment", None, body.as_bytes()),
+            415,
+            "application/json",
+        ),
         (get(a, "/api/segment"), 405, "POST"),
         (post_json(a, "/api/scene", "{}"), 405, "GET"),
-        (request(a, "DELETE", "/api/prompts", None, b""), 405, "GET, POST"),
+        (
+            request(a, "DELETE", "/api/prompts", None, b""),
+            405,
+            "GET, POST",
+        ),
         (get(a, "/api/nothing"), 404, "/api/nothing"),
         (get(a, "/../secret.txt"), 404, "no such page"),
         (get(a, "/api/thumb"), 400, "view"),
-        (get(a, "/api/thumb?view=..%2Fsecret.txt"), 404, "not one of the scene's"),
+        (
+            get(a, "/api/thumb?view=..%2Fsecret.txt"),
+            404,
+            "not one of the scene's",
+        ),
         (get(a, "/api/image?view=%zz"), 400, "percent"),
         (get(a, "/api/mask?view=x"), 404, "x"),
-        (get(a, &format!("/api/mask?view={}", q(&r.names[0]))), 404, "Propagate"),
+        (
+            get(a, &format!("/api/mask?view={}", q(&r.names[0]))),
+            404,
+            "Propagate",
+        ),
         (get(a, "/api/propagation"), 404, "Propagate"),
         (get(a, "/api/prompts"), 404, "Save"),
         (get(a, "/out/../secret.txt"), 400, ".."),
@@ -245,14 +341,29 @@ fn endpoints_answer_their_contract_and_refuse_bad_input() {
         (get(a, "/out//etc/passwd"), 400, "relative"),
         (get(a, "/out/..%5Csecret.txt"), 400, "backslash"),
         (get(a, "/out/nothing.png"), 404, "nothing.png"),
-        (post_json(a, "/api/prompts/check", "{\"view\": 3}"), 400, "loaded file"),
+        (
+            post_json(a, "/api/prompts/check", "{\"view\": 3}"),
+            400,
+            "loaded file",
+        ),
         (post_json(a, "/api/remove", "{"), 400, "malformed"),
-        (post_json(a, "/api/propagate", &serde_json::to_string(&other_view).unwrap()), 404, "not one of"),
+        (
+            post_json(
+                a,
+                "/api/propagate",
+                &serde_json::to_string(&other_view).unwrap(),
+            ),
+            404,
+            "not one of",
+        ),
     ];
     for (i, (resp, status, needle)) in cases.iter().enumerate() {
         assert_eq!(resp.status, *status, "case {i}: {}", resp.text());
         let msg = resp.error();
-        assert!(msg.contains(needle), "case {i}: `{msg}` should mention `{needle}`");
+        assert!(
+            msg.contains(needle),
+            "case {i}: `{msg}` should mention `{needle}`"
+        );
         assert!(!resp.text().contains("SECRET"));
     }
     // Raw targets a browser would normalise, and a path escaping through a link.
@@ -261,13 +372,17 @@ fn endpoints_answer_their_contract_and_refuse_bad_input() {
         "GET /out/./../secret.txt HTTP/1.1\r\n",
         "GET /out/../../../../../../etc/passwd HTTP/1.1\r\n",
     ] {
-        let resp = send(a, format!("{raw}Host: {a}\r\nConnection: close\r\n\r\n").as_bytes());
+        let resp = send(
+            a,
+            format!("{raw}Host: {a}\r\nConnection: close\r\n\r\n").as_bytes(),
+        );
         assert_eq!(resp.status, 400, "{raw}: {}", resp.text());
         assert!(!resp.text().contains("SECRET") && !resp.text().contains("root:"));
     }
     #[cfg(unix)]
     {
-        std::os::unix::fs::symlink(r._dir.path().join("secret.txt"), r.out.join("link.txt")).unwrap();
+        std::os::unix::fs::symlink(r._dir.path().join("secret.txt"), r.out.join("link.txt"))
+            .unwrap();
         let resp = get(a, "/out/link.txt");
         assert_eq!(resp.status, 403, "{}", resp.text());
         assert!(!resp.text().contains("SECRET"));
@@ -289,15 +404,28 @@ fn endpoints_answer_their_contract_and_refuse_bad_input() {
     assert_eq!(Prompts::load(&r.out.join("prompts.json")).unwrap(), prompts);
     let loaded: Prompts = serde_json::from_value(get(a, "/api/prompts").json()).unwrap();
     assert_eq!(loaded, prompts);
-    assert_eq!(get(a, "/api/scene").json()["prompts"]["view"], prompts.view.as_str());
+    assert_eq!(
+        get(a, "/api/scene").json()["prompts"]["view"],
+        prompts.view.as_str()
+    );
     let served = get(a, "/out/prompts.json");
-    assert_eq!(Prompts::from_json(&served.text(), "served").unwrap(), prompts);
+    assert_eq!(
+        Prompts::from_json(&served.text(), "served").unwrap(),
+        prompts
+    );
     let bad_save = post_json(a, "/api/prompts", &serde_json::to_string(&outside).unwrap());
     assert_eq!(bad_save.status, 400);
-    assert_eq!(Prompts::load(&r.out.join("prompts.json")).unwrap(), prompts, "a bad save keeps the file");
+    assert_eq!(
+        Prompts::load(&r.out.join("prompts.json")).unwrap(),
+        prompts,
+        "a bad save keeps the file"
+    );
     // A file opened in the page is checked against the scene, not only parsed.
     let checked = post_json(a, "/api/prompts/check", &prompts.to_json());
-    assert_eq!(serde_json::from_value::<Prompts>(checked.json()).unwrap(), prompts);
+    assert_eq!(
+        serde_json::from_value::<Prompts>(checked.json()).unwrap(),
+        prompts
+    );
     let wrong = post_json(a, "/api/prompts/check", &outside.to_json());
     assert_eq!(wrong.status, 400);
 
@@ -333,12 +461,24 @@ fn jobs_run_off_the_request_threads_one_at_a_time() {
         assert_eq!(mask, reference.union_masks[v], "view {name}");
         assert_eq!(summary["views"][v]["pixels"], mask.count());
         let thumb = get(a, &format!("/api/mask?view={}", q(name)));
-        assert_eq!((thumb.status, thumb.header("Content-Type")), (200, Some("image/jpeg")));
+        assert_eq!(
+            (thumb.status, thumb.header("Content-Type")),
+            (200, Some("image/jpeg"))
+        );
     }
-    let obj = get(a, &format!("/api/mask?view={}&kind=png&object=0", q(&r.names[0])));
+    let obj = get(
+        a,
+        &format!("/api/mask?view={}&kind=png&object=0", q(&r.names[0])),
+    );
     assert_eq!(obj.status, 200);
-    assert_eq!(get(a, &format!("/api/mask?view={}&object=5", q(&r.names[0]))).status, 404);
-    assert_eq!(get(a, &format!("/api/mask?view={}&kind=gif", q(&r.names[0]))).status, 400);
+    assert_eq!(
+        get(a, &format!("/api/mask?view={}&object=5", q(&r.names[0]))).status,
+        404
+    );
+    assert_eq!(
+        get(a, &format!("/api/mask?view={}&kind=gif", q(&r.names[0]))).status,
+        400
+    );
 
     // A removal waits on the gate: a second job is refused as busy, the page keeps answering.
     let started = post_json(a, "/api/remove", &body);
@@ -346,7 +486,11 @@ fn jobs_run_off_the_request_threads_one_at_a_time() {
     let id = started.json()["job"].as_u64().unwrap();
     let busy = post_json(a, "/api/remove", &body);
     assert_eq!(busy.status, 409);
-    assert!(busy.error().contains("busy") && busy.error().contains("remove"), "{}", busy.error());
+    assert!(
+        busy.error().contains("busy") && busy.error().contains("remove"),
+        "{}",
+        busy.error()
+    );
     assert_eq!(post_json(a, "/api/propagate", &body).status, 409);
     let seg = post_json(a, "/api/segment", &body);
     assert_eq!(seg.status, 200, "segmenting goes on during a job");
@@ -358,7 +502,14 @@ fn jobs_run_off_the_request_threads_one_at_a_time() {
         }
         std::thread::sleep(Duration::from_millis(20));
     };
-    assert_eq!((job["state"].as_str(), job["done"].as_u64(), job["total"].as_u64()), (Some("running"), Some(1), Some(2)));
+    assert_eq!(
+        (
+            job["state"].as_str(),
+            job["done"].as_u64(),
+            job["total"].as_u64()
+        ),
+        (Some("running"), Some(1), Some(2))
+    );
     assert_eq!(job["kind"], "remove");
     *r.control.gate.lock().unwrap() = true;
     r.control.opened.notify_all();
@@ -368,15 +519,25 @@ fn jobs_run_off_the_request_threads_one_at_a_time() {
     assert_eq!(result["report"], "report.json");
     let first = &result["inpainted"][0];
     let after = get(a, &format!("/out/{}", first["path"].as_str().unwrap()));
-    assert_eq!((after.status, after.header("Content-Type")), (200, Some("image/png")));
+    assert_eq!(
+        (after.status, after.header("Content-Type")),
+        (200, Some("image/png"))
+    );
     assert_eq!(get(a, "/out/report.json").json()["command"], "remove");
 
     // A failing removal and a panicking one: the job says so, the server goes on.
-    for (mode, needle) in [(1u8, "inpainter exploded"), (2, "remover panicked on purpose")] {
+    for (mode, needle) in [
+        (1u8, "inpainter exploded"),
+        (2, "remover panicked on purpose"),
+    ] {
         r.control.mode.store(mode, Ordering::SeqCst);
         let started = post_json(a, "/api/remove", &body);
         assert_eq!(started.status, 202);
-        let job = wait_job(a, started.json()["job"].as_u64().unwrap(), Duration::from_secs(30));
+        let job = wait_job(
+            a,
+            started.json()["job"].as_u64().unwrap(),
+            Duration::from_secs(30),
+        );
         assert_eq!(job["state"], "failed");
         assert!(job["error"].as_str().unwrap().contains(needle), "{job}");
     }

@@ -16,7 +16,8 @@ use homer::image::RgbImage;
 use homer::models::onnx::SessionOptions;
 use homer::report::RunReport;
 use homer::serve::{
-    JobProgress, Listener, Models, RemoveOutcome, Remover, ServeOptions, Workspace, WorkspaceOptions,
+    JobProgress, Listener, Models, RemoveOutcome, Remover, ServeOptions, Workspace,
+    WorkspaceOptions,
 };
 
 use super::masks::{self, mask_file_name};
@@ -147,7 +148,8 @@ fn remove(
         "removing from {} views: masks (HoMM), then inpainting",
         names.len()
     ));
-    let removal = super::remove::remove_and_write(config, images, names, prompts, out, &mut report)?;
+    let removal =
+        super::remove::remove_and_write(config, images, names, prompts, out, &mut report)?;
     progress.phase("writing the report");
     report.write(&out.join("report.json"))?;
     let inpainted = removal

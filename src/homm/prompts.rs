@@ -284,7 +284,10 @@ mod tests {
         let text = p.to_json();
         assert_eq!(Prompts::from_json(&text, "t").unwrap(), p);
         // Empty optional keys are left out, as a hand-written file would.
-        assert!(!text.contains("polygon\": []") && text.contains("\"box\""), "{text}");
+        assert!(
+            !text.contains("polygon\": []") && text.contains("\"box\""),
+            "{text}"
+        );
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("prompts.json");
         p.save(&path).unwrap();

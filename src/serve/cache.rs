@@ -155,7 +155,9 @@ mod tests {
         fn segment(&self, p: &SegmentPrompt) -> Result<Mask, SegmentError> {
             let b = p.bbox.unwrap_or([0.0; 4]);
             Ok(Mask::from_fn(self.0, self.1, |x, y| {
-                (x as f32 + 0.5) >= b[0] && (x as f32 + 0.5) <= b[2] && (y as f32 + 0.5) >= b[1]
+                (x as f32 + 0.5) >= b[0]
+                    && (x as f32 + 0.5) <= b[2]
+                    && (y as f32 + 0.5) >= b[1]
                     && (y as f32 + 0.5) <= b[3]
             }))
         }

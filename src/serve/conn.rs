@@ -132,7 +132,9 @@ fn read_request(stream: &mut TcpStream, max_body: usize) -> Result<Request, ApiE
         }
         let n = stream.read(&mut chunk).map_err(io)?;
         if n == 0 {
-            return Err(ApiError::bad_request("connection closed before the request ended"));
+            return Err(ApiError::bad_request(
+                "connection closed before the request ended",
+            ));
         }
         buf.extend_from_slice(&chunk[..n]);
     };

@@ -75,10 +75,16 @@ pub fn mask_thumbnail(image: &RgbImage, mask: &Mask, max_side: u32) -> ::image::
             if !at(x, y) {
                 continue;
             }
-            let edge = [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)].iter().any(|&(dx, dy)| {
-                let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                nx < 0 || ny < 0 || nx >= tw as i64 || ny >= th as i64 || !at(nx as u32, ny as u32)
-            });
+            let edge = [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)]
+                .iter()
+                .any(|&(dx, dy)| {
+                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                    nx < 0
+                        || ny < 0
+                        || nx >= tw as i64
+                        || ny >= th as i64
+                        || !at(nx as u32, ny as u32)
+                });
             let p = thumb.get_pixel_mut(x, y);
             if edge {
                 p.0 = [255, 40, 40];
@@ -121,18 +127,28 @@ mod tests {
     #[test]
     fn run_lengths_round_trip_and_reject_bad_totals() {
         for (w, h, f) in [
-            (7u32, 5u32, (|x: u32, y: u32| (x + y) % 3 == 0) as fn(u32, u32) -> bool),
+            (
+                7u32,
+                5u32,
+                (|x: u32, y: u32| (x + y).is_multiple_of(3)) as fn(u32, u32) -> bool,
+            ),
             (4, 4, |_, _| true),
             (4, 4, |_, _| false),
             (5, 3, |x, _| x >= 2),
         ] {
             let m = Mask::from_fn(w, h, f);
             let runs = rle_encode(&m);
-            assert_eq!(runs.iter().map(|&r| r as usize).sum::<usize>(), (w * h) as usize);
+            assert_eq!(
+                runs.iter().map(|&r| r as usize).sum::<usize>(),
+                (w * h) as usize
+            );
             assert_eq!(rle_decode(w, h, &runs).unwrap(), m);
         }
         // A set first pixel: the first (unset) run is empty.
-        assert_eq!(rle_encode(&Mask::from_fn(3, 1, |x, _| x == 0)), vec![0, 1, 2]);
+        assert_eq!(
+            rle_encode(&Mask::from_fn(3, 1, |x, _| x == 0)),
+            vec![0, 1, 2]
+        );
         assert!(rle_decode(3, 1, &[1, 1]).is_none());
         assert!(rle_decode(3, 1, &[2, 5]).is_none());
     }
@@ -142,7 +158,9 @@ mod tests {
         let img = RgbImage::from_pixel(400, 200, ::image::Rgb([0.0, 0.0, 1.0]));
         let t = thumbnail(&img, 100);
         assert_eq!(t.dimensions(), (100, 50));
-        let m = Mask::from_fn(400, 200, |x, y| (100..300).contains(&x) && (50..150).contains(&y));
+        let m = Mask::from_fn(400, 200, |x, y| {
+            (100..300).contains(&x) && (50..150).contains(&y)
+        });
         let mt = mask_thumbnail(&img, &m, 100);
         // Inside: tinted towards red; outside: untouched blue.
         let inside = mt.get_pixel(50, 25).0;

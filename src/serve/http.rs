@@ -215,7 +215,11 @@ mod tests {
         std::fs::create_dir_all(root.join("sub")).unwrap();
         std::fs::write(root.join("sub/a.json"), "{}").unwrap();
         std::fs::write(dir.path().join("secret.txt"), "no").unwrap();
-        assert!(resolve_under(&root, "sub/a.json").unwrap().ends_with("sub/a.json"));
+        assert!(
+            resolve_under(&root, "sub/a.json")
+                .unwrap()
+                .ends_with("sub/a.json")
+        );
         assert!(resolve_under(&root, "./sub/a.json").is_ok());
         for (bad, status) in [
             ("../secret.txt", 400),
@@ -226,7 +230,11 @@ mod tests {
             ("sub", 404),
             ("", 404),
         ] {
-            assert_eq!(resolve_under(&root, bad).unwrap_err().status, status, "{bad}");
+            assert_eq!(
+                resolve_under(&root, bad).unwrap_err().status,
+                status,
+                "{bad}"
+            );
         }
         #[cfg(unix)]
         {

@@ -213,7 +213,10 @@ mod tests {
         };
         assert_eq!(busy.kind, JobKind::Remove);
         let s = jobs.status();
-        assert_eq!((s.state, s.phase.as_str(), s.done, s.total), (JobState::Running, "masks", 2, 5));
+        assert_eq!(
+            (s.state, s.phase.as_str(), s.done, s.total),
+            (JobState::Running, "masks", 2, 5)
+        );
         drop(first);
         let s = jobs.status();
         assert_eq!(s.state, JobState::Failed);

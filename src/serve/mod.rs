@@ -49,7 +49,9 @@ pub enum ServeError {
     },
     #[error("scene {0} has no views")]
     NoViews(PathBuf),
-    #[error("output folder {out} would be inside the scene's input folder {input}: choose another --out")]
+    #[error(
+        "output folder {out} would be inside the scene's input folder {input}: choose another --out"
+    )]
     OutInsideInput { out: PathBuf, input: PathBuf },
     #[error(transparent)]
     Write(#[from] crate::fsutil::WriteError),
@@ -117,18 +119,17 @@ impl Workspace {
         let bar = crate::progress::bar(indices.len() as u64, "load views");
         let mut images = Vec::with_capacity(indices.len());
         for &i in &indices {
-            images.push(
-                scene
-                    .load_image(i)
-                    .map_err(|source| ServeError::Scene {
-                        path: scene.views[i].image_path.clone(),
-                        source,
-                    })?,
-            );
+            images.push(scene.load_image(i).map_err(|source| ServeError::Scene {
+                path: scene.views[i].image_path.clone(),
+                source,
+            })?);
             bar.inc(1);
         }
         bar.finish_and_clear();
-        let names: Vec<String> = indices.iter().map(|&i| scene.views[i].name.clone()).collect();
+        let names: Vec<String> = indices
+            .iter()
+            .map(|&i| scene.views[i].name.clone())
+            .collect();
         let saved = out_dir.join(PROMPT_FILE);
         let initial = match &options.prompts {
             Some(p) => Some((p.clone(), crate::homm::Prompts::load(p)?)),
@@ -311,6 +312,13 @@ pub fn serve(
     std::thread::scope(|scope| {
         let state = &state;
         scope.spawn(move || state.run_jobs(jobs_rx, stop));
-        conn::accept_loop(scope, &listener.bound, options.max_body, stop, &live, &handle);
+        conn::accept_loop(
+            scope,
+            &listener.bound,
+            options.max_body,
+            stop,
+            &live,
+            &handle,
+        );
     });
 }

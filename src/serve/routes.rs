@@ -81,7 +81,11 @@ fn route<'s>(
         "/api/prepare" | "/api/segment" | "/api/propagate" | "/api/remove"
         | "/api/prompts/check" => "POST",
         "/api/prompts" => "GET, POST",
-        _ => return Err(ApiError::not_found(format!("no such page or endpoint: {path}"))),
+        _ => {
+            return Err(ApiError::not_found(format!(
+                "no such page or endpoint: {path}"
+            )));
+        }
     };
     let ok = (get && allowed.contains("GET")) || (post && allowed.contains("POST"));
     if !ok {
@@ -109,11 +113,10 @@ fn route<'s>(
             "/api/image" => image(state, &target),
             "/api/job" => Ok(Reply::json(&state.jobs.status())),
             "/api/propagation" => {
-                let p = state
-                    .last_propagation()
-                    .ok_or_else(|| ApiError::not_found("nothing propagated yet: press Propagate"))?;
-                let mut summary =
-                    super::state::propagation_summary(p.job, &p.result, p.seconds);
+                let p = state.last_propagation().ok_or_else(|| {
+                    ApiError::not_found("nothing propagated yet: press Propagate")
+                })?;
+                let mut summary = super::state::propagation_summary(p.job, &p.result, p.seconds);
                 summary["prompts"] = serde_json::to_value(&p.prompts).unwrap_or_default();
                 Ok(Reply::json(&summary))
             }
@@ -247,10 +250,13 @@ fn check_host(state: &State<'_>, request: &Request) -> Result<(), ApiError> {
     }
     let host = request.header("Host").map(str::to_ascii_lowercase);
     match host {
-        Some(h) if state.hosts.iter().any(|a| *a == h) => Ok(()),
+        Some(h) if state.hosts.contains(&h) => Ok(()),
         Some(h) => Err(ApiError::new(
             403,
-            format!("Host `{h}` is not this server's address ({})", state.hosts[0]),
+            format!(
+                "Host `{h}` is not this server's address ({})",
+                state.hosts[0]
+            ),
         )),
         None => Err(ApiError::bad_request("missing Host header")),
     }
@@ -305,7 +311,12 @@ fn mask(state: &State<'_>, target: &Target) -> Result<Reply, ApiError> {
         }
     };
     let failed = |e: ::image::ImageError| ApiError::internal(format!("encoding a mask: {e}"));
-    match target.query.get("kind").map(String::as_str).unwrap_or("thumb") {
+    match target
+        .query
+        .get("kind")
+        .map(String::as_str)
+        .unwrap_or("thumb")
+    {
         "thumb" => Ok(Reply::bytes(
             "image/jpeg",
             encode::jpeg(&encode::mask_thumbnail(&state.ws.images[v], mask, 200), 85)

@@ -127,7 +127,13 @@ pub fn get(addr: SocketAddr, path: &str) -> Resp {
 }
 
 pub fn post_json(addr: SocketAddr, path: &str, body: &str) -> Resp {
-    request(addr, "POST", path, Some("application/json"), body.as_bytes())
+    request(
+        addr,
+        "POST",
+        path,
+        Some("application/json"),
+        body.as_bytes(),
+    )
 }
 
 /// Polls `/api/job` until job `id` is no longer running (at most `limit`).
