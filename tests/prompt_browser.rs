@@ -138,7 +138,8 @@ fn page_marks_propagates_and_saves_in_chromium() {
     )
     .unwrap();
     eprintln!(
-        "{width}×{height}: {}",
+        "{width}×{height}: prepare {}\n{}",
+        seen["prepare"],
         serde_json::to_string_pretty(&seen["overlay_ms"]).unwrap()
     );
     assert_eq!(

@@ -37,6 +37,11 @@ async function main() {
     page.setDefaultTimeout(TIMEOUT);
     page.on("pageerror", (e) => result.errors.push(String(e)));
     page.on("console", (m) => { if (m.type() === "error") result.errors.push(m.text()); });
+    // The segmenter's one-time work per view, as the server reports it.
+    result.prepare = [];
+    page.on("response", async (r) => {
+      if (r.url().endsWith("/api/prepare")) result.prepare.push(await r.json().catch(() => null));
+    });
     await page.goto(url);
     await page.waitForFunction(() => document.body.dataset.ready === "1" && document.body.dataset.view);
     if (marks.view) {
