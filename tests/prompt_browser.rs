@@ -1,7 +1,7 @@
 //! The `homer prompt` page in a real browser: headless Chromium (Debian's package) driven by
 //! playwright-core (tests/browser/prompt_page.js) loads the page served by the binary, drags a
 //! box and clicks a point on a generated scene's object, right-clicks a keep point and undoes
-//! it, waits for the overlay after each change, presses Propagate and Save. This test then
+//! it, waits for the overlay after each change, presses Propagate, Save and Remove. This test then
 //! checks the saved prompt file (the box and point where they were drawn, in the prompt file's
 //! pixel convention; no keep point) and the masks it produces: `homer masks --prompts` on the
 //! saved file gives exactly the masks the page showed, and they match the scene's true masks.
@@ -174,6 +174,12 @@ fn page_marks_propagates_and_saves_in_chromium() {
             .contains("prompts.json"),
         "{seen}"
     );
+
+    // Remove ran `homer remove`'s path: before/after for every view, the report linked.
+    assert_eq!(seen["compare_views"], train as u64);
+    assert_eq!(seen["report_href"], "/out/report.json");
+    assert!(seen["after_src"].as_str().unwrap().starts_with("/out/inpainted/"));
+    assert!(out.join("report.json").is_file() && out.join("inpainted").is_dir());
 
     // The saved prompt file: the drawn box and point, in image pixels, the keep point undone.
     let saved = Prompts::load(&out.join("prompts.json")).unwrap();

@@ -1,7 +1,8 @@
 // Drives the `homer prompt` page in headless Chromium (Debian's /usr/bin/chromium) with
 // playwright-core, as a person would: drag a box, click a point on the object, right-click a
 // keep point and undo it, wait for the mask overlay after each change, press Propagate, wait
-// for every view's mask thumbnail, press Save, take a screenshot. Started by
+// for every view's mask thumbnail, press Save, press Remove and wait for before/after, take a
+// screenshot. Started by
 // tests/prompt_browser.rs, which checks the saved prompt file and the masks it produces.
 //
 // Usage: node prompt_page.js URL MARKS_JSON SCREENSHOT
@@ -127,6 +128,18 @@ async function main() {
     await page.click("#save");
     await page.waitForFunction(() => document.body.dataset.saved);
     result.status_after_save = await page.textContent("#status");
+
+    // 7. Remove: progress, then before/after of the source view and the report link.
+    await page.click("#remove");
+    await page.waitForFunction(() => !document.getElementById("compare").hidden, null, { timeout: 4 * TIMEOUT });
+    await page.waitForFunction(() => ["before", "after"].every((id) => {
+      const i = document.getElementById(id);
+      return i.complete && i.naturalWidth > 0;
+    }));
+    result.compare_views = await page.$$eval("#compare-view option", (o) => o.length);
+    result.after_src = await page.getAttribute("#after", "src");
+    result.report_href = await page.getAttribute("#report-link", "href");
+    result.status_after_remove = await page.textContent("#status");
 
     await page.screenshot({ path: screenshot, fullPage: true });
   } finally {
