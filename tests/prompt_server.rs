@@ -387,6 +387,32 @@ fn endpoints_answer_their_contract_and_refuse_bad_input() {
         assert_eq!(resp.status, 403, "{}", resp.text());
         assert!(!resp.text().contains("SECRET"));
     }
+    // Requests the connection layer refuses: not HTTP, chunked bodies, oversized headers.
+    let garbage = send(a, b"hello there\r\n\r\n");
+    assert_eq!(garbage.status, 400, "{}", garbage.text());
+    assert!(garbage.error().contains("malformed request"));
+    let chunked = send(
+        a,
+        format!(
+            "POST /api/segment HTTP/1.1\r\nHost: {a}\r\nContent-Type: application/json\r\n\
+             Transfer-Encoding: chunked\r\nConnection: close\r\n\r\n2\r\n{{}}\r\n0\r\n\r\n"
+        )
+        .as_bytes(),
+    );
+    assert_eq!(chunked.status, 411, "{}", chunked.text());
+    let long = format!(
+        "GET /api/scene HTTP/1.1\r\nHost: {a}\r\nX-Long: {}\r\nConnection: close\r\n\r\n",
+        "x".repeat(40_000)
+    );
+    assert_eq!(send(a, long.as_bytes()).status, 431);
+    let bad_length = send(
+        a,
+        format!("POST /api/segment HTTP/1.1\r\nHost: {a}\r\nContent-Length: lots\r\n\r\n")
+            .as_bytes(),
+    );
+    assert_eq!(bad_length.status, 400);
+    assert!(bad_length.error().contains("Content-Length"));
+
     // Too large a body; a request for another host name (DNS rebinding).
     let huge = vec![b' '; (1 << 20) + 10];
     let resp = request(a, "POST", "/api/segment", Some("application/json"), &huge);
