@@ -167,6 +167,11 @@ fn page_marks_propagates_and_saves_in_chromium() {
         "a mask thumbnail per view"
     );
     assert_eq!(seen["source_marked"], 1);
+    assert_eq!(
+        seen["stale"],
+        serde_json::json!([false, true, false]),
+        "stale marker after propagating, after a click, after undo"
+    );
     assert!(
         seen["status_after_save"]
             .as_str()
@@ -178,7 +183,12 @@ fn page_marks_propagates_and_saves_in_chromium() {
     // Remove ran `homer remove`'s path: before/after for every view, the report linked.
     assert_eq!(seen["compare_views"], train as u64);
     assert_eq!(seen["report_href"], "/out/report.json");
-    assert!(seen["after_src"].as_str().unwrap().starts_with("/out/inpainted/"));
+    assert!(
+        seen["after_src"]
+            .as_str()
+            .unwrap()
+            .starts_with("/out/inpainted/")
+    );
     assert!(out.join("report.json").is_file() && out.join("inpainted").is_dir());
 
     // The saved prompt file: the drawn box and point, in image pixels, the keep point undone.

@@ -13,7 +13,7 @@
 //!   second request while one runs is answered 409 "busy", and the page polls `/api/job`.
 //! * The removal itself is whatever the caller hands in as a [`Remover`]: the binary passes the
 //!   same function `homer remove` runs, so the page and the command write the same outputs.
-//! * Every request's failure is a typed [`http::ApiError`] turned into a 4xx/5xx JSON message;
+//! * Every request's failure is a typed `http::ApiError` turned into a 4xx/5xx JSON message;
 //!   files are served only from the output folder (by relative path, checked) and views only by
 //!   name from the loaded scene, never by a path the client gives.
 //!

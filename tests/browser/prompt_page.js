@@ -123,6 +123,15 @@ async function main() {
     result.flagged = await page.$$eval("#masks .mask.flagged", (f) => f.length);
     result.source_marked = await page.$$eval("#masks .mask.source", (f) => f.length);
     result.status_after_propagate = await page.textContent("#status");
+    // A change after propagating marks the masks stale; undoing it makes them current again.
+    const staleShown = () => page.evaluate(() => !document.getElementById("stale").hidden);
+    result.stale = [await staleShown()];
+    await page.mouse.click(p[0] + 3, p[1]);
+    await overlay();
+    result.stale.push(await staleShown());
+    await page.click("#undo");
+    await overlay();
+    result.stale.push(await staleShown());
 
     // 6. Save.
     await page.click("#save");

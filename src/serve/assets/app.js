@@ -24,6 +24,7 @@ const S = {
   inflight: false,
   changedAt: 0,
   lastJob: 0,
+  propagated: null, // the prompt file the shown propagation was made from (JSON text)
   compareViews: new Map(), // view → inpainted path under /out/
 };
 
@@ -112,6 +113,14 @@ function changed() {
   renderObjects();
   draw();
   requestMasks();
+  markStale();
+}
+
+// Says when the propagated masks on show no longer match the marks.
+function markStale() {
+  const stale = S.propagated !== null && S.propagated !== JSON.stringify(promptFile().file);
+  $("results").classList.toggle("stale", stale);
+  $("stale").hidden = !stale;
 }
 
 // ---- masks from the server ---------------------------------------------------------------
@@ -437,6 +446,8 @@ async function showPropagation() {
     box.appendChild(f);
   }
   $("results-info").textContent = `${p.views.length} views, ${p.flagged} flagged, ${p.seconds.toFixed(1)} s (job ${p.job})`;
+  S.propagated = JSON.stringify({ view: p.prompts.view, objects: p.prompts.objects, keep_points: p.prompts.keep_points || [] });
+  markStale();
   $("results").hidden = false;
   document.body.dataset.propagation = String(p.job);
 }
