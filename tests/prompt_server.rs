@@ -228,6 +228,34 @@ fn endpoints_answer_their_contract_and_refuse_bad_input() {
     assert!(overlay.iou(truth) > 0.8, "IoU {}", overlay.iou(truth));
     assert_eq!(seg["objects"][0]["pixels"], overlay.count());
 
+    // Two objects and a keep point: one mask each, again exactly HoMM's (the second object's
+    // point is a negative for the first, as in propagation).
+    let mut two = prompts.clone();
+    two.objects.push(homer::homm::ObjectPrompt {
+        bbox: Some([2.0, 2.0, 60.0, 40.0]),
+        polygon: Vec::new(),
+        points: vec![[30.5, 20.5]],
+    });
+    two.keep_points.push([250.5, 180.5]);
+    let seg2 = post_json(a, "/api/segment", &serde_json::to_string(&two).unwrap()).json();
+    assert_eq!(seg2["objects"].as_array().unwrap().len(), 2);
+    let reference2 = propagate_masks(
+        std::slice::from_ref(&r.images[v]),
+        std::slice::from_ref(&r.names[v]),
+        &two,
+        &m,
+        &s,
+        &homm,
+    )
+    .unwrap();
+    for k in 0..2 {
+        assert_eq!(
+            decode_object(&seg2, k),
+            reference2.object_masks[0][k],
+            "object {k}"
+        );
+    }
+
     // Bad input: each a 4xx with a message that says what is wrong.
     let mut other_view = prompts.clone();
     other_view.view = "no_such_view.png".into();
