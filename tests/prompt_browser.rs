@@ -108,9 +108,12 @@ fn page_marks_propagates_and_saves_in_chromium() {
     } else {
         [width as f64 - 3.5, height as f64 - 3.5]
     };
+    // A prompt file on disk for "Open file…": the scene's own prompt for that view.
+    let open_file = dir.path().join("from_disk.json");
+    expected.save(&open_file).unwrap();
     let marks = serde_json::json!({
         "view": expected.view, "box": bbox, "point": point, "keep": keep,
-        "extra_clicks": extra_clicks,
+        "extra_clicks": extra_clicks, "open_file": open_file,
     });
     let screenshot = std::env::var("HOMER_PROMPT_SCREENSHOT")
         .map(PathBuf::from)
@@ -177,6 +180,21 @@ fn page_marks_propagates_and_saves_in_chromium() {
             .as_str()
             .unwrap()
             .contains("prompts.json"),
+        "{seen}"
+    );
+
+    assert!(
+        seen["status_after_load"]
+            .as_str()
+            .unwrap()
+            .contains("1 object(s) on"),
+        "{seen}"
+    );
+    assert!(
+        seen["status_after_open"]
+            .as_str()
+            .unwrap()
+            .starts_with("loaded from_disk.json: 1 object(s)"),
         "{seen}"
     );
 

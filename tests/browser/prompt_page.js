@@ -138,7 +138,24 @@ async function main() {
     await page.waitForFunction(() => document.body.dataset.saved);
     result.status_after_save = await page.textContent("#status");
 
-    // 7. Remove: progress, then before/after of the source view and the report link.
+    // 7. Load: Clear all, then Load saved brings the marks back; Open file… loads a file from disk.
+    await page.click("#clear");
+    await overlay();
+    await page.click("#load");
+    // The status line moves on to the overlay's timing at once: search the page's status log.
+    const statusLike = async (re) => (await page.waitForFunction((src) => {
+      const r = new RegExp(src);
+      return window.homerStatusLog.find((t) => r.test(t)) || null;
+    }, re.source)).jsonValue();
+    result.status_after_load = await statusLike(/^loaded the saved/);
+    await overlay();
+    if (marks.open_file) {
+      await page.setInputFiles("#file", marks.open_file);
+      result.status_after_open = await statusLike(/^loaded \S+\.json/);
+      await overlay();
+    }
+
+    // 8. Remove: progress, then before/after of the source view and the report link.
     await page.click("#remove");
     await page.waitForFunction(() => !document.getElementById("compare").hidden, null, { timeout: 4 * TIMEOUT });
     await page.waitForFunction(() => ["before", "after"].every((id) => {

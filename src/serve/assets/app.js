@@ -35,7 +35,12 @@ const ctx = canvas.getContext("2d");
 function emptyObject() { return { box: null, points: [], polygon: [] }; }
 function isEmpty(o) { return !o.box && o.points.length === 0 && o.polygon.length === 0; }
 
+// Every status line shown, newest last (the page's history, and what tests read).
+window.homerStatusLog = [];
+
 function status(text, error) {
+  window.homerStatusLog.push(text);
+  if (window.homerStatusLog.length > 100) window.homerStatusLog.shift();
   const el = $("status");
   el.textContent = text;
   el.classList.toggle("error", !!error);
