@@ -1,5 +1,9 @@
 //! The JSON record every run writes next to its outputs: what ran, with which configuration, how
 //! long each stage took, and the resulting metrics. One type so every subcommand reports alike.
+//! `html` turns a run into the `report.html` page a person looks at (`plot` draws its curves).
+
+pub mod html;
+pub mod plot;
 
 use std::path::Path;
 use std::time::Instant;

@@ -154,7 +154,8 @@ pub fn mask_iou(a: &Mask, b: &Mask) -> Result<f64, MetricError> {
     Ok(a.iou(b))
 }
 
-fn crop(img: &RgbImage, bbox: &BoundingBox) -> Result<RgbImage, MetricError> {
+/// The crop `bbox` (inclusive) of `img`; a box outside the image is an error.
+pub fn crop(img: &RgbImage, bbox: &BoundingBox) -> Result<RgbImage, MetricError> {
     let (w, h) = img.dimensions();
     if bbox.x0 > bbox.x1 || bbox.y0 > bbox.y1 || bbox.x1 >= w || bbox.y1 >= h {
         return Err(MetricError::BoxOutside {
