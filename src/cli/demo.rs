@@ -5,7 +5,8 @@
 //! would (a box and interior points per object, taken from that view's true mask) → remove them
 //! from every training view (HoMM masks + inpainting, `homer remove`) → train Gaussian splats on
 //! the inpainted views in memory (`homer train --prompts`) → render the held-out views → score
-//! masks, inpainting and renders. Short-run training settings (`configs/fast.toml`) are built
+//! masks, inpainting and renders (PSNR, SSIM, LPIPS, FID) → render a camera path → write
+//! `report.html` with every stage on one page. Short-run training settings (`configs/fast.toml`) are built
 //! in as the demo's preset; `--config` and `--set` still override them.
 
 use std::path::{Path, PathBuf};
@@ -131,16 +132,24 @@ pub fn run(common: &CommonArgs, args: DemoArgs) -> anyhow::Result<()> {
     let removal_scores = report.stage("score removal", || {
         score_removal(&synth, &gs_dir.join("remove"))
     })?;
+    let models = homer::eval::PerceptualModels::load(&config.eval)
+        .context("loading the perceptual metrics")?;
     let render_scores = report
         .stage("score renders", || {
-            homer::render::evaluate_folders(
+            homer::render::evaluate_folders_with(
                 &gs_dir.join("renders").join("test"),
                 &scene_dir.join("gt"),
                 Some(&scene_dir.join("images_4").join("test_label")),
+                &models,
+                true,
             )
         })
         .context("scoring the renders")?;
     homer::fsutil::write_json_atomic(&out.join("scores.json"), &render_scores)?;
+    let path_dir = gs_dir.join("renders").join("path");
+    report
+        .stage("render camera path", || render_path(&config, &gs_dir, &scene_dir, &path_dir))
+        .context("rendering the camera path")?;
 
     report.metric("mask_iou_mean", removal_scores.mask_iou_mean);
     report.metric("mask_iou_worst", removal_scores.mask_iou_worst);
@@ -149,9 +158,14 @@ pub fn run(common: &CommonArgs, args: DemoArgs) -> anyhow::Result<()> {
     report.metric("test_ssim", render_scores.mean_ssim);
     report.metric("test_bbox_psnr", render_scores.mean_bbox_psnr);
     report.metric("test_bbox_ssim", render_scores.mean_bbox_ssim);
+    for (k, v) in render_scores.summary() {
+        report.metric(&format!("test_{k}"), v);
+    }
+    report.metric("test_absent", &render_scores.absent);
     report.metric("splats", &train_metrics["splats"]);
     report.metric("steps", &train_metrics["steps"]);
     report.write(&out.join("demo.json"))?;
+    demo_page(out, &synth, &gs_dir, &removal_scores, &render_scores, &report)?;
 
     println!(
         "masks      IoU against ground truth: mean {:.3}, worst {:.3}",
@@ -161,16 +175,92 @@ pub fn run(common: &CommonArgs, args: DemoArgs) -> anyhow::Result<()> {
         "inpainting PSNR inside the true masks: {:.2} dB",
         removal_scores.inpaint_psnr_in_mask
     );
-    println!(
-        "splats     held-out views: PSNR {:.2} dB, SSIM {:.4}; in the objects' boxes: PSNR {}",
-        render_scores.mean_psnr,
-        render_scores.mean_ssim,
-        render_scores
-            .mean_bbox_psnr
-            .map_or("n/a".to_string(), |p| format!("{p:.2} dB"))
-    );
-    println!("outputs    {}", out.display());
+    println!("splats     held-out {}", render_scores.summary_line());
+    for line in &render_scores.absent {
+        println!("absent     {line}");
+    }
+    println!("outputs    {} (open report.html)", out.display());
     Ok(())
+}
+
+/// 30 frames along the camera path through the scene's poses, as `homer render --path 30`.
+fn render_path(
+    config: &homer::config::Config,
+    gs_dir: &Path,
+    scene_dir: &Path,
+    path_dir: &Path,
+) -> anyhow::Result<()> {
+    let (splats, degree) = homer::field::gs::ply::load(&gs_dir.join("model.ply"))?;
+    let scene = homer::scene::Scene::load(scene_dir, &homer::scene::LoadOptions::default())?;
+    let jobs = super::render::path_jobs(&scene, 30)?;
+    super::render::render_jobs(&splats, degree, &jobs, config.gs.background, path_dir)?;
+    Ok(())
+}
+
+/// `OUT/report.html`: every stage of the demo on one page.
+fn demo_page(
+    out: &Path,
+    synth: &homer::synth::SynthScene,
+    gs_dir: &Path,
+    removal: &RemovalScores,
+    scores: &homer::eval::EvalScores,
+    record: &RunReport,
+) -> anyhow::Result<()> {
+    use super::pages;
+    let mut page = homer::report::html::Report::new(out, "homer demo");
+    page.text(&format!(
+        "A generated scene: {} training views with the object(s), {} held-out views without, \
+         all scored against exact ground truth.",
+        synth.views.iter().filter(|v| v.split == Split::Train).count(),
+        synth.views.iter().filter(|v| v.split == Split::Test).count(),
+    ));
+    page.table(
+        "Removal",
+        &["measure", "value"],
+        vec![
+            vec!["mask IoU, mean".into(), format!("{:.3}", removal.mask_iou_mean)],
+            vec!["mask IoU, worst".into(), format!("{:.3}", removal.mask_iou_worst)],
+            vec![
+                "inpainting PSNR inside the true masks (dB)".into(),
+                format!("{:.2}", removal.inpaint_psnr_in_mask),
+            ],
+        ],
+    );
+    pages::scores_table(&mut page, scores);
+    let run: serde_json::Value = std::fs::read_to_string(gs_dir.join("run.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    pages::curves(&mut page, &run["metrics"]["history"])?;
+    let train: Vec<_> = synth.views.iter().filter(|v| v.split == Split::Train).collect();
+    let remove_dir = gs_dir.join("remove");
+    let mut masks = Vec::with_capacity(train.len());
+    let mut inpainted = Vec::with_capacity(train.len());
+    for v in &train {
+        let file = mask_file_name(&v.name);
+        masks.push(homer::image::load_mask(
+            &remove_dir.join("masks").join("union").join(&file),
+            Some(v.image.dimensions()),
+        )?);
+        inpainted.push(homer::image::load_rgb(&remove_dir.join("inpainted").join(&file))?);
+    }
+    let names: Vec<String> = train.iter().map(|v| v.name.clone()).collect();
+    let inputs: Vec<_> = train.iter().map(|v| v.image.clone()).collect();
+    let truth: Vec<_> = train.iter().map(|v| v.ground_truth.clone()).collect();
+    pages::removal_grid(&mut page, &names, &inputs, &masks, &inpainted, Some(&truth))?;
+    let mut tests = Vec::new();
+    for v in synth.views.iter().filter(|v| v.split == Split::Test) {
+        let render = homer::image::load_rgb(
+            &gs_dir
+                .join("renders")
+                .join("test")
+                .join(super::train::render_name(&v.name)),
+        )?;
+        tests.push((v.name.clone(), render, v.ground_truth.clone(), Some(v.union_mask.clone())));
+    }
+    pages::test_grid(&mut page, &tests)?;
+    pages::path_animation(&mut page, &gs_dir.join("renders").join("path"))?;
+    pages::finish(page, record)
 }
 
 /// The user's interaction, simulated: on the middle training view, one box + interior points

@@ -1,5 +1,7 @@
-//! `homer eval`: scores a folder of renders against ground truth (PSNR, SSIM; full image and
-//! inside each mask's bounding box) and writes the scores as JSON.
+//! `homer eval`: scores a folder of renders against ground truth with the shared protocol
+//! (`homer::eval::protocol`): PSNR, SSIM and LPIPS per view, full image and inside each mask's
+//! bounding box, and FID/KID over the set (full images and box crops). Writes the scores, with
+//! the protocol stated, as JSON.
 
 use std::path::PathBuf;
 
@@ -14,28 +16,46 @@ pub struct EvalArgs {
     pub renders: PathBuf,
     #[arg(long)]
     pub gt: PathBuf,
-    /// Masks named like the renders; their bounding boxes give the bbox scores.
+    /// Masks named like the renders (one for every render); their bounding boxes give the bbox scores.
     #[arg(long)]
     pub masks: Option<PathBuf>,
-    /// JSON file to write.
+    /// JSON file to write (e.g. metrics.json).
     #[arg(long)]
     pub out: PathBuf,
+    /// LPIPS: auto (when its weights are there), on (missing weights are an error), off.
+    #[arg(long, value_name = "auto|on|off")]
+    pub lpips: Option<String>,
+    /// FID and KID: auto, on, off.
+    #[arg(long, value_name = "auto|on|off")]
+    pub fid: Option<String>,
+    /// LPIPS backbone: alex (default) or vgg.
+    #[arg(long, value_name = "alex|vgg")]
+    pub lpips_net: Option<String>,
 }
 
-pub fn run(_common: &CommonArgs, args: EvalArgs) -> anyhow::Result<()> {
-    let scores = homer::render::evaluate_folders(&args.renders, &args.gt, args.masks.as_deref())
-        .context("evaluating renders")?;
+pub fn run(common: &CommonArgs, args: EvalArgs) -> anyhow::Result<()> {
+    let config = common.load_config(&super::flag_overrides(&[
+        ("eval.lpips", args.lpips.clone()),
+        ("eval.fid", args.fid.clone()),
+        (
+            "eval.lpips_net",
+            args.lpips_net.clone(),
+        ),
+    ]))?;
+    let models = homer::eval::PerceptualModels::load(&config.eval)
+        .context("loading the perceptual metrics")?;
+    let scores = homer::render::evaluate_folders_with(
+        &args.renders,
+        &args.gt,
+        args.masks.as_deref(),
+        &models,
+        true,
+    )
+    .context("evaluating renders")?;
     homer::fsutil::write_json_atomic(&args.out, &scores)?;
-    println!(
-        "{} images: PSNR {:.2} dB, SSIM {:.4}{}",
-        scores.images.len(),
-        scores.mean_psnr,
-        scores.mean_ssim,
-        match (scores.mean_bbox_psnr, scores.mean_bbox_ssim) {
-            (Some(p), Some(s)) => format!("; bbox PSNR {p:.2} dB, SSIM {s:.4}"),
-            (Some(p), None) => format!("; bbox PSNR {p:.2} dB"),
-            _ => String::new(),
-        }
-    );
+    println!("{}", scores.summary_line());
+    for line in &scores.absent {
+        println!("absent: {line}");
+    }
     Ok(())
 }

@@ -10,6 +10,7 @@ mod demo;
 mod eval;
 mod info;
 mod masks;
+mod pages;
 mod remove;
 mod render;
 mod synth;
@@ -89,7 +90,7 @@ enum Command {
     Train(train::TrainArgs),
     /// Render a trained model at a scene's test poses or along a camera path.
     Render(render::RenderArgs),
-    /// Score a folder of renders against ground truth (PSNR, SSIM; full image and mask bbox).
+    /// Score renders against ground truth (PSNR, SSIM, LPIPS, FID; full image and mask bbox).
     Eval(eval::EvalArgs),
 }
 

@@ -1,7 +1,7 @@
 //! `homer remove`: masks (HoMM) and inpainting for every view, written as
 //! `OUT/inpainted/<image name>.png`, `OUT/masks/` (as `homer masks` lays it out) and
 //! `OUT/report.json` (per-stage timings; per view: its role, which views filled it, the
-//! fraction invented). [`remove_and_write`] is shared with `homer train --prompts` and
+//! fraction invented), `OUT/report.html` (per view: input, mask overlay, result). [`remove_and_write`] is shared with `homer train --prompts` and
 //! `homer demo`, which keep the result in memory for training.
 
 use std::path::Path;
@@ -39,6 +39,39 @@ pub fn run(common: &super::CommonArgs, args: RemoveArgs) -> anyhow::Result<()> {
     )?;
     report.write(&out.join("report.json"))?;
     Ok(())
+}
+
+/// `out/report.html` of a removal: per view the input, its mask overlaid and the result.
+fn removal_page(
+    out: &Path,
+    images: &[RgbImage],
+    removal: &Removal,
+    report: &RunReport,
+) -> anyhow::Result<()> {
+    let mut page = homer::report::html::Report::new(out, &format!("homer remove — {}", out.display()));
+    let invented = report
+        .metrics
+        .get("mean_fraction_invented")
+        .and_then(|v| v.as_f64());
+    page.table(
+        "Removal",
+        &["views", "masks (s)", "inpainting (s)", "masked pixels invented"],
+        vec![vec![
+            removal.masks.view_names.len().to_string(),
+            format!("{:.1}", removal.masks_seconds),
+            format!("{:.1}", removal.inpaint_seconds),
+            invented.map_or("—".into(), |f| format!("{:.1} %", 100.0 * f)),
+        ]],
+    );
+    super::pages::removal_grid(
+        &mut page,
+        &removal.masks.view_names,
+        images,
+        &removal.masks.union_masks,
+        &removal.fill.images,
+        None,
+    )?;
+    super::pages::finish(page, report)
 }
 
 /// Builds the matcher, segmenter and inpainter the configuration names, removes the prompted
@@ -112,6 +145,7 @@ pub(super) fn remove_and_write(
     report.metric("mean_fraction_invented", invented);
     report.metric("view_fill", reports);
     report.metric("mask_status", &removal.masks.view_status);
+    removal_page(out, images, &removal, report)?;
     println!(
         "{} views → {} (masks {:.1} s, inpainting {:.1} s, {:.1} % of masked pixels invented)",
         reports.len(),

@@ -1,5 +1,5 @@
 //! `homer render`: renders a splat model (`.ply`) at a scene's test poses, or along a camera
-//! path interpolated through all its poses, to PNG frames.
+//! path interpolated through all its poses, to PNG frames (and, for a path, `OUT/preview.gif`).
 
 use std::path::PathBuf;
 
@@ -29,6 +29,43 @@ pub struct RenderArgs {
     pub path: Option<usize>,
 }
 
+/// A frame to render: file name, camera, pose.
+pub(super) type Job = (String, homer::scene::Camera, homer::scene::Pose);
+
+/// `frames` frames along the path through all views (in name order), named `frame_NNNNN.png`.
+pub(super) fn path_jobs(scene: &Scene, frames: usize) -> anyhow::Result<Vec<Job>> {
+    let first = scene.views.first().context("the scene has no views")?;
+    let camera = scene.camera(first).clone();
+    let poses: Vec<_> = scene.views.iter().map(|v| v.cam_to_world).collect();
+    Ok(homer::render::camera_path(&poses, frames)
+        .into_iter()
+        .enumerate()
+        .map(|(i, p)| (format!("frame_{i:05}.png"), camera.clone(), p))
+        .collect())
+}
+
+/// Renders every job into `out` (with a progress bar) and returns the frames.
+pub(super) fn render_jobs(
+    splats: &homer::field::gs::Splats,
+    degree: u32,
+    jobs: &[Job],
+    background: [f32; 3],
+    out: &std::path::Path,
+) -> anyhow::Result<Vec<homer::image::RgbImage>> {
+    homer::fsutil::ensure_dir(out)?;
+    let bar = homer::progress::bar(jobs.len() as u64, "render");
+    let mut frames = Vec::with_capacity(jobs.len());
+    for (name, camera, pose) in jobs {
+        let img = homer::train::render_image(splats, degree, camera, pose, background)
+            .with_context(|| format!("rendering {name}"))?;
+        homer::image::save_rgb(&img, &out.join(name))?;
+        frames.push(img);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(frames)
+}
+
 pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
     let config = common.load_config(&[])?;
     let (splats, degree) =
@@ -41,17 +78,8 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
     )
     .with_context(|| format!("loading the scene {}", args.scene.display()))?;
     homer::fsutil::ensure_dir(&args.out)?;
-    let jobs: Vec<(String, homer::scene::Camera, homer::scene::Pose)> = match args.path {
-        Some(frames) => {
-            let first = scene.views.first().context("the scene has no views")?;
-            let camera = scene.camera(first).clone();
-            let poses: Vec<_> = scene.views.iter().map(|v| v.cam_to_world).collect();
-            homer::render::camera_path(&poses, frames)
-                .into_iter()
-                .enumerate()
-                .map(|(i, p)| (format!("frame_{i:05}.png"), camera.clone(), p))
-                .collect()
-        }
+    let jobs: Vec<Job> = match args.path {
+        Some(frames) => path_jobs(&scene, frames)?,
         None => scene
             .views
             .iter()
@@ -65,14 +93,13 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
             })
             .collect(),
     };
-    let bar = homer::progress::bar(jobs.len() as u64, "render");
-    for (name, camera, pose) in &jobs {
-        let img = homer::train::render_image(&splats, degree, camera, pose, config.gs.background)
-            .with_context(|| format!("rendering {name}"))?;
-        homer::image::save_rgb(&img, &args.out.join(name))?;
-        bar.inc(1);
+    let frames = render_jobs(&splats, degree, &jobs, config.gs.background, &args.out)?;
+    if args.path.is_some() {
+        // An animated preview beside the frames (what report.html shows for a path).
+        let gif = args.out.join("preview.gif");
+        homer::report::html::write_gif(&gif, &frames, 12)
+            .with_context(|| format!("writing {}", gif.display()))?;
     }
-    bar.finish_and_clear();
     println!(
         "rendered {} frames of {} splats to {}",
         jobs.len(),

@@ -106,7 +106,8 @@ pub(super) fn train_with_config(
         remove_before_training(config, &mut input, &prompts, &args.out, &mut report)
             .with_context(|| format!("removing the objects of {}", prompts_path.display()))?;
     }
-    let test_views = scene_input::views_from_scene(&scene, Split::Test, false)
+    // With masks: the test views' masks give the bbox scores.
+    let test_views = scene_input::views_from_scene(&scene, Split::Test, true)
         .context("reading the test views")?;
     tracing::info!(
         train = input.views.len(),
@@ -130,6 +131,7 @@ pub(super) fn train_with_config(
     let render_dir = args.out.join("renders").join("test");
     homer::fsutil::ensure_dir(&render_dir)?;
     report.stage("render test views", || -> anyhow::Result<()> {
+        let bar = homer::progress::bar(test_views.len() as u64, "render");
         for v in &test_views {
             let img = train::render_image(
                 &trained.splats,
@@ -140,28 +142,21 @@ pub(super) fn train_with_config(
             )
             .with_context(|| format!("rendering {}", v.name))?;
             homer::image::save_rgb(&img, &render_dir.join(render_name(&v.name)))?;
+            bar.inc(1);
         }
+        bar.finish_and_clear();
         Ok(())
     })?;
-    let mut per_view = Vec::new();
-    let (mut psnr_sum, mut ssim_sum) = (0.0, 0.0);
-    for v in &test_views {
-        let img = homer::image::load_rgb(&render_dir.join(render_name(&v.name)))?;
-        let psnr =
-            homer::eval::psnr(&img, &v.image).with_context(|| format!("scoring {}", v.name))?;
-        let ssim =
-            homer::eval::ssim(&img, &v.image).with_context(|| format!("scoring {}", v.name))?;
-        psnr_sum += psnr;
-        ssim_sum += ssim;
-        per_view.push(serde_json::json!({ "name": v.name, "psnr": psnr, "ssim": ssim }));
-    }
-    let n = test_views.len().max(1) as f64;
-    let metrics = serde_json::json!({
-        "protocol": "held-out test views, full image, rendered PNG (8-bit) against the source image",
+    let scores = report
+        .stage("score test views", || {
+            super::pages::score_test_renders(&test_views, &render_dir, &config.eval)
+        })
+        .context("scoring the test views")?;
+    let mut metrics = serde_json::json!({
+        "protocol": "held-out test views, rendered PNG (8-bit) against the source image; full image and inside the bounding box of the view's mask (see scores.protocol)",
         "test_views": test_views.len(),
-        "psnr": if test_views.is_empty() { None } else { Some(psnr_sum / n) },
-        "ssim": if test_views.is_empty() { None } else { Some(ssim_sum / n) },
-        "per_view": per_view,
+        "per_view": &scores.images,
+        "scores": &scores,
         "steps": trained.steps_done,
         "splats": trained.splats.len(),
         "train_seconds": trained.seconds,
@@ -171,30 +166,37 @@ pub(super) fn train_with_config(
         "skipped_steps": trained.skipped_steps,
         "scene_scale": trained.scene_scale,
     });
+    if let serde_json::Value::Object(map) = &mut metrics {
+        // psnr, ssim, lpips, bbox_*, fid, kid: null where absent (e.g. no test views).
+        let empty = test_views.is_empty();
+        map.extend(
+            scores
+                .summary()
+                .into_iter()
+                .map(|(k, v)| (k, if empty { serde_json::Value::Null } else { v })),
+        );
+    }
     homer::fsutil::write_json_atomic(&args.out.join("metrics.json"), &metrics)?;
     if let serde_json::Value::Object(map) = &metrics {
         for (k, v) in map {
-            if k != "per_view" {
+            if k != "per_view" && k != "scores" {
                 report.metric(k, v);
             }
         }
     }
     report.metric("history", &trained.history);
     report.write(&args.out.join("run.json"))?;
+    super::pages::train_page(&args.out, &report, &scores, &test_views, &render_dir)?;
     println!(
-        "trained {} steps ({:.0} s), {} splats; held-out PSNR {} SSIM {} over {} views -> {}",
+        "trained {} steps ({:.0} s), {} splats -> {}",
         trained.steps_done,
         trained.seconds,
         trained.splats.len(),
-        metrics["psnr"]
-            .as_f64()
-            .map_or("n/a".into(), |v| format!("{v:.2} dB")),
-        metrics["ssim"]
-            .as_f64()
-            .map_or("n/a".into(), |v| format!("{v:.4}")),
-        test_views.len(),
         args.out.display()
     );
+    if !test_views.is_empty() {
+        println!("held-out {}", scores.summary_line());
+    }
     Ok(metrics)
 }
 

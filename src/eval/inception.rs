@@ -241,8 +241,15 @@ impl Archive<'_> {
             .and_then(|s| usize::try_from(s).ok())
             .filter(|&s| s > 0)
             .ok_or_else(|| self.bad(format!("{at}.stride is not a positive int")))?;
+        // An int, or a list that TorchScript pickles as `torch.jit._pickle.build_intlist([..])`.
         let padding = match attr("padding")? {
             Value::Int(p) => [*p; 2],
+            v @ Value::Call { args, .. } if v.is_call_of("torch.jit._pickle", "build_intlist") => {
+                match args.first().and_then(Value::as_seq) {
+                    Some([a, b]) => [a.as_int().unwrap_or(-1), b.as_int().unwrap_or(-1)],
+                    _ => [-1, -1],
+                }
+            }
             v => match v.as_seq() {
                 Some([a, b]) => [a.as_int().unwrap_or(-1), b.as_int().unwrap_or(-1)],
                 _ => [-1, -1],

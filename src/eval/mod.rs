@@ -20,5 +20,5 @@ pub use metrics::{MetricError, mask_iou, psnr, psnr_in_box, psnr_masked, ssim, s
 pub use nn::{ModelError, SETUP_HINT};
 pub use protocol::{
     EvalConfig, EvalScores, PerceptualModels, ScoreError, SetScore, ViewPair, ViewScores, Want,
-    score_views,
+    score_render_files, score_views,
 };

@@ -226,6 +226,14 @@ impl<'a> Machine<'a> {
         }
     }
 
+    /// After APPEND(S) / SETITEM(S) changed the top value in place: a memoised value must read
+    /// back as changed (TorchScript memoises a list before appending its items).
+    fn sync_top_memo(&mut self) {
+        if let Some(Slot::Item(v, Some(i))) = self.stack.last() {
+            self.memo.insert(*i, v.clone());
+        }
+    }
+
     fn memo_put(&mut self, index: u32) -> Result<(), PickleError> {
         let pos = self.pos;
         match self.stack.last_mut() {
@@ -267,6 +275,7 @@ impl<'a> Machine<'a> {
                 entries.push((k, v));
             }
         }
+        self.sync_top_memo();
         Ok(())
     }
 
@@ -372,6 +381,7 @@ impl<'a> Machine<'a> {
                         Value::List(l) => l.push(v),
                         _ => return Err(self.malformed("APPEND on a non-list")),
                     }
+                    self.sync_top_memo();
                 }
                 b'e' => {
                     let items = self.pop_mark()?;
@@ -379,6 +389,7 @@ impl<'a> Machine<'a> {
                         Value::List(l) => l.extend(items),
                         _ => return Err(self.malformed("APPENDS on a non-list")),
                     }
+                    self.sync_top_memo();
                 }
                 b's' => {
                     let v = self.pop_value()?;
@@ -587,6 +598,18 @@ mod tests {
         assert_eq!(
             v.get("b"),
             Some(&Value::Tuple(vec![Value::Bool(true), Value::None]))
+        );
+    }
+
+    /// `l = [1, 2]; pickle.dumps((l, l), protocol=2)`: the list is memoised empty, filled by
+    /// APPENDS, then fetched back from the memo.
+    #[test]
+    fn memoised_list_reads_back_with_its_items() {
+        let v = parse(b"\x80\x02]q\x00(K\x01K\x02eh\x00\x86q\x01.").unwrap();
+        let items = vec![Value::Int(1), Value::Int(2)];
+        assert_eq!(
+            v,
+            Value::Tuple(vec![Value::List(items.clone()), Value::List(items)])
         );
     }
 

@@ -2,16 +2,14 @@
 //!
 //! `camera_path` interpolates a smooth camera path through a scene's poses (positions
 //! linearly, rotations by quaternion slerp, between consecutive views in name order), for
-//! videos of novel views. `evaluate_folders` pairs renders with ground truth by file stem and
-//! scores them with `crate::eval`'s metrics, full image and inside the mask's bounding box.
+//! videos of novel views. `evaluate_folders` pairs renders with ground truth (and masks) by file
+//! stem and scores them with `crate::eval::protocol`, full image and inside the mask's box.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Rotation3, UnitQuaternion};
-use serde::Serialize;
-
-use crate::eval::{self, MetricError};
+use crate::eval::{EvalScores, PerceptualModels, ScoreError, ViewPair, score_views};
 use crate::image::{ImageIoError, load_mask, load_rgb};
 use crate::scene::Pose;
 
@@ -58,36 +56,25 @@ pub enum EvalError {
     NoRenders(PathBuf),
     #[error("render {render} has no ground truth with the same name in {gt_dir}")]
     MissingGroundTruth { render: PathBuf, gt_dir: PathBuf },
+    #[error("render {render} has no mask with the same name in {mask_dir}")]
+    MissingMask { render: PathBuf, mask_dir: PathBuf },
+    #[error("render {render} is {rw}×{rh}, its ground truth {gt} is {gw}×{gh}")]
+    SizeMismatch {
+        render: PathBuf,
+        gt: PathBuf,
+        rw: u32,
+        rh: u32,
+        gw: u32,
+        gh: u32,
+    },
     #[error(transparent)]
     Image(#[from] ImageIoError),
-    #[error("{render}: {source}")]
-    Metric {
-        render: PathBuf,
-        source: MetricError,
-    },
+    #[error(transparent)]
+    Score(#[from] ScoreError),
 }
 
-/// Scores of one image.
-#[derive(Clone, Debug, Serialize)]
-pub struct ImageScore {
-    pub name: String,
-    pub psnr: f64,
-    pub ssim: f64,
-    /// Inside the bounding box of the image's mask, when a mask was given and is non-empty.
-    pub bbox_psnr: Option<f64>,
-    pub bbox_ssim: Option<f64>,
-}
-
-/// Per-image scores and their means (protocols: full image; bbox of the mask).
-#[derive(Clone, Debug, Serialize)]
-pub struct FolderScores {
-    pub protocol: &'static str,
-    pub images: Vec<ImageScore>,
-    pub mean_psnr: f64,
-    pub mean_ssim: f64,
-    pub mean_bbox_psnr: Option<f64>,
-    pub mean_bbox_ssim: Option<f64>,
-}
+/// Per-image scores and their means, full image and bbox, with LPIPS/FID when loaded.
+pub type FolderScores = EvalScores;
 
 fn files_by_stem(dir: &Path) -> Result<BTreeMap<String, PathBuf>, EvalError> {
     let entries = std::fs::read_dir(dir).map_err(|source| EvalError::List {
@@ -111,25 +98,33 @@ fn files_by_stem(dir: &Path) -> Result<BTreeMap<String, PathBuf>, EvalError> {
     Ok(out)
 }
 
-fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
-    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
-    (n > 0).then(|| s / n as f64)
-}
-
-/// Scores every render in `renders` against the same-named image in `gt` (any extension),
-/// and inside the bounding box of the same-named mask in `masks` when given.
+/// PSNR and SSIM of every render in `renders` against the same-named image in `gt` (any
+/// extension), and inside the bounding box of the same-named mask in `masks` when given.
 pub fn evaluate_folders(
     renders: &Path,
     gt: &Path,
     masks: Option<&Path>,
+) -> Result<FolderScores, EvalError> {
+    evaluate_folders_with(renders, gt, masks, &PerceptualModels::none(), false)
+}
+
+/// [`evaluate_folders`] with the perceptual metrics `models` holds (the `eval::protocol`
+/// scores). Every render needs a ground truth of the same name and size, and, when `masks` is
+/// given, a mask of the same name (errors name the files).
+pub fn evaluate_folders_with(
+    renders: &Path,
+    gt: &Path,
+    masks: Option<&Path>,
+    models: &PerceptualModels,
+    progress: bool,
 ) -> Result<FolderScores, EvalError> {
     let rendered = files_by_stem(renders)?;
     if rendered.is_empty() {
         return Err(EvalError::NoRenders(renders.to_path_buf()));
     }
     let truth = files_by_stem(gt)?;
-    let mask_files = masks.map(files_by_stem).transpose()?.unwrap_or_default();
-    let mut images = Vec::new();
+    let mask_files = masks.map(files_by_stem).transpose()?;
+    let mut loaded = Vec::with_capacity(rendered.len());
     for (stem, path) in &rendered {
         let gt_path = truth
             .get(stem)
@@ -139,37 +134,38 @@ pub fn evaluate_folders(
             })?;
         let a = load_rgb(path)?;
         let b = load_rgb(gt_path)?;
-        let metric = |source| EvalError::Metric {
-            render: path.clone(),
-            source,
-        };
-        let psnr = eval::psnr(&a, &b).map_err(metric)?;
-        let ssim = eval::ssim(&a, &b).map_err(metric)?;
-        let (mut bbox_psnr, mut bbox_ssim) = (None, None);
-        if let Some(mp) = mask_files.get(stem) {
-            let mask = load_mask(mp, Some(a.dimensions()))?;
-            if let Some(bbox) = mask.bounding_box() {
-                bbox_psnr = Some(eval::psnr_in_box(&a, &b, &bbox).map_err(metric)?);
-                // SSIM needs an 11×11 window: tiny boxes get no SSIM rather than an error.
-                bbox_ssim = eval::ssim_in_box(&a, &b, &bbox).ok();
-            }
+        if a.dimensions() != b.dimensions() {
+            return Err(EvalError::SizeMismatch {
+                render: path.clone(),
+                gt: gt_path.clone(),
+                rw: a.width(),
+                rh: a.height(),
+                gw: b.width(),
+                gh: b.height(),
+            });
         }
-        images.push(ImageScore {
-            name: stem.clone(),
-            psnr,
-            ssim,
-            bbox_psnr,
-            bbox_ssim,
-        });
+        let mask = match (&mask_files, masks) {
+            (Some(files), Some(dir)) => {
+                let mp = files.get(stem).ok_or_else(|| EvalError::MissingMask {
+                    render: path.clone(),
+                    mask_dir: dir.to_path_buf(),
+                })?;
+                Some(load_mask(mp, Some(a.dimensions()))?)
+            }
+            _ => None,
+        };
+        loaded.push((stem.clone(), a, b, mask));
     }
-    Ok(FolderScores {
-        protocol: "full image; bbox = bounding box of the view's mask (min/max x, y)",
-        mean_psnr: mean(images.iter().map(|s| s.psnr)).unwrap_or(f64::NAN),
-        mean_ssim: mean(images.iter().map(|s| s.ssim)).unwrap_or(f64::NAN),
-        mean_bbox_psnr: mean(images.iter().filter_map(|s| s.bbox_psnr)),
-        mean_bbox_ssim: mean(images.iter().filter_map(|s| s.bbox_ssim)),
-        images,
-    })
+    let views: Vec<ViewPair<'_>> = loaded
+        .iter()
+        .map(|(name, render, gt, mask)| ViewPair {
+            name,
+            render,
+            gt,
+            mask: mask.as_ref(),
+        })
+        .collect();
+    Ok(score_views(&views, models, progress)?)
 }
 
 #[cfg(test)]
@@ -225,6 +221,13 @@ mod tests {
         let bbox = s.mean_bbox_psnr.unwrap();
         assert!(bbox < s.mean_psnr, "bbox {bbox}, full {}", s.mean_psnr);
         assert!(s.mean_ssim < 1.0);
+        std::fs::remove_file(m.join("a.png")).unwrap();
+        let err = evaluate_folders(&r, &g, Some(&m)).unwrap_err().to_string();
+        assert!(err.contains("a.png") && err.contains("no mask"), "{err}");
+        save_rgb(&RgbImage::new(16, 16), &g.join("b.png")).unwrap();
+        save_rgb(&RgbImage::new(8, 8), &r.join("b.png")).unwrap();
+        let err = evaluate_folders(&r, &g, None).unwrap_err().to_string();
+        assert!(err.contains("b.png") && err.contains("8×8"), "{err}");
         std::fs::remove_file(g.join("a.png")).unwrap();
         let err = evaluate_folders(&r, &g, None).unwrap_err().to_string();
         assert!(err.contains("a.png"), "{err}");

@@ -12,7 +12,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::fsutil::{self, WriteError};
-use crate::image::{ImageIoError, Mask, RgbImage, to_rgb8};
+use crate::image::io::to_rgb8;
+use crate::image::{ImageIoError, Mask, RgbImage};
 use crate::report::StageTiming;
 
 /// Thumbnails are at most this wide (height follows the aspect ratio).
@@ -239,12 +240,7 @@ impl Report {
         }
         let files = self.dir.join(FILES_DIR);
         fsutil::ensure_dir(&files)?;
-        let path = files.join("path.gif");
-        let bytes = gif_bytes(frames, fps).map_err(|message| HtmlError::Encode {
-            path: path.clone(),
-            message,
-        })?;
-        fsutil::write_atomic(&path, &bytes)?;
+        write_gif(&files.join("path.gif"), frames, fps)?;
         self.sections.push(Section::Animation {
             title: title.to_string(),
             path: format!("{FILES_DIR}/path.gif"),
@@ -365,6 +361,16 @@ impl Report {
         fsutil::write_atomic(&path, self.html().as_bytes())?;
         Ok(path)
     }
+}
+
+/// Writes `frames` as an infinitely looping GIF (thumbnail size) at `path`, atomically.
+pub fn write_gif(path: &Path, frames: &[RgbImage], fps: u32) -> Result<(), HtmlError> {
+    let bytes = gif_bytes(frames, fps).map_err(|message| HtmlError::Encode {
+        path: path.to_path_buf(),
+        message,
+    })?;
+    fsutil::write_atomic(path, &bytes)?;
+    Ok(())
 }
 
 /// An infinitely looping GIF of the frames (thumbnail size, the image crate's encoder).

@@ -1,0 +1,230 @@
+//! The sections of `report.html` that `homer remove`, `homer train` and `homer demo` share,
+//! built from what each command has in hand (`homer::report::html` does the page itself).
+
+use std::path::Path;
+
+use anyhow::Context;
+
+use homer::eval::EvalScores;
+use homer::image::{Mask, RgbImage};
+use homer::report::html::{Report, Series, cell, mask_overlay};
+use homer::report::RunReport;
+
+/// The metric table of a scored set of test views: means, then one row per view.
+pub fn scores_table(page: &mut Report, scores: &EvalScores) {
+    let mut rows = vec![
+        vec![
+            "mean (full image)".into(),
+            cell(Some(scores.mean_psnr), 2),
+            cell(Some(scores.mean_ssim), 4),
+            cell(scores.mean_lpips, 4),
+        ],
+        vec![
+            "mean (mask bbox)".into(),
+            cell(scores.mean_bbox_psnr, 2),
+            cell(scores.mean_bbox_ssim, 4),
+            cell(scores.mean_bbox_lpips, 4),
+        ],
+    ];
+    for v in &scores.images {
+        rows.push(vec![
+            v.name.clone(),
+            cell(Some(v.psnr), 2),
+            cell(Some(v.ssim), 4),
+            cell(v.lpips, 4),
+        ]);
+    }
+    page.table(
+        "Held-out views: PSNR / SSIM / LPIPS",
+        &["view", "PSNR (dB)", "SSIM", "LPIPS"],
+        rows,
+    );
+    page.table(
+        "Set scores: FID / KID (renders vs ground truth)",
+        &["images", "count", "FID", "KID"],
+        vec![
+            vec![
+                "full images".into(),
+                scores.fid_full.images.to_string(),
+                cell(scores.fid_full.fid, 2),
+                cell(scores.fid_full.kid, 5),
+            ],
+            vec![
+                "mask-box crops".into(),
+                scores.fid_bbox.images.to_string(),
+                cell(scores.fid_bbox.fid, 2),
+                cell(scores.fid_bbox.kid, 5),
+            ],
+        ],
+    );
+    page.text(&format!(
+        "Protocol: {} {} LPIPS: {}. FID: {}.",
+        scores.protocol.full_image, scores.protocol.bbox, scores.protocol.lpips, scores.protocol.fid
+    ));
+    for line in &scores.absent {
+        page.text(&format!("Absent: {line}"));
+    }
+}
+
+/// Training curves (loss, PSNR, splat count against step) from the run record's history.
+pub fn curves(page: &mut Report, history: &serde_json::Value) -> anyhow::Result<()> {
+    let Some(steps) = history.as_array() else {
+        return Ok(());
+    };
+    let series = |key: &str, name: &str| Series {
+        name: name.to_string(),
+        points: steps
+            .iter()
+            .filter_map(|s| Some((s["step"].as_f64()?, s[key].as_f64()?)))
+            .collect(),
+    };
+    page.plots(
+        "Training curves",
+        "step",
+        &[
+            series("loss", "loss"),
+            series("psnr", "training PSNR (dB)"),
+            series("splats", "splats"),
+        ],
+    )
+    .context("drawing the training curves")?;
+    Ok(())
+}
+
+/// Per view: the input, its mask over it, the inpainted result (and the truth when known).
+pub fn removal_grid(
+    page: &mut Report,
+    names: &[String],
+    inputs: &[RgbImage],
+    masks: &[Mask],
+    inpainted: &[RgbImage],
+    truth: Option<&[RgbImage]>,
+) -> anyhow::Result<()> {
+    let mut rows = Vec::with_capacity(names.len());
+    for (i, name) in names.iter().enumerate() {
+        let (Some(input), Some(mask), Some(out)) = (inputs.get(i), masks.get(i), inpainted.get(i))
+        else {
+            continue;
+        };
+        let mut cells = vec![
+            Some(input.clone()),
+            Some(mask_overlay(input, mask)),
+            Some(out.clone()),
+        ];
+        if let Some(t) = truth {
+            cells.push(t.get(i).cloned());
+        }
+        rows.push((name.clone(), cells));
+    }
+    let mut columns = vec!["input", "mask overlay", "inpainted"];
+    if truth.is_some() {
+        columns.push("ground truth");
+    }
+    page.grid("Removal, per view", &columns, rows)
+        .context("writing the removal thumbnails")?;
+    Ok(())
+}
+
+/// Per test view: the render beside the ground truth (with the view's mask box drawn on it).
+pub fn test_grid(
+    page: &mut Report,
+    views: &[(String, RgbImage, RgbImage, Option<Mask>)],
+) -> anyhow::Result<()> {
+    let rows = views
+        .iter()
+        .map(|(name, render, gt, mask)| {
+            let gt_shown = match mask {
+                Some(m) => mask_overlay(gt, m),
+                None => gt.clone(),
+            };
+            (name.clone(), vec![Some(render.clone()), Some(gt_shown)])
+        })
+        .collect();
+    page.grid(
+        "Held-out views: render / ground truth (mask overlaid)",
+        &["render", "ground truth"],
+        rows,
+    )
+    .context("writing the test-view thumbnails")?;
+    Ok(())
+}
+
+/// An animated preview of `frame_*.png` in `dir` (as `homer render --path` names them), if any.
+pub fn path_animation(page: &mut Report, dir: &Path) -> anyhow::Result<usize> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(0);
+    };
+    let mut files: Vec<_> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("frame_") && n.ends_with(".png"))
+        })
+        .collect();
+    files.sort();
+    let frames = files
+        .iter()
+        .map(|p| homer::image::load_rgb(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    page.animation("Camera path (homer render --path)", &frames, 12)
+        .context("writing the camera-path animation")?;
+    Ok(frames.len())
+}
+
+/// The timing table of a run record, and the page written; prints where it went.
+pub fn finish(mut page: Report, record: &RunReport) -> anyhow::Result<()> {
+    page.timings(&record.timings);
+    let path = page.write().context("writing report.html")?;
+    tracing::info!("report: {}", path.display());
+    Ok(())
+}
+
+/// Scores the written renders of `test_views` (their `ignore` masks are the test masks) with
+/// the `[eval]` configuration.
+pub fn score_test_renders(
+    test_views: &[homer::train::TrainView],
+    render_dir: &Path,
+    cfg: &homer::eval::EvalConfig,
+) -> anyhow::Result<EvalScores> {
+    let views: Vec<_> = test_views
+        .iter()
+        .map(|v| {
+            (
+                v.name.clone(),
+                render_dir.join(super::train::render_name(&v.name)),
+                &v.image,
+                v.ignore.as_ref(),
+            )
+        })
+        .collect();
+    Ok(homer::eval::score_render_files(&views, cfg, true)?)
+}
+
+/// `OUT/report.html` of `homer train`: scores, curves, test views, timings, and the camera-path
+/// preview when `OUT/renders/path/` holds frames.
+pub fn train_page(
+    out: &Path,
+    record: &RunReport,
+    scores: &EvalScores,
+    test_views: &[homer::train::TrainView],
+    render_dir: &Path,
+) -> anyhow::Result<()> {
+    let mut page = Report::new(out, &format!("homer train — {}", out.display()));
+    scores_table(&mut page, scores);
+    if let Some(h) = record.metrics.get("history") {
+        curves(&mut page, h)?;
+    }
+    if out.join("remove").join("report.html").is_file() {
+        page.text("The removal that produced the training views: remove/report.html");
+    }
+    let mut views = Vec::with_capacity(test_views.len());
+    for v in test_views {
+        let render = homer::image::load_rgb(&render_dir.join(super::train::render_name(&v.name)))?;
+        views.push((v.name.clone(), render, v.image.clone(), v.ignore.clone()));
+    }
+    test_grid(&mut page, &views)?;
+    path_animation(&mut page, &out.join("renders").join("path"))?;
+    finish(page, record)
+}
