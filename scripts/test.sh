@@ -6,4 +6,6 @@ scripts/setup.sh
 source scripts/env.sh
 # The ONNX tests must run here, not skip: set-up fetched the runtime.
 export HOMER_REQUIRE_ORT=1
+# Likewise the LPIPS/FID reference tests: set-up fetched their weights.
+export HOMER_REQUIRE_METRIC_WEIGHTS=1
 cargo test --locked "$@"

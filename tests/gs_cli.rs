@@ -82,7 +82,14 @@ fn train_render_eval_write_their_outputs() {
         "--path",
         "3",
     ]);
-    assert_eq!(std::fs::read_dir(&frames).unwrap().count(), 3);
+    let count = std::fs::read_dir(&frames)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with("frame_"))
+        .count();
+    assert_eq!(count, 3);
+    // ... and an animated preview of them beside the frames.
+    assert!(frames.join("preview.gif").is_file());
     // Scores against the generator's ground truth folder.
     let scores = dir.path().join("scores.json");
     ok(&[

@@ -58,8 +58,14 @@ pub fn scores_table(page: &mut Report, scores: &EvalScores) {
         ],
     );
     page.text(&format!(
-        "Protocol: {} {} LPIPS: {}. FID: {}.",
-        scores.protocol.full_image, scores.protocol.bbox, scores.protocol.lpips, scores.protocol.fid
+        "Protocol: {}; {}. PSNR: {}. SSIM: {}. LPIPS: {}. FID: {}. KID: {}.",
+        scores.protocol.full_image,
+        scores.protocol.bbox,
+        scores.protocol.psnr,
+        scores.protocol.ssim,
+        scores.protocol.lpips,
+        scores.protocol.fid,
+        scores.protocol.kid
     ));
     for line in &scores.absent {
         page.text(&format!("Absent: {line}"));
@@ -181,21 +187,39 @@ pub fn finish(mut page: Report, record: &RunReport) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Scores the written renders of `test_views` (their `ignore` masks are the test masks) with
-/// the `[eval]` configuration.
+/// The SPIn-NeRF evaluation mask (`test_label/`) of each test view of `scene`, in split order.
+pub fn test_masks(scene: &homer::scene::Scene) -> anyhow::Result<Vec<Option<Mask>>> {
+    let mut out = Vec::new();
+    for (i, v) in scene.views.iter().enumerate() {
+        if v.split != homer::scene::Split::Test {
+            continue;
+        }
+        let mask = match scene.test_label_path(i)? {
+            Some(p) => Some(homer::image::load_mask(&p, None)?),
+            None => None,
+        };
+        out.push(mask);
+    }
+    Ok(out)
+}
+
+/// Scores the written renders of `test_views` (with `masks[i]` for view i) with the `[eval]`
+/// configuration.
 pub fn score_test_renders(
     test_views: &[homer::train::TrainView],
+    masks: &[Option<Mask>],
     render_dir: &Path,
     cfg: &homer::eval::EvalConfig,
 ) -> anyhow::Result<EvalScores> {
     let views: Vec<_> = test_views
         .iter()
-        .map(|v| {
+        .enumerate()
+        .map(|(i, v)| {
             (
                 v.name.clone(),
                 render_dir.join(super::train::render_name(&v.name)),
                 &v.image,
-                v.ignore.as_ref(),
+                masks.get(i).and_then(Option::as_ref),
             )
         })
         .collect();
@@ -209,6 +233,7 @@ pub fn train_page(
     record: &RunReport,
     scores: &EvalScores,
     test_views: &[homer::train::TrainView],
+    masks: &[Option<Mask>],
     render_dir: &Path,
 ) -> anyhow::Result<()> {
     let mut page = Report::new(out, &format!("homer train — {}", out.display()));
@@ -220,9 +245,10 @@ pub fn train_page(
         page.text("The removal that produced the training views: remove/report.html");
     }
     let mut views = Vec::with_capacity(test_views.len());
-    for v in test_views {
+    for (i, v) in test_views.iter().enumerate() {
         let render = homer::image::load_rgb(&render_dir.join(super::train::render_name(&v.name)))?;
-        views.push((v.name.clone(), render, v.image.clone(), v.ignore.clone()));
+        let mask = masks.get(i).cloned().flatten();
+        views.push((v.name.clone(), render, v.image.clone(), mask));
     }
     test_grid(&mut page, &views)?;
     path_animation(&mut page, &out.join("renders").join("path"))?;

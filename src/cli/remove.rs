@@ -1,8 +1,9 @@
 //! `homer remove`: masks (HoMM) and inpainting for every view, written as
 //! `OUT/inpainted/<image name>.png`, `OUT/masks/` (as `homer masks` lays it out) and
 //! `OUT/report.json` (per-stage timings; per view: its role, which views filled it, the
-//! fraction invented), `OUT/report.html` (per view: input, mask overlay, result). [`remove_and_write`] is shared with `homer train --prompts` and
-//! `homer demo`, which keep the result in memory for training.
+//! fraction invented) and `OUT/report.html` (per view: input, mask overlay, result).
+//! [`remove_and_write`] is shared with `homer train --prompts` and `homer demo`, which keep the
+//! result in memory for training.
 
 use std::path::Path;
 

@@ -106,9 +106,10 @@ pub(super) fn train_with_config(
         remove_before_training(config, &mut input, &prompts, &args.out, &mut report)
             .with_context(|| format!("removing the objects of {}", prompts_path.display()))?;
     }
-    // With masks: the test views' masks give the bbox scores.
-    let test_views = scene_input::views_from_scene(&scene, Split::Test, true)
+    let test_views = scene_input::views_from_scene(&scene, Split::Test, false)
         .context("reading the test views")?;
+    // SPIn-NeRF's test_label/ masks, when the scene has them, give the bbox scores.
+    let test_masks = super::pages::test_masks(&scene)?;
     tracing::info!(
         train = input.views.len(),
         test = test_views.len(),
@@ -149,7 +150,7 @@ pub(super) fn train_with_config(
     })?;
     let scores = report
         .stage("score test views", || {
-            super::pages::score_test_renders(&test_views, &render_dir, &config.eval)
+            super::pages::score_test_renders(&test_views, &test_masks, &render_dir, &config.eval)
         })
         .context("scoring the test views")?;
     let mut metrics = serde_json::json!({
@@ -186,7 +187,7 @@ pub(super) fn train_with_config(
     }
     report.metric("history", &trained.history);
     report.write(&args.out.join("run.json"))?;
-    super::pages::train_page(&args.out, &report, &scores, &test_views, &render_dir)?;
+    super::pages::train_page(&args.out, &report, &scores, &test_views, &test_masks, &render_dir)?;
     println!(
         "trained {} steps ({:.0} s), {} splats -> {}",
         trained.steps_done,

@@ -107,6 +107,8 @@ pub struct PerceptualModels {
     pub lpips: Option<Lpips>,
     pub inception: Option<Inception>,
     pub fid_wanted: Want,
+    /// Images per Inception batch (0 = 4).
+    pub fid_batch: usize,
     /// One line per metric not computed, e.g. its weights are missing.
     pub absent: Vec<String>,
 }
@@ -125,6 +127,7 @@ impl PerceptualModels {
     pub fn load(cfg: &EvalConfig) -> Result<Self, ScoreError> {
         let mut out = Self {
             fid_wanted: cfg.fid,
+            fid_batch: cfg.fid_batch,
             ..Self::default()
         };
         let lpips_path = resolve_weights(&cfg.lpips_weights_dir).join(cfg.lpips_net.file_name());
@@ -412,14 +415,18 @@ pub fn score_views(
         let total = 2 * (full_r.len() + box_r.len());
         let bar = progress.then(|| crate::progress::bar(total as u64, "FID"));
         let strict = models.fid_wanted == Want::On;
-        fid_full = set_score(net, &full_r, &full_g, "FID (full images)", strict, &bar)?;
+        let batch = if models.fid_batch == 0 { 4 } else { models.fid_batch };
+        let set_score = |r: &[&RgbImage], g: &[&RgbImage], what, strict| {
+            set_score(net, r, g, what, strict, batch, &bar)
+        };
+        fid_full = set_score(&full_r, &full_g, "FID (full images)", strict)?;
         fid_bbox = if box_r.is_empty() {
             SetScore {
                 absent: Some("no view has a mask".into()),
                 ..SetScore::default()
             }
         } else {
-            set_score(net, &box_r, &box_g, "FID (box crops)", false, &bar)?
+            set_score(&box_r, &box_g, "FID (box crops)", false)?
         };
         if let Some(b) = bar {
             b.finish_and_clear();
@@ -464,6 +471,7 @@ fn set_score(
     gt: &[&RgbImage],
     what: &'static str,
     strict: bool,
+    batch: usize,
     bar: &Option<indicatif::ProgressBar>,
 ) -> Result<SetScore, ScoreError> {
     let n = renders.len();
@@ -482,7 +490,7 @@ fn set_score(
     }
     let features = |set: &[&RgbImage]| -> Result<Vec<Vec<f32>>, ScoreError> {
         let mut out = Vec::with_capacity(set.len());
-        for chunk in set.chunks(4) {
+        for chunk in set.chunks(batch) {
             out.extend(net.features(chunk, chunk.len()).map_err(ScoreError::Inception)?);
             if let Some(b) = bar {
                 b.inc(chunk.len() as u64);

@@ -17,7 +17,7 @@ use crate::image::{ImageIoError, Mask, RgbImage};
 use crate::report::StageTiming;
 
 /// Thumbnails are at most this wide (height follows the aspect ratio).
-const THUMB_WIDTH: u32 = 360;
+const THUMB_WIDTH: u32 = 256;
 /// Folder (next to the HTML) that holds the page's images.
 pub const FILES_DIR: &str = "report_files";
 
