@@ -43,7 +43,8 @@ fn main() {
         renders.push(render);
     }
     let t = Instant::now();
-    let models = PerceptualModels::load(&EvalConfig::default()).expect("loading the metric networks");
+    let models =
+        PerceptualModels::load(&EvalConfig::default()).expect("loading the metric networks");
     let load = t.elapsed().as_secs_f64();
     if models.lpips.is_none() || models.inception.is_none() {
         eprintln!("weights missing: {:?}", models.absent);

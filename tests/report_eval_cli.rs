@@ -110,7 +110,10 @@ fn remove_writes_a_report_that_renders_all_its_images() {
     // Input, overlay and result for each of the 4 training views, by relative path.
     let images = html.matches("<img src=\"report_files/").count();
     assert_eq!(images, 3 * 4, "{html}");
-    assert!(!html.contains("src=\"http") && !html.contains("src=\"/"), "offline, relative only");
+    assert!(
+        !html.contains("src=\"http") && !html.contains("src=\"/"),
+        "offline, relative only"
+    );
     let Some(browser) = chromium() else {
         return;
     };
@@ -118,7 +121,9 @@ fn remove_writes_a_report_that_renders_all_its_images() {
     assert!(
         dom.contains(&format!("data-images=\"{images}/{images}\"")),
         "not every image rendered: {}",
-        dom.lines().find(|l| l.contains("data-images")).unwrap_or("no data-images attribute")
+        dom.lines()
+            .find(|l| l.contains("data-images"))
+            .unwrap_or("no data-images attribute")
     );
 }
 
@@ -130,7 +135,11 @@ fn write_png(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> [f32; 3]) {
 #[test]
 fn eval_scores_folders_and_names_bad_input() {
     let dir = tempfile::tempdir().unwrap();
-    let (r, g, m) = (dir.path().join("r"), dir.path().join("g"), dir.path().join("m"));
+    let (r, g, m) = (
+        dir.path().join("r"),
+        dir.path().join("g"),
+        dir.path().join("m"),
+    );
     for d in [&r, &g, &m] {
         std::fs::create_dir_all(d).unwrap();
     }
@@ -145,9 +154,15 @@ fn eval_scores_folders_and_names_bad_input() {
         };
         write_png(&g.join(&name), 64, 48, tex);
         write_png(&r.join(&name), 64, 48, move |x, y| {
-            if (16..48).contains(&x) && (8..40).contains(&y) { [0.2, 0.3, 0.4] } else { tex(x, y) }
+            if (16..48).contains(&x) && (8..40).contains(&y) {
+                [0.2, 0.3, 0.4]
+            } else {
+                tex(x, y)
+            }
         });
-        let mask = homer::image::Mask::from_fn(64, 48, |x, y| (16..48).contains(&x) && (8..40).contains(&y));
+        let mask = homer::image::Mask::from_fn(64, 48, |x, y| {
+            (16..48).contains(&x) && (8..40).contains(&y)
+        });
         homer::image::save_mask(&mask, &m.join(&name)).unwrap();
     }
     let out = dir.path().join("metrics.json");
@@ -162,15 +177,35 @@ fn eval_scores_folders_and_names_bad_input() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(v["images"].as_array().unwrap().len(), 3);
-    assert!(v["protocol"]["bbox"].as_str().unwrap().contains("bounding box"));
-    let (full, bbox) = (v["mean_psnr"].as_f64().unwrap(), v["mean_bbox_psnr"].as_f64().unwrap());
-    assert!(bbox < full, "the damage is inside the box: bbox {bbox}, full {full}");
+    assert!(
+        v["protocol"]["bbox"]
+            .as_str()
+            .unwrap()
+            .contains("bounding box")
+    );
+    let (full, bbox) = (
+        v["mean_psnr"].as_f64().unwrap(),
+        v["mean_bbox_psnr"].as_f64().unwrap(),
+    );
+    assert!(
+        bbox < full,
+        "the damage is inside the box: bbox {bbox}, full {full}"
+    );
     let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join(".cache/models");
-    if weights.join("lpips/alexnet.ckpt").is_file() && weights.join("fid/inception_default_1.pt").is_file() {
-        let lp = v["mean_lpips"].as_f64().expect("LPIPS computed when its weights are there");
+    if weights.join("lpips/alexnet.ckpt").is_file()
+        && weights.join("fid/inception_default_1.pt").is_file()
+    {
+        let lp = v["mean_lpips"]
+            .as_f64()
+            .expect("LPIPS computed when its weights are there");
         assert!(lp > 0.0 && lp < 1.0, "{lp}");
         // 48×64 boxes... the box is 32×32: above AlexNet's 31-pixel minimum.
         assert!(v["mean_bbox_lpips"].as_f64().is_some());
@@ -214,7 +249,10 @@ fn eval_scores_folders_and_names_bad_input() {
     // Missing weights asked for explicitly: an error naming the set-up step.
     let bad = homer()
         .args(["eval", "--lpips", "on", "--set"])
-        .arg(format!("eval.lpips_weights_dir={}", dir.path().join("none").display()))
+        .arg(format!(
+            "eval.lpips_weights_dir={}",
+            dir.path().join("none").display()
+        ))
         .arg("--renders")
         .arg(&r)
         .arg("--gt")

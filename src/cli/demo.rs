@@ -148,7 +148,9 @@ pub fn run(common: &CommonArgs, args: DemoArgs) -> anyhow::Result<()> {
     homer::fsutil::write_json_atomic(&out.join("scores.json"), &render_scores)?;
     let path_dir = gs_dir.join("renders").join("path");
     report
-        .stage("render camera path", || render_path(&config, &gs_dir, &scene_dir, &path_dir))
+        .stage("render camera path", || {
+            render_path(&config, &gs_dir, &scene_dir, &path_dir)
+        })
         .context("rendering the camera path")?;
 
     report.metric("mask_iou_mean", removal_scores.mask_iou_mean);
@@ -165,7 +167,14 @@ pub fn run(common: &CommonArgs, args: DemoArgs) -> anyhow::Result<()> {
     report.metric("splats", &train_metrics["splats"]);
     report.metric("steps", &train_metrics["steps"]);
     report.write(&out.join("demo.json"))?;
-    demo_page(out, &synth, &gs_dir, &removal_scores, &render_scores, &report)?;
+    demo_page(
+        out,
+        &synth,
+        &gs_dir,
+        &removal_scores,
+        &render_scores,
+        &report,
+    )?;
 
     println!(
         "masks      IoU against ground truth: mean {:.3}, worst {:.3}",
@@ -211,15 +220,29 @@ fn demo_page(
     page.text(&format!(
         "A generated scene: {} training views with the object(s), {} held-out views without, \
          all scored against exact ground truth.",
-        synth.views.iter().filter(|v| v.split == Split::Train).count(),
-        synth.views.iter().filter(|v| v.split == Split::Test).count(),
+        synth
+            .views
+            .iter()
+            .filter(|v| v.split == Split::Train)
+            .count(),
+        synth
+            .views
+            .iter()
+            .filter(|v| v.split == Split::Test)
+            .count(),
     ));
     page.table(
         "Removal",
         &["measure", "value"],
         vec![
-            vec!["mask IoU, mean".into(), format!("{:.3}", removal.mask_iou_mean)],
-            vec!["mask IoU, worst".into(), format!("{:.3}", removal.mask_iou_worst)],
+            vec![
+                "mask IoU, mean".into(),
+                format!("{:.3}", removal.mask_iou_mean),
+            ],
+            vec![
+                "mask IoU, worst".into(),
+                format!("{:.3}", removal.mask_iou_worst),
+            ],
             vec![
                 "inpainting PSNR inside the true masks (dB)".into(),
                 format!("{:.2}", removal.inpaint_psnr_in_mask),
@@ -232,7 +255,11 @@ fn demo_page(
         .and_then(|t| serde_json::from_str(&t).ok())
         .unwrap_or_default();
     pages::curves(&mut page, &run["metrics"]["history"])?;
-    let train: Vec<_> = synth.views.iter().filter(|v| v.split == Split::Train).collect();
+    let train: Vec<_> = synth
+        .views
+        .iter()
+        .filter(|v| v.split == Split::Train)
+        .collect();
     let remove_dir = gs_dir.join("remove");
     let mut masks = Vec::with_capacity(train.len());
     let mut inpainted = Vec::with_capacity(train.len());
@@ -242,7 +269,9 @@ fn demo_page(
             &remove_dir.join("masks").join("union").join(&file),
             Some(v.image.dimensions()),
         )?);
-        inpainted.push(homer::image::load_rgb(&remove_dir.join("inpainted").join(&file))?);
+        inpainted.push(homer::image::load_rgb(
+            &remove_dir.join("inpainted").join(&file),
+        )?);
     }
     let names: Vec<String> = train.iter().map(|v| v.name.clone()).collect();
     let inputs: Vec<_> = train.iter().map(|v| v.image.clone()).collect();
@@ -256,7 +285,12 @@ fn demo_page(
                 .join("test")
                 .join(super::train::render_name(&v.name)),
         )?;
-        tests.push((v.name.clone(), render, v.ground_truth.clone(), Some(v.union_mask.clone())));
+        tests.push((
+            v.name.clone(),
+            render,
+            v.ground_truth.clone(),
+            Some(v.union_mask.clone()),
+        ));
     }
     pages::test_grid(&mut page, &tests)?;
     pages::path_animation(&mut page, &gs_dir.join("renders").join("path"))?;

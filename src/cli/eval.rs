@@ -37,10 +37,7 @@ pub fn run(common: &CommonArgs, args: EvalArgs) -> anyhow::Result<()> {
     let config = common.load_config(&super::flag_overrides(&[
         ("eval.lpips", args.lpips.clone()),
         ("eval.fid", args.fid.clone()),
-        (
-            "eval.lpips_net",
-            args.lpips_net.clone(),
-        ),
+        ("eval.lpips_net", args.lpips_net.clone()),
     ]))?;
     let models = homer::eval::PerceptualModels::load(&config.eval)
         .context("loading the perceptual metrics")?;

@@ -7,8 +7,8 @@ use anyhow::Context;
 
 use homer::eval::EvalScores;
 use homer::image::{Mask, RgbImage};
-use homer::report::html::{Report, Series, cell, mask_overlay};
 use homer::report::RunReport;
+use homer::report::html::{Report, Series, cell, mask_overlay};
 
 /// The metric table of a scored set of test views: means, then one row per view.
 pub fn scores_table(page: &mut Report, scores: &EvalScores) {

@@ -49,14 +49,20 @@ fn removal_page(
     removal: &Removal,
     report: &RunReport,
 ) -> anyhow::Result<()> {
-    let mut page = homer::report::html::Report::new(out, &format!("homer remove — {}", out.display()));
+    let mut page =
+        homer::report::html::Report::new(out, &format!("homer remove — {}", out.display()));
     let invented = report
         .metrics
         .get("mean_fraction_invented")
         .and_then(|v| v.as_f64());
     page.table(
         "Removal",
-        &["views", "masks (s)", "inpainting (s)", "masked pixels invented"],
+        &[
+            "views",
+            "masks (s)",
+            "inpainting (s)",
+            "masked pixels invented",
+        ],
         vec![vec![
             removal.masks.view_names.len().to_string(),
             format!("{:.1}", removal.masks_seconds),

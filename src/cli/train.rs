@@ -187,7 +187,14 @@ pub(super) fn train_with_config(
     }
     report.metric("history", &trained.history);
     report.write(&args.out.join("run.json"))?;
-    super::pages::train_page(&args.out, &report, &scores, &test_views, &test_masks, &render_dir)?;
+    super::pages::train_page(
+        &args.out,
+        &report,
+        &scores,
+        &test_views,
+        &test_masks,
+        &render_dir,
+    )?;
     println!(
         "trained {} steps ({:.0} s), {} splats -> {}",
         trained.steps_done,

@@ -138,12 +138,12 @@ pub fn kernel_inception_distance(a: &[Vec<f32>], b: &[Vec<f32>]) -> Result<f64, 
         });
     }
     let d = xa.ncols() as f64;
-    let kernel = |x: &DMatrix<f64>, y: &DMatrix<f64>| (x * y.transpose()).map(|v| (v / d + 1.0).powi(3));
+    let kernel =
+        |x: &DMatrix<f64>, y: &DMatrix<f64>| (x * y.transpose()).map(|v| (v / d + 1.0).powi(3));
     let (kaa, kbb, kab) = (kernel(&xa, &xa), kernel(&xb, &xb), kernel(&xa, &xb));
     let (m, n) = (xa.nrows() as f64, xb.nrows() as f64);
     let off_diag = |k: &DMatrix<f64>| k.sum() - k.trace();
-    Ok(off_diag(&kaa) / (m * (m - 1.0)) + off_diag(&kbb) / (n * (n - 1.0))
-        - 2.0 * kab.mean())
+    Ok(off_diag(&kaa) / (m * (m - 1.0)) + off_diag(&kbb) / (n * (n - 1.0)) - 2.0 * kab.mean())
 }
 
 #[cfg(test)]
@@ -169,7 +169,10 @@ mod tests {
             let b = random_set(&mut rng, nb, d, 0.3);
             let g = frechet_distance_with(&a, &b, SqrtMethod::Gram).unwrap();
             let s = frechet_distance_with(&a, &b, SqrtMethod::Symmetric).unwrap();
-            assert!((g - s).abs() < 1e-8 * (1.0 + g.abs()), "{na}×{nb}×{d}: {g} vs {s}");
+            assert!(
+                (g - s).abs() < 1e-8 * (1.0 + g.abs()),
+                "{na}×{nb}×{d}: {g} vs {s}"
+            );
         }
     }
 

@@ -66,7 +66,7 @@ const SCALE: [f32; 3] = [0.458, 0.448, 0.450];
 const NORM_EPS: f32 = 1e-10;
 
 enum Stage {
-    Conv(Conv),
+    Conv(Box<Conv>),
     /// Max pool (kernel, stride), no padding.
     Pool(usize, usize),
     /// The previous stage's output is one of the five compared features.
@@ -108,12 +108,10 @@ fn flax_conv(
     root: &Value,
     group: &str,
     index: usize,
-    cin: usize,
-    cout: usize,
-    k: usize,
+    (cin, cout, k): (usize, usize, usize),
     (stride, padding): (usize, usize),
     device: &Device,
-) -> Result<Conv, ModelError> {
+) -> Result<Box<Conv>, ModelError> {
     let name = format!("Conv_{index}");
     let kernel = array(path, root, &[group, &name, "kernel"])?;
     let shape = [k, k, cin, cout];
@@ -133,7 +131,7 @@ fn flax_conv(
             format!("{group}/{name}/bias has shape {:?}", bias.shape),
         ));
     }
-    Ok(Conv::new(
+    Ok(Box::new(Conv::new(
         device,
         hwio_to_oihw(&kernel.data, shape),
         [cout, cin, k, k],
@@ -141,7 +139,7 @@ fn flax_conv(
         stride,
         [padding; 2],
         true,
-    ))
+    )))
 }
 
 impl Lpips {
@@ -162,7 +160,8 @@ impl Lpips {
         let (stages, channels) = match net {
             LpipsNet::Alex => {
                 let g = "AlexNet_0";
-                let c = |i, cin, cout, k, sp| flax_conv(path, &root, g, i, cin, cout, k, sp, &device);
+                let c =
+                    |i, cin, cout, k, sp| flax_conv(path, &root, g, i, (cin, cout, k), sp, &device);
                 (
                     vec![
                         Stage::Conv(c(0, 3, 64, 11, (4, 2))?),
@@ -203,9 +202,7 @@ impl Lpips {
                             &root,
                             "VGG16_0",
                             index,
-                            cin,
-                            cout,
-                            3,
+                            (cin, cout, 3),
                             (1, 1),
                             &device,
                         )?));

@@ -260,7 +260,7 @@ impl<'a> Machine<'a> {
     }
 
     fn set_items(&mut self, items: Vec<Value>) -> Result<(), PickleError> {
-        if items.len() % 2 != 0 {
+        if !items.len().is_multiple_of(2) {
             return Err(self.malformed("SETITEMS with an odd number of values"));
         }
         let dict = self.top_mut()?;
@@ -534,17 +534,17 @@ pub fn numpy_f32(value: &Value) -> Result<Array, ArrayError> {
         .ok_or(ArrayError::NotAnArray)?;
     let dtype = &fields[2];
     let kind = match dtype {
-        Value::Call { args, .. } if dtype.is_call_of("numpy", "dtype") => {
-            args.first().and_then(Value::as_str).unwrap_or("?").to_string()
-        }
+        Value::Call { args, .. } if dtype.is_call_of("numpy", "dtype") => args
+            .first()
+            .and_then(Value::as_str)
+            .unwrap_or("?")
+            .to_string(),
         _ => return Err(ArrayError::NotAnArray),
     };
     // Byte order from the dtype's state ('<' little, '|' not applicable, '=' native); a
     // missing state means native, which is little-endian on every machine homer builds for.
     let order = match dtype {
-        Value::Call {
-            state: Some(s), ..
-        } => s
+        Value::Call { state: Some(s), .. } => s
             .as_seq()
             .and_then(|f| f.get(1))
             .and_then(Value::as_str)

@@ -76,7 +76,10 @@ pub enum ScoreError {
     #[error("{view}: {source}")]
     LpipsView { view: String, source: ModelError },
     #[error("{what}: {source}")]
-    Fid { what: &'static str, source: FidError },
+    Fid {
+        what: &'static str,
+        source: FidError,
+    },
     #[error(transparent)]
     Image(#[from] crate::image::ImageIoError),
     #[error("{view}: mask is {mask_w}×{mask_h}, image is {width}×{height}")]
@@ -259,7 +262,10 @@ impl EvalScores {
     pub fn summary(&self) -> serde_json::Map<String, serde_json::Value> {
         let mut m = serde_json::Map::new();
         let mut put = |k: &str, v: Option<f64>| {
-            m.insert(k.to_string(), serde_json::json!(v.filter(|x| x.is_finite())));
+            m.insert(
+                k.to_string(),
+                serde_json::json!(v.filter(|x| x.is_finite())),
+            );
         };
         put("psnr", Some(self.mean_psnr));
         put("ssim", Some(self.mean_ssim));
@@ -415,7 +421,11 @@ pub fn score_views(
         let total = 2 * (full_r.len() + box_r.len());
         let bar = progress.then(|| crate::progress::bar(total as u64, "FID"));
         let strict = models.fid_wanted == Want::On;
-        let batch = if models.fid_batch == 0 { 4 } else { models.fid_batch };
+        let batch = if models.fid_batch == 0 {
+            4
+        } else {
+            models.fid_batch
+        };
         let set_score = |r: &[&RgbImage], g: &[&RgbImage], what, strict| {
             set_score(net, r, g, what, strict, batch, &bar)
         };
@@ -441,7 +451,10 @@ pub fn score_views(
         fid_full.absent = Some(why.clone());
         fid_bbox.absent = Some(why);
     }
-    for (what, s) in [("FID (full images)", &fid_full), ("FID (box crops)", &fid_bbox)] {
+    for (what, s) in [
+        ("FID (full images)", &fid_full),
+        ("FID (box crops)", &fid_bbox),
+    ] {
         if let (Some(why), true) = (&s.absent, models.inception.is_some()) {
             absent.push(format!("{what}: {why}"));
         }
@@ -479,7 +492,10 @@ fn set_score(
         if strict {
             return Err(ScoreError::Fid {
                 what,
-                source: FidError::TooFew { what: "FID", count: n },
+                source: FidError::TooFew {
+                    what: "FID",
+                    count: n,
+                },
             });
         }
         return Ok(SetScore {
@@ -491,7 +507,10 @@ fn set_score(
     let features = |set: &[&RgbImage]| -> Result<Vec<Vec<f32>>, ScoreError> {
         let mut out = Vec::with_capacity(set.len());
         for chunk in set.chunks(batch) {
-            out.extend(net.features(chunk, chunk.len()).map_err(ScoreError::Inception)?);
+            out.extend(
+                net.features(chunk, chunk.len())
+                    .map_err(ScoreError::Inception)?,
+            );
             if let Some(b) = bar {
                 b.inc(chunk.len() as u64);
             }
@@ -532,8 +551,12 @@ mod tests {
                 render.put_pixel(x, y, ::image::Rgb([0.0, 0.0, 0.0]));
             }
         }
-        let big = Mask::from_fn(48, 40, |x, y| (12..36).contains(&x) && (10..30).contains(&y));
-        let tiny = Mask::from_fn(48, 40, |x, y| (20..24).contains(&x) && (20..24).contains(&y));
+        let big = Mask::from_fn(48, 40, |x, y| {
+            (12..36).contains(&x) && (10..30).contains(&y)
+        });
+        let tiny = Mask::from_fn(48, 40, |x, y| {
+            (20..24).contains(&x) && (20..24).contains(&y)
+        });
         let views = [
             ViewPair {
                 name: "a",
@@ -565,7 +588,10 @@ mod tests {
             })
         );
         assert!(s.images[0].bbox_psnr.unwrap() < s.images[0].psnr);
-        assert!(s.images[1].bbox_ssim.is_none(), "4×4 box is below the SSIM window");
+        assert!(
+            s.images[1].bbox_ssim.is_none(),
+            "4×4 box is below the SSIM window"
+        );
         assert!(s.images[2].bbox.is_none() && s.images[2].psnr.is_infinite());
         assert!(s.mean_lpips.is_none() && s.fid_full.fid.is_none());
         assert!(s.fid_full.absent.is_some());
@@ -594,13 +620,20 @@ mod tests {
         let m = PerceptualModels::load(&cfg).unwrap();
         assert!(m.lpips.is_none() && m.inception.is_none());
         assert_eq!(m.absent.len(), 2);
-        assert!(m.absent.iter().all(|l| l.contains("scripts/setup.sh")), "{:?}", m.absent);
+        assert!(
+            m.absent.iter().all(|l| l.contains("scripts/setup.sh")),
+            "{:?}",
+            m.absent
+        );
         let on = EvalConfig {
             lpips: Want::On,
             ..cfg.clone()
         };
         let err = PerceptualModels::load(&on).unwrap_err().to_string();
-        assert!(err.contains("nowhere") && err.contains("scripts/setup.sh"), "{err}");
+        assert!(
+            err.contains("nowhere") && err.contains("scripts/setup.sh"),
+            "{err}"
+        );
         let on = EvalConfig {
             fid: Want::On,
             ..cfg

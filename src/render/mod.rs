@@ -8,10 +8,10 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Rotation3, UnitQuaternion};
 use crate::eval::{EvalScores, PerceptualModels, ScoreError, ViewPair, score_views};
 use crate::image::{ImageIoError, load_mask, load_rgb};
 use crate::scene::Pose;
+use nalgebra::{Rotation3, UnitQuaternion};
 
 /// `frames` poses evenly spaced along the polyline through `poses`.
 pub fn camera_path(poses: &[Pose], frames: usize) -> Vec<Pose> {

@@ -116,13 +116,24 @@ fn thumbnail(img: &RgbImage) -> ::image::RgbImage {
         return rgb;
     }
     let h = ((rgb.height() as f64 * THUMB_WIDTH as f64 / rgb.width() as f64).round() as u32).max(1);
-    ::image::imageops::resize(&rgb, THUMB_WIDTH, h, ::image::imageops::FilterType::Triangle)
+    ::image::imageops::resize(
+        &rgb,
+        THUMB_WIDTH,
+        h,
+        ::image::imageops::FilterType::Triangle,
+    )
 }
 
 /// A file name safe for a URL and any file system.
 fn slug(s: &str) -> String {
     s.chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '.' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect()
 }
 
@@ -146,7 +157,10 @@ impl Report {
         let thumb = thumbnail(img);
         let mut bytes = Vec::new();
         thumb
-            .write_to(&mut std::io::Cursor::new(&mut bytes), ::image::ImageFormat::Png)
+            .write_to(
+                &mut std::io::Cursor::new(&mut bytes),
+                ::image::ImageFormat::Png,
+            )
             .map_err(|e| HtmlError::Encode {
                 path: path.clone(),
                 message: e.to_string(),
@@ -189,7 +203,12 @@ impl Report {
     }
 
     /// One line plot per series against a shared x label (e.g. "step").
-    pub fn plots(&mut self, title: &str, x_label: &str, series: &[Series]) -> Result<(), HtmlError> {
+    pub fn plots(
+        &mut self,
+        title: &str,
+        x_label: &str,
+        series: &[Series],
+    ) -> Result<(), HtmlError> {
         let svgs = series
             .iter()
             .filter(|s| !s.points.is_empty())
@@ -234,7 +253,12 @@ impl Report {
     }
 
     /// An animated GIF of `frames` (in order), looping, at `fps`.
-    pub fn animation(&mut self, title: &str, frames: &[RgbImage], fps: u32) -> Result<(), HtmlError> {
+    pub fn animation(
+        &mut self,
+        title: &str,
+        frames: &[RgbImage],
+        fps: u32,
+    ) -> Result<(), HtmlError> {
         if frames.is_empty() {
             return Ok(());
         }
@@ -305,7 +329,11 @@ impl Report {
                     columns,
                     rows,
                 } => {
-                    let _ = writeln!(h, "<h2>{}</h2>\n<table class=\"grid\"><tr><th>view</th>", escape(title));
+                    let _ = writeln!(
+                        h,
+                        "<h2>{}</h2>\n<table class=\"grid\"><tr><th>view</th>",
+                        escape(title)
+                    );
                     for c in columns {
                         let _ = write!(h, "<th>{}</th>", escape(c));
                     }
@@ -380,7 +408,8 @@ fn gif_bytes(frames: &[RgbImage], fps: u32) -> Result<Vec<u8>, String> {
     let mut bytes = Vec::new();
     {
         let mut enc = GifEncoder::new_with_speed(&mut bytes, 10);
-        enc.set_repeat(Repeat::Infinite).map_err(|e| e.to_string())?;
+        enc.set_repeat(Repeat::Infinite)
+            .map_err(|e| e.to_string())?;
         let delay = Delay::from_numer_denom_ms(1000, fps.max(1));
         for f in frames {
             let rgba = ::image::DynamicImage::ImageRgb8(thumbnail(f)).to_rgba8();
@@ -402,16 +431,25 @@ mod tests {
         let img = RgbImage::from_fn(500, 100, |x, _| ::image::Rgb([x as f32 / 500.0, 0.2, 0.3]));
         let mask = Mask::from_fn(500, 100, |x, y| x > 100 && x < 200 && y > 20 && y < 80);
         let overlay = mask_overlay(&img, &mask);
-        assert_eq!(overlay.get_pixel(150, 50).0[0], 0.5 * img.get_pixel(150, 50).0[0] + 0.5);
+        assert_eq!(
+            overlay.get_pixel(150, 50).0[0],
+            0.5 * img.get_pixel(150, 50).0[0] + 0.5
+        );
         assert_eq!(overlay.get_pixel(300, 50), img.get_pixel(300, 50));
-        r.grid("views", &["input", "overlay"], vec![("v/1".into(), vec![Some(img.clone()), Some(overlay)])])
-            .unwrap();
+        r.grid(
+            "views",
+            &["input", "overlay"],
+            vec![("v/1".into(), vec![Some(img.clone()), Some(overlay)])],
+        )
+        .unwrap();
         r.plots(
             "curves",
             "step",
             &[Series {
                 name: "loss".into(),
-                points: (0..10).map(|i| (i as f64, 1.0 / (1.0 + i as f64))).collect(),
+                points: (0..10)
+                    .map(|i| (i as f64, 1.0 / (1.0 + i as f64)))
+                    .collect(),
             }],
         )
         .unwrap();
@@ -420,7 +458,11 @@ mod tests {
         let html = std::fs::read_to_string(&path).unwrap();
         assert!(html.contains("a &lt;test&gt; &amp; more"));
         assert!(html.contains("<svg") && html.contains("report_files/path.gif"));
-        let srcs: Vec<&str> = html.split("src=\"").skip(1).map(|s| &s[..s.find('"').unwrap()]).collect();
+        let srcs: Vec<&str> = html
+            .split("src=\"")
+            .skip(1)
+            .map(|s| &s[..s.find('"').unwrap()])
+            .collect();
         assert_eq!(srcs.len(), 3);
         for s in srcs {
             let file = dir.path().join(s);

@@ -63,10 +63,15 @@ pub fn line_svg(name: &str, x_label: &str, points: &[(f64, f64)]) -> Result<Stri
 mod tests {
     #[test]
     fn draws_an_svg_with_its_title_and_a_path() {
-        let pts: Vec<(f64, f64)> = (0..50).map(|i| (i as f64 * 10.0, (i as f64).sqrt())).collect();
+        let pts: Vec<(f64, f64)> = (0..50)
+            .map(|i| (i as f64 * 10.0, (i as f64).sqrt()))
+            .collect();
         let svg = super::line_svg("PSNR", "step", &pts).unwrap();
         assert!(svg.contains("<svg") && svg.contains("PSNR") && svg.contains("step"));
-        assert!(svg.contains("<polyline") || svg.contains("<path"), "no line drawn");
+        assert!(
+            svg.contains("<polyline") || svg.contains("<path"),
+            "no line drawn"
+        );
         // Degenerate input (one point, a NaN) still draws rather than failing.
         assert!(super::line_svg("flat", "step", &[(1.0, 2.0), (f64::NAN, 1.0)]).is_ok());
     }
