@@ -44,6 +44,8 @@ fn demo_runs_every_stage_and_never_overwrites() {
         "gs/remove/masks/summary.json",
         "scores.json",
         "demo.json",
+        "report.html",
+        "gs/report.html",
     ] {
         assert!(out.join(rel).is_file(), "missing {rel}");
     }
