@@ -8,4 +8,6 @@ source scripts/env.sh
 export HOMER_REQUIRE_ORT=1
 # The browser test of `homer prompt` must run, not skip: .ci/run installs chromium, set-up playwright-core.
 export HOMER_REQUIRE_BROWSER=1
+# Likewise the LPIPS/FID reference tests: set-up fetched their weights.
+export HOMER_REQUIRE_METRIC_WEIGHTS=1
 cargo test --locked "$@"

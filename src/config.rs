@@ -18,6 +18,7 @@ pub struct Config {
     pub homm: crate::homm::HommConfig,
     pub gs: crate::train::GsConfig,
     pub points: crate::points::PointsConfig,
+    pub eval: crate::eval::EvalConfig,
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -12,6 +12,7 @@ mod info;
 mod masks;
 mod points;
 mod prompt;
+mod pages;
 mod remove;
 mod render;
 mod synth;
@@ -95,7 +96,7 @@ enum Command {
     Render(render::RenderArgs),
     /// Write the sparse points a splat run starts from (the scene's, or triangulated) as PLY.
     Points(points::PointsArgs),
-    /// Score a folder of renders against ground truth (PSNR, SSIM; full image and mask bbox).
+    /// Score renders against ground truth (PSNR, SSIM, LPIPS, FID; full image and mask bbox).
     Eval(eval::EvalArgs),
 }
 
