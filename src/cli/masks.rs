@@ -5,10 +5,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use clap::Args;
 
-use homer::homm::{self, HommConfig, MatcherKind, Prompts, SegmenterKind};
+use homer::homm::{self, HommConfig, MatcherKind, Prompts};
 use homer::models::matcher::Matcher;
 use homer::models::onnx::SessionOptions;
-use homer::models::segmenter::Segmenter;
 use homer::scene::{Scene, Split};
 
 #[derive(Args, Debug)]
@@ -33,8 +32,8 @@ pub struct MasksArgs {
     /// Image folder under the scene (e.g. images_4); default: the loader's choice.
     #[arg(long)]
     pub images: Option<String>,
-    /// Propagate through test views too (by default only training views, which hold the
-    /// objects, when the scene has a split).
+    /// Propagate through test views too (by default test views are left out when they are
+    /// object-free: SPIn-NeRF layout or split.json; LLFF-style held-out views are always in).
     #[arg(long)]
     pub all_views: bool,
 }
@@ -75,8 +74,12 @@ pub(super) fn load_views(
         (None, Some(view)) => prompts_from_scene_mask(&scene, view)?,
         (None, None) => bail!("give --prompts FILE or --prompt-from-mask VIEW"),
     };
+    // Test views are left out only where they are photographed without the objects (a
+    // SPIn-NeRF layout, or a split.json as homer's generator writes); LLFF's every-8th held-out
+    // views show the objects like every other view, so they get masks too.
     let has_split = scene.views.iter().any(|v| v.split == Split::Train)
-        && scene.views.iter().any(|v| v.split == Split::Test);
+        && scene.views.iter().any(|v| v.split == Split::Test)
+        && scene.split_rule() != homer::scene::SplitRule::LlffEvery8;
     let indices: Vec<usize> = (0..scene.views.len())
         .filter(|&i| {
             args.all_views
@@ -133,7 +136,9 @@ pub fn run(common: &super::CommonArgs, args: MasksArgs) -> anyhow::Result<()> {
         threads: 0,
     };
     let matcher = make_matcher(cfg, &session)?;
-    let segmenter = make_segmenter(cfg, &session)?;
+    let built = make_segmenter(cfg, &session)?;
+    report.metric("segmenter", &built.choice);
+    let segmenter = built.segmenter;
     tracing::info!(
         "{} views, matcher {}, segmenter {}",
         views.names.len(),
@@ -227,6 +232,9 @@ pub(super) fn write_masks(
         "source_view": result.view_names[result.source_index],
         "matcher": matcher,
         "segmenter": segmenter,
+        // Views to review: a homography that fell back, a refined mask far from its warped
+        // mask (homm.flag_refined_iou), the coarse mask kept, or an empty source segmentation.
+        "flagged_views": result.view_status.iter().filter(|s| !s.is_ok()).map(|s| &s.view).collect::<Vec<_>>(),
         "views": result.view_status,
         "pairs": result.pair_homographies.iter().map(|h| h.as_ref().map(|h| {
             let m = h.matrix();
@@ -256,19 +264,14 @@ pub(super) fn make_matcher(
     })
 }
 
+/// The segmenter the configuration names (the library's factory), its choice logged.
 pub(super) fn make_segmenter(
     cfg: &HommConfig,
     session: &SessionOptions,
-) -> anyhow::Result<Box<dyn Segmenter>> {
-    Ok(match cfg.segmenter {
-        SegmenterKind::Builtin => Box::new(homer::models::segment_builtin::BuiltinSegmenter::new(
-            cfg.builtin.clone(),
-        )),
-        SegmenterKind::Sam2 => Box::new(
-            homer::models::sam2::Sam2Segmenter::open(&cfg.sam2, session)
-                .context("opening the SAM2 export (homm.sam2.encoder / homm.sam2.decoder)")?,
-        ),
-    })
+) -> anyhow::Result<homer::models::BuiltSegmenter> {
+    let built = homer::models::build_segmenter(cfg, session).context("setting up the segmenter")?;
+    built.choice.log();
+    Ok(built)
 }
 
 fn prompts_from_scene_mask(scene: &Scene, view: &str) -> anyhow::Result<Prompts> {

@@ -57,9 +57,13 @@ pub(super) fn remove_and_write(
         threads: 0,
     };
     let matcher = masks::make_matcher(&config.homm, &session)?;
-    let segmenter = masks::make_segmenter(&config.homm, &session)?;
-    let inpainter =
+    let built = masks::make_segmenter(&config.homm, &session)?;
+    let segmenter = built.segmenter;
+    let built_inpainter =
         build_inpainter(&config.inpaint, &session).context("setting up the inpainter")?;
+    built_inpainter.choice.log();
+    let inpainter = built_inpainter.inpainter;
+    report.metric("segmenter", &built.choice);
     tracing::info!(
         "{} views, matcher {}, segmenter {}, inpainter {}",
         names.len(),
@@ -108,7 +112,7 @@ pub(super) fn remove_and_write(
     let reports = &removal.fill.reports;
     let invented = reports.iter().map(|r| r.fraction_invented).sum::<f64>() / reports.len() as f64;
     report.metric("views", reports.len());
-    report.metric("inpainter", inpainter.name());
+    report.metric("inpainter", &built_inpainter.choice);
     report.metric("mean_fraction_invented", invented);
     report.metric("view_fill", reports);
     report.metric("mask_status", &removal.masks.view_status);

@@ -1,7 +1,9 @@
 //! The adaptive anchor circle: turning a coarse (warped) mask into a refined one.
 //!
 //! Prompts are the coarse mask's centroid (when it lies on the mask) and `circle_points` points
-//! on a circle of radius r around it; the segmenter also gets the coarse mask itself and its box.
+//! on a circle of radius r around it; the segmenter also gets the coarse mask itself and, when
+//! it asks for them ([`PropagationPrompts`]: SAM does, the graph cut does not), the coarse
+//! mask's box and a few background points just outside the coarse mask ([`outside_points`]).
 //! r is chosen to minimise `α(1 − IoU(M, MW)) + β·SC(M, MW)` where M is the segmenter's answer
 //! and MW the coarse mask.
 //!
@@ -16,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::{ShapeContextParams, shape_context_distance};
 use crate::image::Mask;
-use crate::models::segmenter::{PreparedImage, SegmentError, SegmentPrompt};
+use crate::models::segmenter::{PreparedImage, PropagationPrompts, SegmentError, SegmentPrompt};
 
 /// Parameters of the radius search (part of `HommConfig`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -70,12 +72,77 @@ pub struct AnchorResult {
     pub evaluations: usize,
 }
 
+/// `count` points just outside `mask`, evenly spread by angle around its centroid: along each
+/// ray from the centroid, `margin_px` beyond the mask's farthest pixel on that ray (so they lie
+/// outside even a non-convex mask). Points that would leave the image are dropped.
+pub fn outside_points(mask: &Mask, count: usize, margin_px: f64) -> Vec<[f32; 2]> {
+    let Some((cx, cy)) = mask.centroid() else {
+        return Vec::new();
+    };
+    let (w, h) = (mask.width() as f64, mask.height() as f64);
+    let reach = w.hypot(h);
+    let mut out = Vec::with_capacity(count);
+    for k in 0..count {
+        // Offset by half a step so the points sit between the axis-aligned box corners' rays.
+        let t = std::f64::consts::TAU * (k as f64 + 0.5) / count as f64;
+        let (dx, dy) = (t.cos(), t.sin());
+        let mut last = 0.0;
+        let mut d = 0.0;
+        while d < reach {
+            let (x, y) = (cx + d * dx, cy + d * dy);
+            if mask.get(x.round() as i64, y.round() as i64) {
+                last = d;
+            }
+            d += 1.0;
+        }
+        let d = last + margin_px.max(1.0);
+        let (x, y) = (cx + 0.5 + d * dx, cy + 0.5 + d * dy);
+        if x >= 0.0 && y >= 0.0 && x < w && y < h {
+            out.push([x as f32, y as f32]);
+        }
+    }
+    out
+}
+
+/// The extra prompts a segmenter asks for on a propagated view (see [`PropagationPrompts`]):
+/// the box of `coarse` (if asked, or if `config.use_box`), and background points outside it.
+pub fn extra_prompts(
+    coarse: &Mask,
+    style: &PropagationPrompts,
+    config: &AnchorConfig,
+) -> (Option<[f32; 4]>, Vec<[f32; 2]>) {
+    let bbox = if config.use_box || style.box_from_coarse {
+        coarse.bounding_box().map(|b| {
+            [
+                b.x0 as f32,
+                b.y0 as f32,
+                b.x1 as f32 + 1.0,
+                b.y1 as f32 + 1.0,
+            ]
+        })
+    } else {
+        None
+    };
+    let negative = if style.outside_points > 0 {
+        let equivalent = (coarse.count() as f64 / std::f64::consts::PI).sqrt();
+        outside_points(
+            coarse,
+            style.outside_points,
+            (style.outside_margin * equivalent).max(3.0),
+        )
+    } else {
+        Vec::new()
+    };
+    (bbox, negative)
+}
+
 /// The prompt for radius `r` (pixels) around `centre`.
 pub fn circle_prompt(
     coarse: &Mask,
     centre: (f64, f64),
     r: f64,
     negative: &[[f32; 2]],
+    bbox: Option<[f32; 4]>,
     config: &AnchorConfig,
 ) -> SegmentPrompt {
     let (w, h) = (coarse.width() as f64, coarse.height() as f64);
@@ -92,18 +159,7 @@ pub fn circle_prompt(
             positive.push([x as f32, y as f32]);
         }
     }
-    let bbox = if config.use_box {
-        coarse.bounding_box().map(|b| {
-            [
-                b.x0 as f32,
-                b.y0 as f32,
-                b.x1 as f32 + 1.0,
-                b.y1 as f32 + 1.0,
-            ]
-        })
-    } else {
-        None
-    };
+    let _ = config.use_box; // the box is decided by `extra_prompts`
     SegmentPrompt {
         positive,
         negative: negative.to_vec(),
@@ -120,11 +176,13 @@ pub fn anchor_cost(m: &Mask, coarse: &Mask, config: &AnchorConfig) -> (f64, f64)
     (config.alpha * (1.0 - iou) + config.beta * sc, iou)
 }
 
-/// Refines `coarse` on a prepared image; `None` when the coarse mask is empty.
+/// Refines `coarse` on a prepared image; `None` when the coarse mask is empty. `negative` and
+/// `bbox` are given with every circle (see [`extra_prompts`]).
 pub fn refine(
     prepared: &dyn PreparedImage,
     coarse: &Mask,
     negative: &[[f32; 2]],
+    bbox: Option<[f32; 4]>,
     config: &AnchorConfig,
 ) -> Result<Option<AnchorResult>, SegmentError> {
     let Some(centre) = coarse.centroid() else {
@@ -136,7 +194,7 @@ pub fn refine(
         if let Some(hit) = cache.iter().find(|c| (c.0 - rel).abs() < 1e-9) {
             return Ok(hit.1);
         }
-        let prompt = circle_prompt(coarse, centre, rel * equivalent, negative, config);
+        let prompt = circle_prompt(coarse, centre, rel * equivalent, negative, bbox, config);
         let m = prepared.segment(&prompt)?;
         let (cost, iou) = anchor_cost(&m, coarse, config);
         cache.push((rel, cost, iou, m));
@@ -199,4 +257,44 @@ pub fn refine(
         iou_coarse: iou,
         evaluations,
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn outside_points_lie_outside_even_a_concave_mask() {
+        // A "C" shape: the centroid's rays cross the gap.
+        let mask = Mask::from_fn(200, 200, |x, y| {
+            let (dx, dy) = (x as f64 - 100.0, y as f64 - 100.0);
+            let r = dx.hypot(dy);
+            (40.0..60.0).contains(&r) && dx < 30.0
+        });
+        let pts = outside_points(&mask, 8, 5.0);
+        assert_eq!(pts.len(), 8);
+        let near = mask.dilated(4);
+        for p in &pts {
+            let (x, y) = (p[0].floor() as i64, p[1].floor() as i64);
+            assert!(!near.get(x, y), "{p:?} lies on or next to the mask");
+        }
+        // Points at the image border are dropped rather than clamped onto it.
+        let edge = Mask::from_fn(50, 50, |x, _| x < 45);
+        assert!(outside_points(&edge, 8, 10.0).len() < 8);
+    }
+
+    #[test]
+    fn extra_prompts_follow_the_segmenter_style() {
+        let coarse = Mask::from_fn(100, 80, |x, y| (20..60).contains(&x) && (10..50).contains(&y));
+        let none = extra_prompts(&coarse, &PropagationPrompts::default(), &AnchorConfig::default());
+        assert_eq!(none, (None, vec![]));
+        let style = PropagationPrompts {
+            box_from_coarse: true,
+            outside_points: 4,
+            outside_margin: 0.1,
+        };
+        let (bbox, neg) = extra_prompts(&coarse, &style, &AnchorConfig::default());
+        assert_eq!(bbox, Some([20.0, 10.0, 60.0, 50.0]));
+        assert_eq!(neg.len(), 4);
+    }
 }

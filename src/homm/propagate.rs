@@ -92,6 +92,7 @@ fn pair_or_fallback(fits: &[PairFit], i: usize) -> (Homography, Option<String>) 
 /// Per-object propagation state: the object's mask on a canvas extended beyond the frame (so the
 /// part that leaves the frame is remembered and comes back with the homography chain), as of the
 /// last view where it was seen, and the homography composed from that view to the current one.
+#[derive(Clone)]
 struct Track {
     last_seen: Mask,
     since: Homography,
@@ -247,98 +248,214 @@ pub fn propagate_masks(
     });
     bar.inc(1);
 
-    // Outward in both directions; each direction starts again from the source masks.
-    let forward: Vec<usize> = (source + 1..n).collect();
-    let backward: Vec<usize> = (0..source).rev().collect();
+    // Views are visited outward from the source along pairs whose homography was fitted
+    // (nearest to the source first). Where that runs out — a pair's fit failed — a view near the
+    // processed ones is matched directly to a view with an accepted mask, nearest first and from
+    // either side, so one bad pair does not degrade every later view; only when no direct fit
+    // succeeds does a view take the old way, a borrowed homography, flagged.
     let canvas = Canvas::new(w, h);
-    let (cw, ch) = canvas.size();
-    for order in [forward, backward] {
-        let mut tracks: Vec<Track> = object_masks[source]
+    let mut tracks_at: Vec<Option<Vec<Track>>> = vec![None; n];
+    tracks_at[source] = Some(
+        object_masks[source]
             .iter()
             .map(|m| Track {
                 last_seen: canvas.extend(m),
                 since: Homography::identity(),
                 lost: false,
             })
-            .collect();
-        for &view in &order {
-            // The step from the previous view of this direction into `view`.
-            let (pair, forward_step) = if view > source {
-                (view - 1, true)
-            } else {
-                (view, false)
-            };
-            let (h_pair, fallback) = pair_or_fallback(&fits, pair);
-            let step = if forward_step {
-                Some(h_pair)
-            } else {
-                h_pair.inverse()
-            };
-            let (step, homography_status) = match (step, fallback) {
-                (Some(s), None) => (s, fits[pair].status.clone()),
-                (Some(s), Some(used)) => (s, with_used(&fits[pair].status, used)),
-                (None, _) => (
-                    Homography::identity(),
-                    with_used(
-                        &HomographyStatus::Fallback {
-                            reason: "homography not invertible".into(),
-                            used: String::new(),
-                        },
-                        "identity".into(),
-                    ),
-                ),
-            };
-            let start = Instant::now();
-            let prepared = segmenter.prepare(&images[view]).map_err(seg_err(view))?;
-            let mut objects = Vec::with_capacity(k);
-            for track in tracks.iter_mut() {
-                track.since = track.since.compose(&step);
-                let coarse_canvas = warp_mask(&track.last_seen, &canvas.lift(&track.since), cw, ch);
-                let coarse = canvas.crop(&coarse_canvas);
-                if coarse.count() < config.min_coarse_pixels {
-                    track.lost = true;
-                    objects.push(ObjectStatus::NotVisible);
-                    object_masks[view].push(Mask::new(w, h));
-                    continue;
+            .collect(),
+    );
+    let mut done = vec![false; n];
+    let mut accepted = vec![false; n];
+    done[source] = true;
+    accepted[source] = true;
+    let by_distance = |v: usize| (v.abs_diff(source), v < source);
+    let style = segmenter.propagation_prompts();
+    let mut tried_direct: Vec<(usize, usize)> = Vec::new();
+    while done.iter().any(|d| !d) {
+        // 1. A view next to a processed one through a fitted pair.
+        let next = (0..n)
+            .filter(|&v| !done[v])
+            .filter_map(|v| {
+                let from_left = (v > 0 && done[v - 1] && fits[v - 1].h.is_some()).then(|| v - 1);
+                let from_right =
+                    (v + 1 < n && done[v + 1] && fits[v].h.is_some()).then_some(v + 1);
+                from_left.or(from_right).map(|u| (v, u))
+            })
+            .min_by_key(|&(v, _)| by_distance(v));
+        let step = if let Some((v, u)) = next {
+            let pair = u.min(v);
+            let h_pair = fits[pair].h.expect("filtered on a fitted pair");
+            let step = if v > u { Some(h_pair) } else { h_pair.inverse() };
+            step.map(|s| (v, u, s, fits[pair].status.clone(), fits[pair].ms))
+        } else {
+            None
+        };
+        let step = match step {
+            Some(s) => s,
+            None => {
+                // 2. Direct fits across the gap.
+                let mut direct = None;
+                let mut extra_ms = 0.0;
+                let mut tries = 0;
+                let mut candidates: Vec<(usize, usize)> = Vec::new();
+                for v in (0..n).filter(|&v| !done[v]) {
+                    for u in (0..n).filter(|&u| accepted[u]) {
+                        let d = u.abs_diff(v);
+                        if d >= 2 && d <= config.direct_window && !tried_direct.contains(&(u, v)) {
+                            candidates.push((u, v));
+                        }
+                    }
                 }
-                let refined = anchor::refine(prepared.as_ref(), &coarse, &[], &config.anchor)
-                    .map_err(seg_err(view))?;
-                let (mask, st) = match refined {
-                    Some(r) if r.iou_coarse >= config.min_refined_iou && !r.mask.is_empty() => {
-                        let st = ObjectStatus::Refined {
-                            pixels: r.mask.count(),
-                            iou_coarse: r.iou_coarse,
-                            radius_px: r.radius_px,
-                            radius_rel: r.radius_rel,
-                            cost: r.cost,
-                            reacquired: track.lost,
-                        };
-                        (r.mask, st)
+                candidates.sort_by_key(|&(u, v)| (u.abs_diff(v), by_distance(v)));
+                for (u, v) in candidates {
+                    if tries >= config.max_direct_fits {
+                        break;
                     }
-                    other => {
-                        let iou = other.map_or(0.0, |r| r.iou_coarse);
-                        let st = ObjectStatus::CoarseFallback {
-                            pixels: coarse.count(),
-                            iou_coarse: iou,
+                    tries += 1;
+                    tried_direct.push((u, v));
+                    let fit = fit_pair(&images[u], &images[v], matcher, config);
+                    extra_ms += fit.ms;
+                    if let (Some(h_uv), HomographyStatus::Estimated { matches, inliers, rms_px }) =
+                        (fit.h, &fit.status)
+                    {
+                        let pair = if v > u { v - 1 } else { v };
+                        let reason = match &fits[pair].status {
+                            HomographyStatus::Fallback { reason, .. } => reason.clone(),
+                            _ => format!("no processed neighbour of {} had a fitted pair", view_names[v]),
                         };
-                        (coarse, st)
+                        tracing::info!(
+                            "view {}: masks from {} through a direct fit ({inliers} inliers)",
+                            view_names[v],
+                            view_names[u]
+                        );
+                        direct = Some((
+                            v,
+                            u,
+                            h_uv,
+                            HomographyStatus::Direct {
+                                reason,
+                                from: view_names[u].clone(),
+                                matches: *matches,
+                                inliers: *inliers,
+                                rms_px: *rms_px,
+                            },
+                            extra_ms,
+                        ));
+                        break;
                     }
-                };
-                track.last_seen = canvas.replace_frame(&coarse_canvas, &mask);
-                track.since = Homography::identity();
-                track.lost = false;
-                objects.push(st);
-                object_masks[view].push(mask);
+                }
+                match direct {
+                    Some(d) => d,
+                    None => {
+                        // 3. The old way: the nearest unprocessed view next to a processed one,
+                        // through a borrowed homography (or the identity), flagged.
+                        let Some((v, u)) = (0..n)
+                            .filter(|&v| !done[v])
+                            .filter_map(|v| {
+                                let left = (v > 0 && done[v - 1]).then(|| v - 1);
+                                let right = (v + 1 < n && done[v + 1]).then_some(v + 1);
+                                left.or(right).map(|u| (v, u))
+                            })
+                            .min_by_key(|&(v, _)| by_distance(v))
+                        else {
+                            unreachable!("views form a chain, so an unprocessed one borders a processed one")
+                        };
+                        let pair = u.min(v);
+                        let (h_pair, used) = pair_or_fallback(&fits, pair);
+                        let step = if v > u { Some(h_pair) } else { h_pair.inverse() };
+                        let (step, status) = match (step, used) {
+                            (Some(s), Some(used)) => (s, with_used(&fits[pair].status, used)),
+                            (Some(s), None) => (s, fits[pair].status.clone()),
+                            (None, _) => (
+                                Homography::identity(),
+                                with_used(
+                                    &HomographyStatus::Fallback {
+                                        reason: "homography not invertible".into(),
+                                        used: String::new(),
+                                    },
+                                    "identity".into(),
+                                ),
+                            ),
+                        };
+                        (v, u, step, status, fits[pair].ms + extra_ms)
+                    }
+                }
             }
-            status[view] = Some(ViewStatus {
-                view: view_names[view].clone(),
-                homography: homography_status,
-                objects,
-                matching_ms: fits[pair].ms,
-                segmentation_ms: start.elapsed().as_secs_f64() * 1e3,
-            });
-            bar.inc(1);
+        };
+        let (view, parent, step, homography_status, matching_ms) = step;
+        let mut tracks = tracks_at[parent]
+            .clone()
+            .expect("a processed view keeps its tracks while a neighbour needs them");
+        let start = Instant::now();
+        let prepared = segmenter.prepare(&images[view]).map_err(seg_err(view))?;
+        let mut objects = Vec::with_capacity(k);
+        let (cw, ch) = canvas.size();
+        for track in tracks.iter_mut() {
+            track.since = track.since.compose(&step);
+            let coarse_canvas = warp_mask(&track.last_seen, &canvas.lift(&track.since), cw, ch);
+            let coarse = canvas.crop(&coarse_canvas);
+            if coarse.count() < config.min_coarse_pixels {
+                track.lost = true;
+                objects.push(ObjectStatus::NotVisible);
+                object_masks[view].push(Mask::new(w, h));
+                continue;
+            }
+            let (bbox, negative) = anchor::extra_prompts(&coarse, &style, &config.anchor);
+            let refined =
+                anchor::refine(prepared.as_ref(), &coarse, &negative, bbox, &config.anchor)
+                    .map_err(seg_err(view))?;
+            let (mask, st) = match refined {
+                Some(r) if r.iou_coarse >= config.min_refined_iou && !r.mask.is_empty() => {
+                    let st = ObjectStatus::Refined {
+                        pixels: r.mask.count(),
+                        iou_coarse: r.iou_coarse,
+                        radius_px: r.radius_px,
+                        radius_rel: r.radius_rel,
+                        cost: r.cost,
+                        reacquired: track.lost,
+                        disagrees: r.iou_coarse < config.flag_refined_iou,
+                    };
+                    (r.mask, st)
+                }
+                other => {
+                    let iou = other.map_or(0.0, |r| r.iou_coarse);
+                    let st = ObjectStatus::CoarseFallback {
+                        pixels: coarse.count(),
+                        iou_coarse: iou,
+                    };
+                    (coarse, st)
+                }
+            };
+            track.last_seen = canvas.replace_frame(&coarse_canvas, &mask);
+            track.since = Homography::identity();
+            track.lost = false;
+            objects.push(st);
+            object_masks[view].push(mask);
         }
+        drop(prepared);
+        let view_status = ViewStatus {
+            view: view_names[view].clone(),
+            homography: homography_status,
+            objects,
+            matching_ms,
+            segmentation_ms: start.elapsed().as_secs_f64() * 1e3,
+        };
+        if let Some(bad) = view_status.objects.iter().find(|o| !matches!(o, ObjectStatus::Refined { disagrees: false, .. } | ObjectStatus::NotVisible)) {
+            tracing::warn!("view {}: {bad:?}", view_names[view]);
+        }
+        accepted[view] = view_status.is_ok();
+        done[view] = true;
+        status[view] = Some(view_status);
+        tracks_at[view] = Some(tracks);
+        // Tracks are canvas-sized masks: drop those no unprocessed view can still start from.
+        let reach = config.direct_window.max(1);
+        for (x, t) in tracks_at.iter_mut().enumerate() {
+            if t.is_some() && (x.saturating_sub(reach)..=(x + reach).min(n - 1)).all(|y| done[y]) {
+                *t = None;
+            }
+        }
+        bar.inc(1);
     }
     bar.finish_and_clear();
 
@@ -525,12 +642,18 @@ mod tests {
         )
         .unwrap();
         assert!(r.pair_homographies.iter().all(Option::is_none));
-        assert!(!r.view_status[1].is_ok() && !r.view_status[2].is_ok());
+        // View 2 is bridged from the source by a direct fit, not degraded through view 1.
         assert!(
-            matches!(&r.view_status[2].homography, HomographyStatus::Fallback { used, .. } if used.contains("identity"))
+            matches!(&r.view_status[2].homography, HomographyStatus::Direct { from, .. } if from == "v0.png"),
+            "{:?}",
+            r.view_status[2]
         );
-        // Identity fallback on a 5 px pan: the disk is still found near where it was.
-        assert!(r.object_masks[2][0].iou(&views[2].1) > 0.7);
+        assert!(r.object_masks[2][0].iou(&views[2].1) > 0.9);
+        // View 1 has no fit to anything: identity fallback, flagged.
+        assert!(!r.view_status[1].is_ok());
+        assert!(
+            matches!(&r.view_status[1].homography, HomographyStatus::Fallback { used, .. } if used.contains("identity"))
+        );
     }
 
     #[test]

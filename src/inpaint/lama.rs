@@ -385,6 +385,7 @@ mod tests {
             ..Default::default()
         };
         let err = crate::inpaint::build_inpainter(&config, &SessionOptions::default())
+            .map(|_| ())
             .err()
             .unwrap()
             .to_string();
@@ -394,6 +395,7 @@ mod tests {
             ..config
         };
         let err = crate::inpaint::build_inpainter(&config, &SessionOptions::default())
+            .map(|_| ())
             .err()
             .unwrap()
             .to_string();

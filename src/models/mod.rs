@@ -10,7 +10,11 @@ pub mod matcher_builtin;
 pub mod onnx;
 #[doc(hidden)]
 pub mod onnx_testing;
+pub mod sam;
 pub mod sam2;
+pub mod select;
 pub mod segment_builtin;
 pub mod segmenter;
 pub mod xfeat;
+
+pub use select::{BuiltSegmenter, ModelChoice, ModelError, build_segmenter};

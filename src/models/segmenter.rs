@@ -42,6 +42,21 @@ pub enum SegmentError {
     Onnx(#[from] crate::models::onnx::OnnxError),
     #[error("model output `{name}`: {problem}")]
     BadOutput { name: String, problem: String },
+    #[error("prompt {what} lies outside the {}×{} image", size.0, size.1)]
+    PromptOutside { what: String, size: (u32, u32) },
+}
+
+/// How HoMM should prompt a segmenter on propagated views, besides the anchor-circle points:
+/// promptable networks (SAM) do best with the warped mask's box and a few background points
+/// just outside it; the built-in graph cut takes the coarse mask itself and needs neither.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PropagationPrompts {
+    /// Give the box of the warped (coarse) mask.
+    pub box_from_coarse: bool,
+    /// Background points placed just outside the warped mask, evenly around it.
+    pub outside_points: usize,
+    /// Their distance outside the mask, as a fraction of its equivalent radius √(area/π).
+    pub outside_margin: f64,
 }
 
 /// An image a segmenter has prepared; prompt it as often as needed.
@@ -49,7 +64,7 @@ pub trait PreparedImage: Send + Sync {
     fn segment(&self, prompt: &SegmentPrompt) -> Result<Mask, SegmentError>;
 }
 
-/// A promptable segmenter (SAM2 through ONNX, or the built-in graph cut).
+/// A promptable segmenter (SAM or SAM2 through ONNX, or the built-in graph cut).
 pub trait Segmenter: Send + Sync {
     fn name(&self) -> &str;
     /// Does the per-image work once (encoders, colour conversions).
@@ -57,6 +72,10 @@ pub trait Segmenter: Send + Sync {
         &'a self,
         image: &'a RgbImage,
     ) -> Result<Box<dyn PreparedImage + 'a>, SegmentError>;
+    /// Extra prompts HoMM should give on propagated views (none by default).
+    fn propagation_prompts(&self) -> PropagationPrompts {
+        PropagationPrompts::default()
+    }
     /// One-shot convenience: prepare, then prompt once.
     fn segment(&self, image: &RgbImage, prompt: &SegmentPrompt) -> Result<Mask, SegmentError> {
         self.prepare(image)?.segment(prompt)
