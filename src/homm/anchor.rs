@@ -113,11 +113,16 @@ pub fn extra_prompts(
 ) -> (Option<[f32; 4]>, Vec<[f32; 2]>) {
     let bbox = if config.use_box || style.box_from_coarse {
         coarse.bounding_box().map(|b| {
+            let (mx, my) = (
+                (style.box_margin * b.width() as f64) as f32,
+                (style.box_margin * b.height() as f64) as f32,
+            );
+            let (w, h) = (coarse.width() as f32, coarse.height() as f32);
             [
-                b.x0 as f32,
-                b.y0 as f32,
-                b.x1 as f32 + 1.0,
-                b.y1 as f32 + 1.0,
+                (b.x0 as f32 - mx).max(0.0),
+                (b.y0 as f32 - my).max(0.0),
+                (b.x1 as f32 + 1.0 + mx).min(w),
+                (b.y1 as f32 + 1.0 + my).min(h),
             ]
         })
     } else {
@@ -143,6 +148,7 @@ pub fn circle_prompt(
     r: f64,
     negative: &[[f32; 2]],
     bbox: Option<[f32; 4]>,
+    inside_only: bool,
     config: &AnchorConfig,
 ) -> SegmentPrompt {
     let (w, h) = (coarse.width() as f64, coarse.height() as f64);
@@ -155,7 +161,8 @@ pub fn circle_prompt(
     for k in 0..config.circle_points {
         let t = std::f64::consts::TAU * k as f64 / config.circle_points.max(1) as f64;
         let (x, y) = (cx + r * t.cos(), cy + r * t.sin());
-        if x >= 0.0 && y >= 0.0 && x < w && y < h {
+        let on_mask = !inside_only || coarse.get(x.floor() as i64, y.floor() as i64);
+        if x >= 0.0 && y >= 0.0 && x < w && y < h && on_mask {
             positive.push([x as f32, y as f32]);
         }
     }
@@ -177,12 +184,14 @@ pub fn anchor_cost(m: &Mask, coarse: &Mask, config: &AnchorConfig) -> (f64, f64)
 }
 
 /// Refines `coarse` on a prepared image; `None` when the coarse mask is empty. `negative` and
-/// `bbox` are given with every circle (see [`extra_prompts`]).
+/// `bbox` are given with every circle (see [`extra_prompts`]); with `inside_only`, circle points
+/// off the coarse mask are left out.
 pub fn refine(
     prepared: &dyn PreparedImage,
     coarse: &Mask,
     negative: &[[f32; 2]],
     bbox: Option<[f32; 4]>,
+    inside_only: bool,
     config: &AnchorConfig,
 ) -> Result<Option<AnchorResult>, SegmentError> {
     let Some(centre) = coarse.centroid() else {
@@ -194,7 +203,8 @@ pub fn refine(
         if let Some(hit) = cache.iter().find(|c| (c.0 - rel).abs() < 1e-9) {
             return Ok(hit.1);
         }
-        let prompt = circle_prompt(coarse, centre, rel * equivalent, negative, bbox, config);
+        let prompt =
+            circle_prompt(coarse, centre, rel * equivalent, negative, bbox, inside_only, config);
         let m = prepared.segment(&prompt)?;
         let (cost, iou) = anchor_cost(&m, coarse, config);
         cache.push((rel, cost, iou, m));
@@ -292,6 +302,8 @@ mod tests {
             box_from_coarse: true,
             outside_points: 4,
             outside_margin: 0.1,
+            box_margin: 0.0,
+            points_inside_coarse: true,
         };
         let (bbox, neg) = extra_prompts(&coarse, &style, &AnchorConfig::default());
         assert_eq!(bbox, Some([20.0, 10.0, 60.0, 50.0]));

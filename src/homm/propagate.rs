@@ -403,8 +403,15 @@ pub fn propagate_masks(
             }
             let (bbox, negative) = anchor::extra_prompts(&coarse, &style, &config.anchor);
             let refined =
-                anchor::refine(prepared.as_ref(), &coarse, &negative, bbox, &config.anchor)
-                    .map_err(seg_err(view))?;
+                anchor::refine(
+                    prepared.as_ref(),
+                    &coarse,
+                    &negative,
+                    bbox,
+                    style.points_inside_coarse,
+                    &config.anchor,
+                )
+                .map_err(seg_err(view))?;
             let (mask, st) = match refined {
                 Some(r) if r.iou_coarse >= config.min_refined_iou && !r.mask.is_empty() => {
                     let st = ObjectStatus::Refined {

@@ -71,6 +71,10 @@ pub struct SamConfig {
     /// How far outside the warped mask those points lie, as a fraction of the mask's
     /// equivalent radius √(area/π) (at least 3 px).
     pub outside_margin: f64,
+    /// HoMM, propagated views: the box grown by this fraction of its size on every side.
+    pub box_margin: f64,
+    /// HoMM, propagated views: only anchor-circle points inside the warped mask are given.
+    pub points_inside_coarse: bool,
     /// Intra-op threads for ONNX Runtime (0 = its default, all cores).
     pub threads: usize,
 }
@@ -85,7 +89,9 @@ impl Default for SamConfig {
             coarse_weight: 1.0,
             box_from_coarse: true,
             outside_points: 4,
-            outside_margin: 0.25,
+            outside_margin: 0.5,
+            box_margin: 0.05,
+            points_inside_coarse: true,
             threads: 0,
         }
     }
@@ -164,8 +170,45 @@ impl SamSegmenter {
         })
     }
 
-    /// Runs the encoder: the embedding of `image`, [1,256,64,64].
+    /// The embedding of `image`, [1,256,64,64]: the encoder's output, or, when the environment
+    /// variable `HOMER_SAM_EMBEDDING_CACHE` names a folder, a copy kept there from an earlier run
+    /// on the same pixels with the same encoder file (for parameter sweeps over the prompts of a
+    /// fixed capture; the encoder is ~95 % of SAM's time).
     pub fn embed(&self, image: &RgbImage) -> Result<Vec<f32>, SegmentError> {
+        let Some(dir) = std::env::var_os("HOMER_SAM_EMBEDDING_CACHE").map(PathBuf::from) else {
+            return self.run_encoder(image);
+        };
+        let mut hash = 0xcbf2_9ce4_8422_2325u64;
+        let mut feed = |bytes: &[u8]| {
+            for &b in bytes {
+                hash = (hash ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+            }
+        };
+        feed(self.encoder.path.to_string_lossy().as_bytes());
+        feed(&image.width().to_le_bytes());
+        feed(&image.height().to_le_bytes());
+        for v in image.as_raw() {
+            feed(&v.to_bits().to_le_bytes());
+        }
+        let file = dir.join(format!("{hash:016x}.f32"));
+        if let Ok(bytes) = std::fs::read(&file)
+            && bytes.len() == 4 * EMBEDDING.iter().product::<usize>()
+        {
+            return Ok(bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect());
+        }
+        let embedding = self.run_encoder(image)?;
+        let bytes: Vec<u8> = embedding.iter().flat_map(|v| v.to_le_bytes()).collect();
+        if std::fs::create_dir_all(&dir).is_ok() {
+            // Best effort: a cache that cannot be written only costs time.
+            let _ = crate::fsutil::write_atomic(&file, &bytes);
+        }
+        Ok(embedding)
+    }
+
+    fn run_encoder(&self, image: &RgbImage) -> Result<Vec<f32>, SegmentError> {
         let input = Tensor::from_array(([1usize, 3, SIDE, SIDE], encoder_input(image)))
             .map_err(|e| self.encoder.run_error(e))?;
         let mut session = self
@@ -330,6 +373,8 @@ impl Segmenter for SamSegmenter {
             box_from_coarse: self.config.box_from_coarse,
             outside_points: self.config.outside_points,
             outside_margin: self.config.outside_margin,
+            box_margin: self.config.box_margin,
+            points_inside_coarse: self.config.points_inside_coarse,
         }
     }
 }

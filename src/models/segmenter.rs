@@ -57,6 +57,11 @@ pub struct PropagationPrompts {
     pub outside_points: usize,
     /// Their distance outside the mask, as a fraction of its equivalent radius √(area/π).
     pub outside_margin: f64,
+    /// The box grown on every side by this fraction of its width / height.
+    pub box_margin: f64,
+    /// Drop anchor-circle points that fall outside the warped mask (a positive point on the
+    /// background tells a promptable network to take the background in).
+    pub points_inside_coarse: bool,
 }
 
 /// An image a segmenter has prepared; prompt it as often as needed.
