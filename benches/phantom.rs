@@ -8,7 +8,8 @@
 //! images as a flat grey box with shaded faces, so matching and every fill method see an object
 //! there, never the photograph under it. The untouched photograph is then the exact background.
 //!
-//! For each inpainter (PatchMatch, MI-GAN when its model is fetched) and each fill mode
+//! For each inpainter (PatchMatch; MI-GAN in its `crop` and `whole` modes when its model is
+//! fetched) and each fill mode
 //! (per-view, warping propagation, + background from other views) it prints the mean over views
 //! of PSNR inside the mask and SSIM inside the mask's bounding box (our metrics, `eval::metrics`)
 //! and the seconds per view. Pair homographies come from the built-in matcher on the painted
@@ -24,9 +25,9 @@ use homer::eval::metrics::{psnr_masked, ssim_in_box};
 use homer::geometry::{Homography, estimate_homography};
 use homer::homm::HommConfig;
 use homer::homm::prompts::rasterize_polygon;
-use homer::image::{Mask, RgbImage};
+use homer::image::Mask;
 use homer::inpaint::testing::Mode;
-use homer::inpaint::{InpaintConfig, Inpainter, ViewSet, fill_views};
+use homer::inpaint::{InpaintConfig, Inpainter, MiganMode, ViewSet, fill_views};
 use homer::models::matcher::Matcher;
 use homer::models::matcher_builtin::BuiltinMatcher;
 use homer::scene::{LoadOptions, Scene};
@@ -43,7 +44,7 @@ fn parse_args() -> Args {
     let mut args = Args {
         scene: PathBuf::new(),
         views: usize::MAX,
-        size: 0.12,
+        size: 0.25,
     };
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -74,7 +75,9 @@ fn convex_hull(mut p: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
             Box::new(p.iter().rev())
         };
         for &q in iter {
-            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0
+            {
                 hull.pop();
             }
             hull.push(q);
@@ -90,9 +93,22 @@ fn main() {
     let n = scene.views.len().min(args.views);
     let views = &scene.views[..n];
     let mid = &views[n / 2];
-    let cam_mid = scene.camera(mid);
-    // Depth of the box: median depth of the sparse points seen in front of the middle camera,
-    // else the LLFF bounds.
+    // Where the box goes: for cameras circling an object (DTU), the point nearest to every
+    // optical axis (least squares), which is the object the capture looks at; for a
+    // forward-facing capture (LLFF) the axes are nearly parallel, that point is ill-defined, and
+    // the box goes on the middle view's axis at the median depth of the sparse points (else the
+    // geometric mean of the near/far bounds), slightly below the image centre.
+    let mut a = nalgebra::Matrix3::<f64>::zeros();
+    let mut rhs = Vector3::<f64>::zeros();
+    for v in views {
+        let c = v.cam_to_world.center().coords;
+        let d = (v.cam_to_world.camera_to_world(&Point3::new(0.0, 0.0, 1.0)).coords - c).normalize();
+        let p = nalgebra::Matrix3::identity() - d * d.transpose();
+        a += p;
+        rhs += p * c;
+    }
+    let smallest = a.symmetric_eigenvalues().min() / views.len() as f64;
+    let converging = smallest > 0.02;
     let mut depths: Vec<f64> = scene
         .points
         .iter()
@@ -100,16 +116,23 @@ fn main() {
         .filter(|z| *z > 0.0)
         .collect();
     depths.sort_by(f64::total_cmp);
-    let depth = if depths.is_empty() {
-        let (near, far) = mid.near_far.expect("no points and no near/far bounds");
-        (near * far).sqrt()
-    } else {
-        depths[depths.len() / 2]
+    let (centre_cam, depth) = match a.try_inverse().map(|inv| Point3::from(inv * rhs)) {
+        Some(c) if converging => {
+            let cam = mid.cam_to_world.world_to_camera(&c);
+            (cam, cam.z)
+        }
+        _ => {
+            let depth = if depths.is_empty() {
+                let (near, far) = mid.near_far.expect("no points and no near/far bounds");
+                (near * far).sqrt()
+            } else {
+                depths[depths.len() / 2]
+            };
+            (Point3::new(0.0, 0.03 * args.size * depth, depth), depth)
+        }
     };
-    // A box of side `size × depth` centred on the middle view's optical axis, slightly below the
-    // image centre, axis-aligned with that camera.
+    // A box of side `size × depth`, axis-aligned with the middle camera.
     let half = 0.5 * args.size * depth;
-    let centre_cam = Point3::new(0.0, 0.3 * half, depth);
     let corners_world: Vec<Point3<f64>> = (0..8)
         .map(|i| {
             let s = |b: usize| if i & b != 0 { half } else { -half };
@@ -117,6 +140,10 @@ fn main() {
                 .camera_to_world(&(centre_cam + Vector3::new(s(1), s(2), s(4))))
         })
         .collect();
+    println!(
+        "box placed {} (axes' smallest eigenvalue {smallest:.3})",
+        if converging { "where the optical axes meet" } else { "on the middle view's axis" }
+    );
 
     let mut images = Vec::new();
     let mut truth = Vec::new();
@@ -136,13 +163,10 @@ fn main() {
             eprintln!("{}: the box is behind the camera; view skipped", view.name);
             continue;
         };
-        let mask = rasterize_polygon(
-            &convex_hull(projected),
-            photo.width(),
-            photo.height(),
-        );
-        if mask.is_empty() {
-            eprintln!("{}: the box is out of frame; view skipped", view.name);
+        let mask = rasterize_polygon(&convex_hull(projected), photo.width(), photo.height());
+        let b = mask.bounding_box();
+        if b.is_none_or(|b| b.width() < 16 || b.height() < 16) {
+            eprintln!("{}: the box is (nearly) out of frame; view skipped", view.name);
             continue;
         }
         // Painted: grey with a vertical shading ramp, so it is an object, not a hole.
@@ -197,32 +221,43 @@ fn main() {
 
     let base = InpaintConfig::default();
     let session = homer::models::onnx::SessionOptions::default();
-    let mut inpainters: Vec<Box<dyn Inpainter>> = vec![Box::new(
-        homer::inpaint::PatchMatchInpainter::new(base.patchmatch.clone()),
+    let mut inpainters: Vec<(String, Box<dyn Inpainter>)> = vec![(
+        "patchmatch".into(),
+        Box::new(homer::inpaint::PatchMatchInpainter::new(
+            base.patchmatch.clone(),
+        )),
     )];
-    match homer::inpaint::MiganInpainter::load(&base.migan, &session) {
-        Ok(m) => inpainters.push(Box::new(m)),
-        Err(e) => println!("MI-GAN not run: {e}"),
+    for mode in [MiganMode::Crop, MiganMode::Whole] {
+        let config = homer::inpaint::MiganConfig {
+            mode,
+            ..base.migan.clone()
+        };
+        match homer::inpaint::MiganInpainter::load(&config, &session) {
+            Ok(m) => inpainters.push((format!("migan-{mode:?}").to_lowercase(), Box::new(m))),
+            Err(e) => println!("MI-GAN not run: {e}"),
+        }
     }
     println!(
         "{:<12} {:<38} {:>10} {:>9} {:>8}",
         "inpainter", "mode", "PSNR mask", "SSIM box", "s/view"
     );
-    for inpainter in &inpainters {
+    for (label, inpainter) in &inpainters {
         for mode in Mode::ALL {
             let start = Instant::now();
             let fill = fill_views(&set, inpainter.as_ref(), &mode.config(&base)).expect("fill");
             let seconds = start.elapsed().as_secs_f64() / images.len() as f64;
             let (mut p, mut s) = (0.0, 0.0);
             for (v, out) in fill.images.iter().enumerate() {
-                p += psnr_masked(out, &truth[v], &masks[v]).expect("psnr").min(99.0);
+                p += psnr_masked(out, &truth[v], &masks[v])
+                    .expect("psnr")
+                    .min(99.0);
                 let b = masks[v].bounding_box().expect("non-empty");
                 s += ssim_in_box(out, &truth[v], &b).expect("ssim");
             }
             let k = fill.images.len() as f64;
             println!(
                 "{:<12} {:<38} {:>7.2} dB {:>9.4} {:>8.2}",
-                inpainter.name(),
+                label,
                 mode.label(),
                 p / k,
                 s / k,

@@ -4,7 +4,7 @@
 # the ground truth (benches/phantom.rs has the protocol). Prints, per inpainter (PatchMatch, MI-GAN) and fill
 # mode (per-view, warping propagation, + background from other views), PSNR inside the mask, SSIM inside its
 # bounding box and seconds per view, for ../shared/data/llff_fern and ../shared/data/dtu_scan24.
-# Usage: scripts/eval_phantom.sh [SCENE_DIR ...]   (extra: PHANTOM_ARGS="--views 24 --size 0.12")
+# Usage: scripts/eval_phantom.sh [SCENE_DIR ...]   (extra: PHANTOM_ARGS="--views 24 --size 0.25")
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/env.sh

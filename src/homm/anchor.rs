@@ -203,8 +203,15 @@ pub fn refine(
         if let Some(hit) = cache.iter().find(|c| (c.0 - rel).abs() < 1e-9) {
             return Ok(hit.1);
         }
-        let prompt =
-            circle_prompt(coarse, centre, rel * equivalent, negative, bbox, inside_only, config);
+        let prompt = circle_prompt(
+            coarse,
+            centre,
+            rel * equivalent,
+            negative,
+            bbox,
+            inside_only,
+            config,
+        );
         let m = prepared.segment(&prompt)?;
         let (cost, iou) = anchor_cost(&m, coarse, config);
         cache.push((rel, cost, iou, m));
@@ -283,7 +290,9 @@ mod tests {
         });
         let pts = outside_points(&mask, 8, 5.0);
         assert_eq!(pts.len(), 8);
-        let near = mask.dilated(4);
+        // Along its ray a point is 5 px past the mask; where the ray leaves the mask at a grazing
+        // angle the point is nearer than that to the boundary, but never on it.
+        let near = mask.dilated(1);
         for p in &pts {
             let (x, y) = (p[0].floor() as i64, p[1].floor() as i64);
             assert!(!near.get(x, y), "{p:?} lies on or next to the mask");
@@ -295,8 +304,14 @@ mod tests {
 
     #[test]
     fn extra_prompts_follow_the_segmenter_style() {
-        let coarse = Mask::from_fn(100, 80, |x, y| (20..60).contains(&x) && (10..50).contains(&y));
-        let none = extra_prompts(&coarse, &PropagationPrompts::default(), &AnchorConfig::default());
+        let coarse = Mask::from_fn(100, 80, |x, y| {
+            (20..60).contains(&x) && (10..50).contains(&y)
+        });
+        let none = extra_prompts(
+            &coarse,
+            &PropagationPrompts::default(),
+            &AnchorConfig::default(),
+        );
         assert_eq!(none, (None, vec![]));
         let style = PropagationPrompts {
             box_from_coarse: true,

@@ -278,15 +278,18 @@ pub fn propagate_masks(
             .filter(|&v| !done[v])
             .filter_map(|v| {
                 let from_left = (v > 0 && done[v - 1] && fits[v - 1].h.is_some()).then(|| v - 1);
-                let from_right =
-                    (v + 1 < n && done[v + 1] && fits[v].h.is_some()).then_some(v + 1);
+                let from_right = (v + 1 < n && done[v + 1] && fits[v].h.is_some()).then_some(v + 1);
                 from_left.or(from_right).map(|u| (v, u))
             })
             .min_by_key(|&(v, _)| by_distance(v));
         let step = if let Some((v, u)) = next {
             let pair = u.min(v);
             let h_pair = fits[pair].h.expect("filtered on a fitted pair");
-            let step = if v > u { Some(h_pair) } else { h_pair.inverse() };
+            let step = if v > u {
+                Some(h_pair)
+            } else {
+                h_pair.inverse()
+            };
             step.map(|s| (v, u, s, fits[pair].status.clone(), fits[pair].ms))
         } else {
             None
@@ -316,13 +319,22 @@ pub fn propagate_masks(
                     tried_direct.push((u, v));
                     let fit = fit_pair(&images[u], &images[v], matcher, config);
                     extra_ms += fit.ms;
-                    if let (Some(h_uv), HomographyStatus::Estimated { matches, inliers, rms_px }) =
-                        (fit.h, &fit.status)
+                    if let (
+                        Some(h_uv),
+                        HomographyStatus::Estimated {
+                            matches,
+                            inliers,
+                            rms_px,
+                        },
+                    ) = (fit.h, &fit.status)
                     {
                         let pair = if v > u { v - 1 } else { v };
                         let reason = match &fits[pair].status {
                             HomographyStatus::Fallback { reason, .. } => reason.clone(),
-                            _ => format!("no processed neighbour of {} had a fitted pair", view_names[v]),
+                            _ => format!(
+                                "no processed neighbour of {} had a fitted pair",
+                                view_names[v]
+                            ),
                         };
                         tracing::info!(
                             "view {}: masks from {} through a direct fit ({inliers} inliers)",
@@ -359,11 +371,17 @@ pub fn propagate_masks(
                             })
                             .min_by_key(|&(v, _)| by_distance(v))
                         else {
-                            unreachable!("views form a chain, so an unprocessed one borders a processed one")
+                            unreachable!(
+                                "views form a chain, so an unprocessed one borders a processed one"
+                            )
                         };
                         let pair = u.min(v);
                         let (h_pair, used) = pair_or_fallback(&fits, pair);
-                        let step = if v > u { Some(h_pair) } else { h_pair.inverse() };
+                        let step = if v > u {
+                            Some(h_pair)
+                        } else {
+                            h_pair.inverse()
+                        };
                         let (step, status) = match (step, used) {
                             (Some(s), Some(used)) => (s, with_used(&fits[pair].status, used)),
                             (Some(s), None) => (s, fits[pair].status.clone()),
@@ -402,16 +420,15 @@ pub fn propagate_masks(
                 continue;
             }
             let (bbox, negative) = anchor::extra_prompts(&coarse, &style, &config.anchor);
-            let refined =
-                anchor::refine(
-                    prepared.as_ref(),
-                    &coarse,
-                    &negative,
-                    bbox,
-                    style.points_inside_coarse,
-                    &config.anchor,
-                )
-                .map_err(seg_err(view))?;
+            let refined = anchor::refine(
+                prepared.as_ref(),
+                &coarse,
+                &negative,
+                bbox,
+                style.points_inside_coarse,
+                &config.anchor,
+            )
+            .map_err(seg_err(view))?;
             let (mask, st) = match refined {
                 Some(r) if r.iou_coarse >= config.min_refined_iou && !r.mask.is_empty() => {
                     let st = ObjectStatus::Refined {
@@ -448,7 +465,15 @@ pub fn propagate_masks(
             matching_ms,
             segmentation_ms: start.elapsed().as_secs_f64() * 1e3,
         };
-        if let Some(bad) = view_status.objects.iter().find(|o| !matches!(o, ObjectStatus::Refined { disagrees: false, .. } | ObjectStatus::NotVisible)) {
+        if let Some(bad) = view_status.objects.iter().find(|o| {
+            !matches!(
+                o,
+                ObjectStatus::Refined {
+                    disagrees: false,
+                    ..
+                } | ObjectStatus::NotVisible
+            )
+        }) {
             tracing::warn!("view {}: {bad:?}", view_names[view]);
         }
         accepted[view] = view_status.is_ok();

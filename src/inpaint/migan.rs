@@ -87,7 +87,7 @@ impl Crop {
             .max(extent + 2);
         let (width, height) = (side.min(iw), side.min(ih));
         let start = |lo: u32, hi: u32, len: u32, total: u32| {
-            let centre = (lo + hi + 1) / 2;
+            let centre = (lo + hi).div_ceil(2);
             centre.saturating_sub(len / 2).min(total - len)
         };
         Crop {
@@ -131,7 +131,16 @@ fn component_boxes(mask: &Mask) -> Vec<BoundingBox> {
             b.x1 = b.x1.max(x as u32);
             b.y0 = b.y0.min(y as u32);
             b.y1 = b.y1.max(y as u32);
-            for (dx, dy) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
+            for (dx, dy) in [
+                (-1, -1),
+                (0, -1),
+                (1, -1),
+                (-1, 0),
+                (1, 0),
+                (-1, 1),
+                (0, 1),
+                (1, 1),
+            ] {
                 let (nx, ny) = (x + dx, y + dy);
                 if mask.get(nx, ny) {
                     let j = (ny as u32 * w + nx as u32) as usize;
@@ -190,7 +199,8 @@ impl MiganInpainter {
     /// Opens the pipeline model at `config.model` (found through
     /// [`crate::models::sam::locate`]) and checks its signature.
     pub fn load(config: &MiganConfig, options: &SessionOptions) -> Result<Self, InpaintError> {
-        let path = crate::models::sam::locate(&config.model).unwrap_or_else(|| config.model.clone());
+        let path =
+            crate::models::sam::locate(&config.model).unwrap_or_else(|| config.model.clone());
         let options = SessionOptions {
             threads: if config.threads > 0 {
                 config.threads
@@ -353,7 +363,11 @@ impl Inpainter for MiganInpainter {
                 for (b, crop) in hole_crops(mask, self.config.context, self.config.min_crop_px) {
                     // Only this group's pixels: the others get their own crop.
                     let group = Mask::from_fn(w, h, |x, y| {
-                        x >= b.x0 && x <= b.x1 && y >= b.y0 && y <= b.y1 && mask.get(x as i64, y as i64)
+                        x >= b.x0
+                            && x <= b.x1
+                            && y >= b.y0
+                            && y <= b.y1
+                            && mask.get(x as i64, y as i64)
                     });
                     self.fill_crop(&mut out, image, &group, crop)?;
                 }
@@ -393,7 +407,11 @@ mod tests {
                 .count()
             })
             .sum();
-        assert_eq!(covered, mask.count(), "every hole pixel in exactly one group");
+        assert_eq!(
+            covered,
+            mask.count(),
+            "every hole pixel in exactly one group"
+        );
     }
 
     #[test]
@@ -461,11 +479,17 @@ mod tests {
             }
             let mean = err / (3 * mask.count()) as f32;
             // Measured: 0.034 (crop), 0.007 (whole); the object's colour would be ~0.5 off.
-            assert!(mean < 0.06, "{mode:?}: mean error in the hole {mean:.3}: the object is not gone");
+            assert!(
+                mean < 0.06,
+                "{mode:?}: mean error in the hole {mean:.3}: the object is not gone"
+            );
             if mode == MiganMode::Crop {
                 let same = migan.inpaint(&with_object, &Mask::new(w, h)).unwrap();
                 assert_eq!(same, with_object);
-                let err = migan.inpaint(&with_object, &Mask::new(10, 10)).unwrap_err().to_string();
+                let err = migan
+                    .inpaint(&with_object, &Mask::new(10, 10))
+                    .unwrap_err()
+                    .to_string();
                 assert!(err.contains("10×10"), "{err}");
             }
         }
@@ -485,7 +509,10 @@ mod tests {
             .map(|_| ())
             .unwrap_err()
             .to_string();
-        assert!(err.contains("/nonexistent/migan.onnx") && err.contains("scripts/setup.sh"), "{err}");
+        assert!(
+            err.contains("/nonexistent/migan.onnx") && err.contains("scripts/setup.sh"),
+            "{err}"
+        );
         let auto = crate::inpaint::InpaintConfig {
             method: crate::inpaint::InpainterKind::Auto,
             ..config

@@ -12,9 +12,9 @@ pub mod onnx;
 pub mod onnx_testing;
 pub mod sam;
 pub mod sam2;
-pub mod select;
 pub mod segment_builtin;
 pub mod segmenter;
+pub mod select;
 pub mod xfeat;
 
 pub use select::{BuiltSegmenter, ModelChoice, ModelError, build_segmenter};

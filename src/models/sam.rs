@@ -317,9 +317,17 @@ pub fn prompt_points(prompt: &SegmentPrompt, s: f32) -> (Vec<f32>, Vec<f32>) {
 pub fn check_geometry(prompt: &SegmentPrompt, w: u32, h: u32) -> Result<(), SegmentError> {
     let (fw, fh) = (w as f32, h as f32);
     let inside = |p: &[f32; 2]| {
-        p[0].is_finite() && p[1].is_finite() && p[0] >= 0.0 && p[1] >= 0.0 && p[0] <= fw && p[1] <= fh
+        p[0].is_finite()
+            && p[1].is_finite()
+            && p[0] >= 0.0
+            && p[1] >= 0.0
+            && p[0] <= fw
+            && p[1] <= fh
     };
-    for (kind, points) in [("positive", &prompt.positive), ("negative", &prompt.negative)] {
+    for (kind, points) in [
+        ("positive", &prompt.positive),
+        ("negative", &prompt.negative),
+    ] {
         if let Some(p) = points.iter().find(|p| !inside(p)) {
             return Err(SegmentError::PromptOutside {
                 what: format!("{kind} point {p:?}"),
@@ -463,7 +471,10 @@ impl PreparedImage for Prepared<'_> {
         let best = (0..m)
             .max_by(|&a, &b| score(a).total_cmp(&score(b)))
             .unwrap_or(0);
-        Ok(candidates.into_iter().nth(best).unwrap_or_else(|| Mask::new(w, h)))
+        Ok(candidates
+            .into_iter()
+            .nth(best)
+            .unwrap_or_else(|| Mask::new(w, h)))
     }
 }
 
@@ -496,7 +507,15 @@ mod tests {
         let (c, l) = prompt_points(&prompt, s);
         assert_eq!(l, vec![1.0, 0.0, 2.0, 3.0]);
         assert_eq!(c[0], 100.5 * 5.12 - 0.5);
-        assert_eq!(&c[4..], &[10.0 * 5.12 - 0.5, 20.0 * 5.12 - 0.5, 110.0 * 5.12 - 0.5, 70.0 * 5.12 - 0.5]);
+        assert_eq!(
+            &c[4..],
+            &[
+                10.0 * 5.12 - 0.5,
+                20.0 * 5.12 - 0.5,
+                110.0 * 5.12 - 0.5,
+                70.0 * 5.12 - 0.5
+            ]
+        );
         let (_, l) = prompt_points(
             &SegmentPrompt {
                 positive: vec![[1.0, 1.0]],
@@ -523,8 +542,13 @@ mod tests {
             positive: vec![[250.0, 10.0]],
             ..Default::default()
         };
-        let err = check_geometry(&bad_point, 200, 100).unwrap_err().to_string();
-        assert!(err.contains("positive point") && err.contains("200"), "{err}");
+        let err = check_geometry(&bad_point, 200, 100)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("positive point") && err.contains("200"),
+            "{err}"
+        );
         let bad_box = SegmentPrompt {
             bbox: Some([300.0, 10.0, 400.0, 50.0]),
             ..Default::default()
@@ -572,7 +596,12 @@ mod tests {
         let b = truth.bounding_box().expect("the object is in view 0");
         let prepared = sam.prepare(&view.image).unwrap();
         let prompt = SegmentPrompt {
-            bbox: Some([b.x0 as f32, b.y0 as f32, b.x1 as f32 + 1.0, b.y1 as f32 + 1.0]),
+            bbox: Some([
+                b.x0 as f32,
+                b.y0 as f32,
+                b.x1 as f32 + 1.0,
+                b.y1 as f32 + 1.0,
+            ]),
             ..Default::default()
         };
         let m = prepared.segment(&prompt).unwrap();
@@ -586,14 +615,20 @@ mod tests {
         };
         let err = prepared.segment(&outside).unwrap_err().to_string();
         assert!(err.contains("outside") && err.contains("320"), "{err}");
-        assert!(prepared.segment(&SegmentPrompt::default()).unwrap().is_empty());
+        assert!(
+            prepared
+                .segment(&SegmentPrompt::default())
+                .unwrap()
+                .is_empty()
+        );
     }
 
     /// Bad model files are clear errors naming the file, not panics: a truncated copy of the
     /// decoder, and the decoder given as the encoder (wrong input shape).
     #[test]
     fn truncated_or_wrong_model_files_are_clear_errors() {
-        let Some(files) = crate::models::select::fetched_models_for_test(&[DEFAULT_ENCODER, DEFAULT_DECODER])
+        let Some(files) =
+            crate::models::select::fetched_models_for_test(&[DEFAULT_ENCODER, DEFAULT_DECODER])
         else {
             return;
         };

@@ -122,10 +122,11 @@ pub fn build_segmenter(
     };
     let sam_files = [cfg.sam.encoder.as_path(), cfg.sam.decoder.as_path()];
     let open_sam = |reason: String| -> Result<BuiltSegmenter, ModelError> {
-        let segmenter = SamSegmenter::open(&cfg.sam, session).map_err(|source| ModelError::Open {
-            kind: "the SAM segmenter (homm.sam.encoder / homm.sam.decoder)".into(),
-            source,
-        })?;
+        let segmenter =
+            SamSegmenter::open(&cfg.sam, session).map_err(|source| ModelError::Open {
+                kind: "the SAM segmenter (homm.sam.encoder / homm.sam.decoder)".into(),
+                source,
+            })?;
         Ok(BuiltSegmenter {
             segmenter: Box::new(segmenter),
             choice: ModelChoice {
@@ -172,7 +173,9 @@ pub fn build_segmenter(
                     return Err(ModelError::NotConfigured {
                         setting: "homm.segmenter".into(),
                         kind: "sam2".into(),
-                        what: format!("{what} = \"path/to/export.onnx\" (no SAM2 weights ship with homer)"),
+                        what: format!(
+                            "{what} = \"path/to/export.onnx\" (no SAM2 weights ship with homer)"
+                        ),
                     });
                 }
                 if locate(p).is_none() {
@@ -182,10 +185,12 @@ pub fn build_segmenter(
                     )));
                 }
             }
-            let segmenter = crate::models::sam2::Sam2Segmenter::open(&cfg.sam2, session)
-                .map_err(|source| ModelError::Open {
-                    kind: "the SAM2 export (homm.sam2.encoder / homm.sam2.decoder)".into(),
-                    source,
+            let segmenter =
+                crate::models::sam2::Sam2Segmenter::open(&cfg.sam2, session).map_err(|source| {
+                    ModelError::Open {
+                        kind: "the SAM2 export (homm.sam2.encoder / homm.sam2.decoder)".into(),
+                        source,
+                    }
                 })?;
             Ok(BuiltSegmenter {
                 segmenter: Box::new(segmenter),
@@ -213,7 +218,10 @@ pub fn fetched_models_for_test(paths: &[&str]) -> Option<Vec<PathBuf>> {
             "HOMER_REQUIRE_ORT is set but model {} is missing (scripts/setup.sh fetches it)",
             paths[i]
         );
-        eprintln!("skipped: model {} missing (scripts/fetch_models.sh)", paths[i]);
+        eprintln!(
+            "skipped: model {} missing (scripts/fetch_models.sh)",
+            paths[i]
+        );
         return None;
     }
     if !crate::models::onnx::runtime_available() {
