@@ -6,11 +6,14 @@
 //! uint8 [1,1,H,W] with 255 = keep and 0 = fill, output `result` uint8 [1,3,H,W]; it does its
 //! own resizing to the network's 512 training size. Two ways to feed it (`inpaint.migan.mode`):
 //!
-//! * `crop` (default): each hole (connected parts of the mask whose context squares overlap are
+//! * `crop`: each hole (connected parts of the mask whose context squares overlap are
 //!   one hole) gets a square crop of `context` × its extent around it, resized to `size` (512),
 //!   so the network sees the hole at the scale it was trained on with enough context around it,
 //!   and small holes in large views do not pay for the whole view;
-//! * `whole`: the whole view in one call.
+//! * `whole` (default): the whole view in one call. It measured better than `crop` on the
+//!   phantom-object benchmark (fern +0.8 dB, dtu_scan24 +1.0 dB inside the hole, per-view) at
+//!   the same speed: the pipeline resizes to 512 itself, and upscaling a small crop to 512 first
+//!   only blurs the context the network sees.
 //!
 //! Either way only the pixels inside the mask are taken from the network; every other pixel is
 //! copied from the input (bit-identical, no re-quantisation through uint8).
@@ -33,9 +36,10 @@ pub const DEFAULT_MODEL: &str = ".cache/models/migan/migan_pipeline_v2.onnx";
 #[serde(rename_all = "snake_case")]
 pub enum MiganMode {
     /// A square crop around each hole, resized to `size`.
-    #[default]
     Crop,
-    /// The whole view in one call.
+    /// The whole view in one call (the pipeline model resizes internally). The default: it
+    /// measured better than `crop` on every benchmark here (README, phantom objects).
+    #[default]
     Whole,
 }
 
@@ -59,7 +63,7 @@ impl Default for MiganConfig {
     fn default() -> Self {
         Self {
             model: DEFAULT_MODEL.into(),
-            mode: MiganMode::Crop,
+            mode: MiganMode::Whole,
             size: 512,
             context: 2.0,
             min_crop_px: 128,
