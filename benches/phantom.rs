@@ -102,7 +102,12 @@ fn main() {
     let mut rhs = Vector3::<f64>::zeros();
     for v in views {
         let c = v.cam_to_world.center().coords;
-        let d = (v.cam_to_world.camera_to_world(&Point3::new(0.0, 0.0, 1.0)).coords - c).normalize();
+        let d = (v
+            .cam_to_world
+            .camera_to_world(&Point3::new(0.0, 0.0, 1.0))
+            .coords
+            - c)
+            .normalize();
         let p = nalgebra::Matrix3::identity() - d * d.transpose();
         a += p;
         rhs += p * c;
@@ -142,7 +147,11 @@ fn main() {
         .collect();
     println!(
         "box placed {} (axes' smallest eigenvalue {smallest:.3})",
-        if converging { "where the optical axes meet" } else { "on the middle view's axis" }
+        if converging {
+            "where the optical axes meet"
+        } else {
+            "on the middle view's axis"
+        }
     );
 
     let mut images = Vec::new();
@@ -166,7 +175,10 @@ fn main() {
         let mask = rasterize_polygon(&convex_hull(projected), photo.width(), photo.height());
         let b = mask.bounding_box();
         if b.is_none_or(|b| b.width() < 16 || b.height() < 16) {
-            eprintln!("{}: the box is (nearly) out of frame; view skipped", view.name);
+            eprintln!(
+                "{}: the box is (nearly) out of frame; view skipped",
+                view.name
+            );
             continue;
         }
         // Painted: grey with a vertical shading ramp, so it is an object, not a hole.
