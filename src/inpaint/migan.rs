@@ -315,6 +315,11 @@ impl MiganInpainter {
                     .any(|xx| mask.get((crop.x0 + xx) as i64, (crop.y0 + yy) as i64))
             })
         });
+        // Upsampling blurs the object's colour a few network pixels past the hole's edge, where
+        // the network would take it for context and grow it back into the hole: the hole the
+        // network sees is grown by the upsampling factor (plus one).
+        let grow = (sw as f32 / crop.width as f32).ceil() as u32 + 1;
+        let hole = hole.dilated(grow);
         let net = self.run(&small, &hole)?;
         let back = if (sw, sh) == (crop.width, crop.height) {
             net
