@@ -56,7 +56,7 @@ pub fn run(common: &super::CommonArgs, args: PromptArgs) -> anyhow::Result<()> {
         threads: 0,
     };
     let matcher = masks::make_matcher(&config.homm, &session)?;
-    let segmenter = masks::make_segmenter(&config.homm, &session)?;
+    let segmenter = masks::make_segmenter(&config.homm, &session)?.segmenter;
     let out = args.out.clone().unwrap_or_else(|| default_out(&args.scene));
     let workspace = Workspace::load(
         &args.scene,
