@@ -17,6 +17,7 @@ pub struct Config {
     pub inpaint: crate::inpaint::InpaintConfig,
     pub homm: crate::homm::HommConfig,
     pub gs: crate::train::GsConfig,
+    pub nerf: crate::field::nerf::NerfConfig,
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -14,6 +14,7 @@ mod remove;
 mod render;
 mod synth;
 mod train;
+mod train_nerf;
 
 #[derive(Parser, Debug)]
 #[command(

@@ -1,5 +1,6 @@
-//! `homer render`: renders a splat model (`.ply`) at a scene's test poses, or along a camera
-//! path interpolated through all its poses, to PNG frames.
+//! `homer render`: renders a splat model (`.ply`) or a NeRF (`homer train --backend nerf`'s
+//! `model`, told apart by its magic bytes) at a scene's test poses, or along a camera path
+//! interpolated through all its poses, to PNG frames.
 
 use std::path::PathBuf;
 
@@ -7,6 +8,7 @@ use anyhow::Context;
 use clap::Args;
 
 use homer::field::gs::ply;
+use homer::field::nerf::model::{NerfModel, is_nerf_file};
 use homer::scene::{LoadOptions, Scene, Split};
 
 use super::CommonArgs;
@@ -14,7 +16,7 @@ use super::train::render_name;
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
-    /// The model (3DGS .ply).
+    /// The model: a 3DGS .ply or a NeRF model file.
     #[arg(long)]
     pub model: PathBuf,
     /// Scene whose cameras to render.
@@ -29,10 +31,20 @@ pub struct RenderArgs {
     pub path: Option<usize>,
 }
 
+enum Model {
+    Splats(homer::field::gs::splats::Splats, u32),
+    Nerf(Box<NerfModel>),
+}
+
 pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
     let config = common.load_config(&[])?;
-    let (splats, degree) =
-        ply::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    let model = if is_nerf_file(&args.model) {
+        Model::Nerf(Box::new(NerfModel::load(&args.model)?))
+    } else {
+        let (splats, degree) =
+            ply::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+        Model::Splats(splats, degree)
+    };
     let scene = Scene::load(
         &args.scene,
         &LoadOptions {
@@ -67,16 +79,25 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
     };
     let bar = homer::progress::bar(jobs.len() as u64, "render");
     for (name, camera, pose) in &jobs {
-        let img = homer::train::render_image(&splats, degree, camera, pose, config.gs.background)
-            .with_context(|| format!("rendering {name}"))?;
+        let img = match &model {
+            Model::Splats(splats, degree) => {
+                homer::train::render_image(splats, *degree, camera, pose, config.gs.background)
+                    .with_context(|| format!("rendering {name}"))?
+            }
+            Model::Nerf(nerf) => homer::field::nerf::render::render_image(nerf, camera, pose)
+                .with_context(|| format!("rendering {name}"))?,
+        };
         homer::image::save_rgb(&img, &args.out.join(name))?;
         bar.inc(1);
     }
     bar.finish_and_clear();
+    let what = match &model {
+        Model::Splats(splats, _) => format!("{} splats", splats.len()),
+        Model::Nerf(nerf) => format!("a NeRF trained {} steps", nerf.steps),
+    };
     println!(
-        "rendered {} frames of {} splats to {}",
+        "rendered {} frames of {what} to {}",
         jobs.len(),
-        splats.len(),
         args.out.display()
     );
     Ok(())

@@ -1,6 +1,6 @@
 //! `homer train`: fits a radiance field to a scene's training views, then renders and scores
 //! the held-out views. Writes OUT/model.ply, OUT/renders/test/<name>.png, OUT/metrics.json,
-//! OUT/run.json and OUT/checkpoint.bin (for `--resume`).
+//! OUT/run.json and OUT/checkpoint.bin (for `--resume`); `--backend nerf` is `train_nerf.rs`.
 
 use std::path::{Path, PathBuf};
 
@@ -21,7 +21,7 @@ use super::remove::remove_and_write;
 pub enum Backend {
     /// 3D Gaussian Splatting.
     Gs,
-    /// Hash-grid NeRF (not built yet).
+    /// Hash-grid NeRF (nerfacto-style).
     Nerf,
 }
 
@@ -38,7 +38,7 @@ pub struct TrainArgs {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
-    /// Training steps (overrides gs.steps).
+    /// Training steps (overrides gs.steps or nerf.steps).
     #[arg(long)]
     pub steps: Option<u64>,
     /// Continue from OUT/checkpoint.bin.
@@ -69,8 +69,12 @@ pub fn run(common: &CommonArgs, args: TrainArgs) -> anyhow::Result<()> {
 
 /// `--steps N` as a configuration override.
 pub(super) fn steps_override(args: &TrainArgs) -> Vec<String> {
+    let section = match args.backend {
+        Backend::Gs => "gs",
+        Backend::Nerf => "nerf",
+    };
     args.steps
-        .map(|s| format!("gs.steps={s}"))
+        .map(|s| format!("{section}.steps={s}"))
         .into_iter()
         .collect()
 }
@@ -82,7 +86,7 @@ pub(super) fn train_with_config(
     args: &TrainArgs,
 ) -> anyhow::Result<serde_json::Value> {
     if args.backend == Backend::Nerf {
-        bail!("--backend nerf is not built yet; use --backend gs");
+        return super::train_nerf::train_nerf_with_config(config, args);
     }
     let cfg = &config.gs;
     let mut report = homer::report::RunReport::new("train", config);

@@ -1,4 +1,5 @@
-//! Radiance fields the trainer can fit: 3D Gaussian Splatting (`gs`). A NeRF lives beside it
-//! once built; both are trained by `crate::train` from views handed over in memory.
+//! Radiance fields the trainer can fit: 3D Gaussian Splatting (`gs`) and a nerfacto-style
+//! hash-grid NeRF (`nerf`); both are trained from views handed over in memory.
 
 pub mod gs;
+pub mod nerf;

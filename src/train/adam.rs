@@ -32,26 +32,18 @@ impl Adam {
 
     /// One step: `params[g] -= lr[g] · m̂ / (sqrt(v̂) + eps)`.
     pub fn step(&mut self, params: &mut GroupData, grads: &GroupData, lrs: &[f32; 6]) {
-        use rayon::prelude::*;
         self.t += 1;
-        let bc1 = 1.0 - BETA1.powi(self.t as i32);
-        let bc2 = 1.0 - BETA2.powi(self.t as i32);
-        let eps = self.eps;
         for g in Group::ALL {
             let i = g.index();
-            let lr = lrs[i];
-            params[i]
-                .par_iter_mut()
-                .zip(self.m[i].par_iter_mut())
-                .zip(self.v[i].par_iter_mut())
-                .zip(grads[i].par_iter())
-                .for_each(|(((p, m), v), &grad)| {
-                    *m = BETA1 * *m + (1.0 - BETA1) * grad;
-                    *v = BETA2 * *v + (1.0 - BETA2) * grad * grad;
-                    let m_hat = *m / bc1;
-                    let v_hat = *v / bc2;
-                    *p -= lr * m_hat / (v_hat.sqrt() + eps);
-                });
+            update(
+                &mut params[i],
+                &mut self.m[i],
+                &mut self.v[i],
+                &grads[i],
+                lrs[i],
+                self.eps,
+                self.t,
+            );
         }
     }
 
@@ -85,6 +77,26 @@ impl Adam {
         self.m[g.index()].iter_mut().for_each(|v| *v = 0.0);
         self.v[g.index()].iter_mut().for_each(|v| *v = 0.0);
     }
+}
+
+/// One Adam update of a flat parameter array, the `t`-th for it (bias correction), in
+/// parallel; the splat groups and the NeRF's tensors both go through it.
+pub fn update(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32], lr: f32, eps: f32, t: u64) {
+    use rayon::prelude::*;
+    let bc1 = 1.0 - BETA1.powi(t as i32);
+    let bc2 = 1.0 - BETA2.powi(t as i32);
+    p.par_iter_mut()
+        .zip(m.par_iter_mut())
+        .zip(v.par_iter_mut())
+        .zip(g.par_iter())
+        .with_min_len(4096)
+        .for_each(|(((p, m), v), &grad)| {
+            *m = BETA1 * *m + (1.0 - BETA1) * grad;
+            *v = BETA2 * *v + (1.0 - BETA2) * grad * grad;
+            let m_hat = *m / bc1;
+            let v_hat = *v / bc2;
+            *p -= lr * m_hat / (v_hat.sqrt() + eps);
+        });
 }
 
 /// The means' learning rate decays exponentially from `initial` to `initial · final_factor`
