@@ -159,11 +159,16 @@ impl Bins {
         rng: Option<&mut R>,
     ) -> Self {
         let mut s = Vec::with_capacity(rays * (n + 1));
-        let mut jitters = vec![0.5f32; rays];
-        if let Some(rng) = rng {
-            jitters.iter_mut().for_each(|j| *j = rng.random::<f32>());
-        }
         let base: Vec<f32> = (0..=n).map(|i| i as f32 / n as f32).collect();
+        let Some(rng) = rng else {
+            // Not jittered: the edges themselves.
+            for _ in 0..rays {
+                s.extend_from_slice(&base);
+            }
+            let t = s.iter().map(|&u| to_euclid(u, near, far)).collect();
+            return Self { rays, n, s, t };
+        };
+        let jitters: Vec<f32> = (0..rays).map(|_| rng.random::<f32>()).collect();
         for &j in &jitters {
             for i in 0..=n {
                 // nerfstudio: lower = [b0, centres], upper = [centres, b_n]; edge = lo + (hi − lo)·j.
@@ -372,9 +377,10 @@ mod tests {
         let inside = b.t[..9].iter().filter(|&&t| t < 1.0).count();
         assert!((4..=6).contains(&inside), "{:?}", &b.t[..9]);
         let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
-        let j = Bins::uniform(3, 8, 0.05, 1000.0, Some(&mut rng));
-        assert_ne!(j.s[9..18], j.s[18..27]);
-        assert_eq!(j.s[0], 0.0);
+        let j = Bins::uniform(2, 8, 0.05, 1000.0, Some(&mut rng));
+        assert_ne!(j.s[..9], j.s[9..18]);
+        // Jittered edges stay inside their half-intervals around the unjittered ones.
+        assert!(j.s.iter().zip(&b.s).all(|(a, e)| (a - e).abs() <= 1.0 / 16.0 + 1e-6));
     }
 
     #[test]
