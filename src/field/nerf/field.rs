@@ -115,9 +115,9 @@ impl Architecture {
         })
     }
 
-    /// Fresh parameters: tables U(−1e−4, 1e−4), layers Glorot-uniform, embeddings N(0, 1)
-    /// (torch's `Embedding` default).
-    pub fn init(&self, rng: &mut impl Rng) -> Vec<Vec<f32>> {
+    /// Fresh parameters: tables U(−1e−4, 1e−4), layers Glorot-uniform, appearance codes
+    /// N(0, `appearance_std`²) (torch's `Embedding` default is 1; see `NerfConfig`).
+    pub fn init(&self, rng: &mut impl Rng, appearance_std: f32) -> Vec<Vec<f32>> {
         self.specs
             .iter()
             .map(|s| {
@@ -130,7 +130,9 @@ impl Architecture {
                         .map(|_| {
                             // Box–Muller.
                             let (u, v): (f32, f32) = (rng.random(), rng.random());
-                            (-2.0 * (1.0 - u).ln()).sqrt() * (std::f32::consts::TAU * v).cos()
+                            appearance_std
+                                * (-2.0 * (1.0 - u).ln()).sqrt()
+                                * (std::f32::consts::TAU * v).cos()
                         })
                         .collect()
                 } else {

@@ -13,8 +13,8 @@
 //! Defaults are nerfacto's (`nerfstudio/models/nerfacto.py`); `configs/fast.toml` shrinks
 //! tables, samples and rays for CPU runs. Departures, each for the CPU budget or simplicity:
 //! the learning rate decays exponentially to `lr_final` over the run rather than over
-//! nerfacto's fixed 200 000 steps; no camera-pose optimisation; dense grid levels clamp
-//! corners at the border instead of wrapping.
+//! nerfacto's fixed 200 000 steps; appearance codes start small (`appearance_init_std`); no
+//! camera-pose optimisation; dense grid levels clamp corners at the border instead of wrapping.
 
 pub mod field;
 pub mod hash;
@@ -48,6 +48,12 @@ pub struct NerfConfig {
     pub geo_features: usize,
     pub color_hidden: usize,
     pub appearance_dim: usize,
+    /// Standard deviation of the initial per-image appearance codes. nerfacto's (torch's
+    /// default) is 1; here 0.01, because with 1 the colour MLP keys on the codes' random
+    /// directions early and the mean code that renders held-out views comes out grey
+    /// (measured on a 64×48 test scene after 150 steps: 15.6 dB on a training view with the
+    /// mean code, 20.9 dB with that view's own).
+    pub appearance_init_std: f32,
     /// Proposal density fields: one per entry of `proposal_max_res`.
     pub proposal_levels: usize,
     pub proposal_log2_table: u32,
@@ -91,6 +97,7 @@ impl Default for NerfConfig {
             geo_features: 15,
             color_hidden: 64,
             appearance_dim: 32,
+            appearance_init_std: 0.01,
             proposal_levels: 5,
             proposal_log2_table: 17,
             proposal_max_res: vec![128, 256],

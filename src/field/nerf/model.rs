@@ -359,7 +359,7 @@ mod tests {
         let config = tiny_config();
         let arch = Architecture::new(&config, 3).unwrap();
         let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
-        let params = arch.init(&mut rng);
+        let params = arch.init(&mut rng, 1.0);
         NerfModel {
             config,
             arch,

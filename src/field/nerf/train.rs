@@ -201,7 +201,7 @@ pub fn train_nerf(
         }
         _ => {
             let mut rng = rand_pcg::Pcg64::seed_from_u64(cfg.seed);
-            let params = arch.init(&mut rng);
+            let params = arch.init(&mut rng, cfg.appearance_init_std);
             let adam = AdamState::zeros(&params);
             (
                 NerfModel {
