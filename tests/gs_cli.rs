@@ -120,19 +120,6 @@ fn train_render_eval_write_their_outputs() {
     assert_eq!(metrics["resumed_from"], 20);
     assert_eq!(metrics["steps"], 30);
     // Clear errors.
-    let nerf = homer(&[
-        "train",
-        "--backend",
-        "nerf",
-        "--scene",
-        &s(&scene),
-        "--out",
-        &s(&out),
-    ]);
-    assert!(
-        !nerf.status.success()
-            && String::from_utf8_lossy(&nerf.stderr).contains("nerf is not built yet")
-    );
     std::fs::write(
         dir.path().join("bad.ply"),
         b"ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty float x\nend_header\n",

@@ -36,8 +36,7 @@ fn views(gt: &Splats, count: usize, phase: f64) -> Vec<TrainView> {
             let a = phase + i as f64 * std::f64::consts::TAU / count as f64;
             let eye = Point3::new(4.0 * a.cos(), -1.0 + 0.3 * (3.0 * a).sin(), 4.0 * a.sin());
             let pose = Pose::look_at(eye, Point3::origin(), Vector3::new(0.0, -1.0, 0.0));
-            let image =
-                homer::train::render_image(gt, 0, &camera, &pose, [0.2, 0.3, 0.4]).unwrap();
+            let image = homer::train::render_image(gt, 0, &camera, &pose, [0.2, 0.3, 0.4]).unwrap();
             TrainView {
                 name: format!("v{i:02}.png"),
                 image,
@@ -73,6 +72,7 @@ fn config(steps: u64) -> NerfConfig {
         proposal_samples: vec![32, 16],
         field_samples: 16,
         proposal_warmup: 100,
+        lr_final: 1e-3,
         checkpoint_every: 0,
         ..NerfConfig::default()
     }
@@ -83,7 +83,7 @@ fn nerf_training_fits_held_out_views_and_resumes() {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
     let gt = ground_truth(&mut rng);
     let input = TrainInput {
-        views: views(&gt, 12, 0.0),
+        views: views(&gt, 24, 0.0),
         points: Vec::new(),
     };
     let test = views(&gt, 3, 0.3);
@@ -123,8 +123,17 @@ fn nerf_training_fits_held_out_views_and_resumes() {
         resumed.step_times.backward,
         resumed.step_times.optimizer
     );
-    assert!(psnr1 > psnr0 + 8.0, "untrained {psnr0:.2} dB, final {psnr1:.2} dB");
-    assert!(psnr1 > psnr_mid, "150 steps {psnr_mid:.2} dB, resumed {psnr1:.2} dB");
+    // Measured: untrained 15.5 dB, 150 steps 24.1 dB, resumed to 300 steps 28.1 dB.
+    assert!(psnr1 > 24.0, "final {psnr1:.2} dB");
+    assert!(
+        psnr1 > psnr0 + 8.0,
+        "untrained {psnr0:.2} dB, final {psnr1:.2} dB"
+    );
+    // The resumed half keeps improving rather than restarting from scratch.
+    assert!(
+        psnr1 > psnr_mid + 1.0,
+        "150 steps {psnr_mid:.2} dB, resumed {psnr1:.2} dB"
+    );
     // The model file renders exactly what the trained parameters do.
     let path = dir.path().join("model");
     resumed.model.save(&path).unwrap();

@@ -82,7 +82,10 @@ impl Architecture {
             spec("field.base.1", &[cfg.hidden, 1 + cfg.geo_features]),
             spec(
                 "field.head.0",
-                &[SH_DIM + cfg.geo_features + cfg.appearance_dim, cfg.color_hidden],
+                &[
+                    SH_DIM + cfg.geo_features + cfg.appearance_dim,
+                    cfg.color_hidden,
+                ],
             ),
             spec("field.head.1", &[cfg.color_hidden, cfg.color_hidden]),
             spec("field.head.2", &[cfg.color_hidden, 3]),
@@ -102,7 +105,10 @@ impl Architecture {
                 &format!("proposal.{k}.mlp.0"),
                 &[g.out_dim(), cfg.proposal_hidden],
             ));
-            specs.push(spec(&format!("proposal.{k}.mlp.1"), &[cfg.proposal_hidden, 1]));
+            specs.push(spec(
+                &format!("proposal.{k}.mlp.1"),
+                &[cfg.proposal_hidden, 1],
+            ));
             proposal_grids.push(g);
         }
         Ok(Self {

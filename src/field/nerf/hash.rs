@@ -304,7 +304,13 @@ mod tests {
         assert_eq!(dense, 5);
         assert_eq!(l.levels[5].res, 81);
         assert_eq!(l.out_dim(), 32);
-        assert!(GridLayout::new(&GridSpec { levels: 0, ..l.spec.clone() }).is_err());
+        assert!(
+            GridLayout::new(&GridSpec {
+                levels: 0,
+                ..l.spec.clone()
+            })
+            .is_err()
+        );
         // The hash itself: (1, 1, 1) → 1 ⊕ 2654435761 ⊕ 805459861, masked.
         let h = (1u32 ^ 2_654_435_761 ^ 805_459_861) as usize & ((1 << 19) - 1);
         assert_eq!(l.levels[15].index([1, 1, 1]), h);

@@ -134,7 +134,9 @@ impl NerfConfig {
             ));
         }
         if self.rays_per_batch == 0 || self.render_chunk == 0 || self.field_samples == 0 {
-            return bad("nerf.rays_per_batch, render_chunk and field_samples must be positive".into());
+            return bad(
+                "nerf.rays_per_batch, render_chunk and field_samples must be positive".into(),
+            );
         }
         if self.proposal_samples.contains(&0) {
             return bad("nerf.proposal_samples must be positive".into());

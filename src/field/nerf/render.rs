@@ -151,9 +151,7 @@ pub fn render_image(
     for chunk in pixels.chunks(cfg.render_chunk) {
         let mut rays = Rays::default();
         for &(x, y) in chunk {
-            let (o, d) = model
-                .norm
-                .ray(camera, pose, x as f64 + 0.5, y as f64 + 0.5);
+            let (o, d) = model.norm.ray(camera, pose, x as f64 + 0.5, y as f64 + 0.5);
             rays.origins.push(o);
             rays.dirs.push(d);
         }

@@ -120,7 +120,11 @@ pub fn grid_coords(x: [f32; 3]) -> [f32; 3] {
 /// nerfstudio's lin-disp spacing function and its inverse.
 #[inline]
 fn spacing(t: f32) -> f32 {
-    if t < 1.0 { t / 2.0 } else { 1.0 - 1.0 / (2.0 * t) }
+    if t < 1.0 {
+        t / 2.0
+    } else {
+        1.0 - 1.0 / (2.0 * t)
+    }
 }
 #[inline]
 fn spacing_inv(s: f32) -> f32 {
@@ -198,7 +202,11 @@ impl Bins {
             let (o, d) = (origins[r], dirs[r]);
             for i in 0..self.n {
                 let m = 0.5 * (t[i] + t[i + 1]);
-                out.extend(grid_coords([o[0] + d[0] * m, o[1] + d[1] * m, o[2] + d[2] * m]));
+                out.extend(grid_coords([
+                    o[0] + d[0] * m,
+                    o[1] + d[1] * m,
+                    o[2] + d[2] * m,
+                ]));
             }
         }
         out
@@ -347,7 +355,11 @@ mod tests {
         let poses: Vec<Pose> = (0..5)
             .map(|i| {
                 let eye = Point3::new(10.0 + i as f64, 5.0, 3.0 * i as f64);
-                Pose::look_at(eye, Point3::new(12.0, 5.0, 20.0), Vector3::new(0.0, -1.0, 0.0))
+                Pose::look_at(
+                    eye,
+                    Point3::new(12.0, 5.0, 20.0),
+                    Vector3::new(0.0, -1.0, 0.0),
+                )
             })
             .collect();
         let norm = SceneNorm::from_poses(&poses);
@@ -380,7 +392,11 @@ mod tests {
         let j = Bins::uniform(2, 8, 0.05, 1000.0, Some(&mut rng));
         assert_ne!(j.s[..9], j.s[9..18]);
         // Jittered edges stay inside their half-intervals around the unjittered ones.
-        assert!(j.s.iter().zip(&b.s).all(|(a, e)| (a - e).abs() <= 1.0 / 16.0 + 1e-6));
+        assert!(
+            j.s.iter()
+                .zip(&b.s)
+                .all(|(a, e)| (a - e).abs() <= 1.0 / 16.0 + 1e-6)
+        );
     }
 
     #[test]
@@ -390,11 +406,15 @@ mod tests {
         w[6] = 1.0;
         let r = pdf_resample::<rand_pcg::Pcg64>(&bins, &w, 32, 1.0, 0.0, 0.05, 1000.0, None);
         let (lo, hi) = (bins.s[6], bins.s[7]);
-        let inside = r.s.iter().filter(|&&s| s >= lo - 1e-6 && s <= hi + 1e-6).count();
+        let inside =
+            r.s.iter()
+                .filter(|&&s| s >= lo - 1e-6 && s <= hi + 1e-6)
+                .count();
         assert!(inside >= 31, "{inside} of 33 edges in the weighted bin");
         assert!(r.s.windows(2).all(|p| p[1] >= p[0]));
         // Zero weights: padding makes it uniform over the ray rather than undefined.
-        let u = pdf_resample::<rand_pcg::Pcg64>(&bins, &[0.0; 10], 9, 1.0, 0.01, 0.05, 1000.0, None);
+        let u =
+            pdf_resample::<rand_pcg::Pcg64>(&bins, &[0.0; 10], 9, 1.0, 0.01, 0.05, 1000.0, None);
         assert!(u.s.iter().all(|s| s.is_finite()));
         assert!(u.s[9] - u.s[0] > 0.8);
     }

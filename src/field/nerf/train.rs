@@ -244,12 +244,17 @@ pub fn train_nerf(
     let r = cfg.rays_per_batch;
     while step < cfg.steps {
         if cfg.time_limit_s > 0.0 && started.elapsed().as_secs_f64() > cfg.time_limit_s {
-            tracing::warn!(step, "time limit of {} s reached; stopping early", cfg.time_limit_s);
+            tracing::warn!(
+                step,
+                "time limit of {} s reached; stopping early",
+                cfg.time_limit_s
+            );
             break;
         }
         let t0 = Instant::now();
         since_update += 1;
-        let interval = sampler::update_interval(step, cfg.proposal_warmup, cfg.proposal_update_every);
+        let interval =
+            sampler::update_interval(step, cfg.proposal_warmup, cfg.proposal_update_every);
         let update = since_update as f64 > interval || step < 10;
         if update {
             since_update = 0;
@@ -277,7 +282,8 @@ pub fn train_nerf(
             if let Some(images) = rays.images.as_mut() {
                 images.push(vi);
             }
-            target.extend_from_slice(&pool.targets[vi as usize][p as usize * 3..p as usize * 3 + 3]);
+            target
+                .extend_from_slice(&pool.targets[vi as usize][p as usize * 3..p as usize * 3 + 3]);
         }
         let leaves = FieldTensors::new(&model.arch, &model.params, &ad, |i| {
             update || !Architecture::is_proposal_param(i)
@@ -305,7 +311,8 @@ pub fn train_nerf(
             }
         }
         if cfg.distortion_mult != 0.0 {
-            loss = loss + volume::distortion(marched.fine_weights, &marched.fine) * cfg.distortion_mult;
+            loss = loss
+                + volume::distortion(marched.fine_weights, &marched.fine) * cfg.distortion_mult;
         }
         let loss_value = tensor_values(loss.clone().detach())[0];
         let t1 = Instant::now();
@@ -325,7 +332,11 @@ pub fn train_nerf(
         if !finite {
             skipped += 1;
             bad_run += 1;
-            tracing::warn!(step, loss = loss_value, "non-finite loss or gradient: step skipped");
+            tracing::warn!(
+                step,
+                loss = loss_value,
+                "non-finite loss or gradient: step skipped"
+            );
             if bad_run > cfg.max_bad_steps {
                 return Err(NerfTrainError::Diverged {
                     step,
@@ -357,8 +368,16 @@ pub fn train_nerf(
         times[2] += t3 - t2;
         timed_steps += 1;
         let psnr = psnr_from_mse(mse_value as f64) as f32;
-        ema_loss = if ema_loss.is_nan() { loss_value } else { 0.9 * ema_loss + 0.1 * loss_value };
-        ema_psnr = if ema_psnr.is_nan() { psnr } else { 0.9 * ema_psnr + 0.1 * psnr };
+        ema_loss = if ema_loss.is_nan() {
+            loss_value
+        } else {
+            0.9 * ema_loss + 0.1 * loss_value
+        };
+        ema_psnr = if ema_psnr.is_nan() {
+            psnr
+        } else {
+            0.9 * ema_psnr + 0.1 * psnr
+        };
         if step.is_multiple_of(10) || step == cfg.steps {
             if let Some(b) = &bar {
                 b.set_position(step);

@@ -96,9 +96,8 @@ pub fn distortion(weights: Tensor<2>, bins: &Bins) -> Tensor<1> {
     let u = host2(mid, r, s, &device);
     let ds = host2(width, r, s, &device);
     let wu = weights.clone() * u.clone();
-    let inter = (weights.clone()
-        * (u * cumsum_exclusive(weights.clone()) - cumsum_exclusive(wu)))
-    .sum_dim(1)
+    let inter = (weights.clone() * (u * cumsum_exclusive(weights.clone()) - cumsum_exclusive(wu)))
+        .sum_dim(1)
         * 2.0;
     let intra = (weights.clone() * weights * ds).sum_dim(1) / 3.0;
     (inter + intra).mean()
