@@ -219,6 +219,9 @@ fn header_for(model: &NerfModel, kind: &str, adam_steps: Vec<u64>, extra: &[&str
     }
 }
 
+/// One value vector per parameter tensor.
+type Tensors = Vec<Vec<f32>>;
+
 /// Rebuilds the model of `header` and checks that `tensors` are its parameters (then, for a
 /// checkpoint, its Adam moments).
 fn model_from(
@@ -226,7 +229,7 @@ fn model_from(
     header: &Header,
     mut tensors: Vec<Vec<f32>>,
     copies: usize,
-) -> Result<(NerfModel, Vec<Vec<Vec<f32>>>), ModelError> {
+) -> Result<(NerfModel, Vec<Tensors>), ModelError> {
     let bad = |problem: String| ModelError::Format {
         path: path.to_path_buf(),
         problem,
