@@ -415,3 +415,84 @@ pub fn train_nerf(
         },
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image::RgbImage;
+    use crate::scene::{Camera, CameraModel, Pose};
+    use crate::train::TrainView;
+
+    fn tiny() -> NerfConfig {
+        NerfConfig {
+            steps: 40,
+            rays_per_batch: 32,
+            levels: 2,
+            log2_table: 8,
+            max_res: 32,
+            hidden: 8,
+            color_hidden: 8,
+            appearance_dim: 4,
+            proposal_levels: 2,
+            proposal_log2_table: 6,
+            proposal_max_res: vec![16],
+            proposal_samples: vec![8],
+            field_samples: 4,
+            checkpoint_every: 0,
+            max_bad_steps: 3,
+            ..NerfConfig::default()
+        }
+    }
+
+    fn view(camera: Camera, fill: f32) -> TrainView {
+        let mut image = RgbImage::new(16, 12);
+        image
+            .pixels_mut()
+            .for_each(|p| *p = ::image::Rgb([fill, 0.5, 0.5]));
+        TrainView {
+            name: "v.png".into(),
+            image,
+            camera,
+            cam_to_world: Pose::identity(),
+            ignore: None,
+            near_far: None,
+        }
+    }
+
+    #[test]
+    fn persistent_non_finite_losses_stop_the_run() {
+        let cam = Camera::pinhole(1, 16, 12, 10.0, 10.0, 8.0, 6.0);
+        let input = TrainInput {
+            views: vec![view(cam, f32::NAN)],
+            points: Vec::new(),
+        };
+        let err = train_nerf(&input, &tiny(), &TrainOptions::default()).unwrap_err();
+        assert!(
+            matches!(err, NerfTrainError::Diverged { step: 4, count: 4 }),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn distorted_cameras_and_fully_ignored_views_are_refused() {
+        let mut cam = Camera::pinhole(1, 16, 12, 10.0, 10.0, 8.0, 6.0);
+        cam.model = CameraModel::OpenCv;
+        cam.params = vec![10.0, 10.0, 8.0, 6.0, 0.1, 0.0, 0.0, 0.0];
+        let input = TrainInput {
+            views: vec![view(cam, 0.5)],
+            points: Vec::new(),
+        };
+        let err = train_nerf(&input, &tiny(), &TrainOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("v.png") && err.contains("OPENCV"), "{err}");
+        let mut v = view(Camera::pinhole(1, 16, 12, 10.0, 10.0, 8.0, 6.0), 0.5);
+        v.ignore = Some(crate::image::Mask::from_fn(16, 12, |_, _| true));
+        let input = TrainInput {
+            views: vec![v],
+            points: Vec::new(),
+        };
+        let err = train_nerf(&input, &tiny(), &TrainOptions::default()).unwrap_err();
+        assert!(matches!(err, NerfTrainError::NoPixels), "{err}");
+    }
+}
