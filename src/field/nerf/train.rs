@@ -324,6 +324,7 @@ pub fn train_nerf(
             .collect();
         let t2 = Instant::now();
         step += 1;
+        model.steps = step;
         let finite = loss_value.is_finite()
             && grad_values
                 .iter()
@@ -361,7 +362,6 @@ pub fn train_nerf(
                 );
             }
         }
-        model.steps = step;
         let t3 = Instant::now();
         times[0] += t1 - t0;
         times[1] += t2 - t1;
