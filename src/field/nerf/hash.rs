@@ -242,9 +242,9 @@ mod tests {
         .unwrap()
     }
 
-    #[allow(clippy::needless_range_loop)] // indices mirror the formula
     /// Trilinear interpolation on an explicit `[z][y][x][f]` array, written independently of
     /// the flat-table kernel (vertex lookup by nested indexing, clamp at the border).
+    #[allow(clippy::needless_range_loop)] // the indices mirror the formula
     fn dense_reference(layout: &GridLayout, table: &[f32], x: [f32; 3]) -> Vec<f32> {
         let f = layout.spec.features;
         let mut out = Vec::new();
