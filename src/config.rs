@@ -19,6 +19,7 @@ pub struct Config {
     pub gs: crate::train::GsConfig,
     pub points: crate::points::PointsConfig,
     pub eval: crate::eval::EvalConfig,
+    pub nerf: crate::field::nerf::NerfConfig,
 }
 
 #[derive(Debug, thiserror::Error)]

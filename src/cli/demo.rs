@@ -202,7 +202,12 @@ fn render_path(
     let (splats, degree) = homer::field::gs::ply::load(&gs_dir.join("model.ply"))?;
     let scene = homer::scene::Scene::load(scene_dir, &homer::scene::LoadOptions::default())?;
     let jobs = super::render::path_jobs(&scene, 30)?;
-    super::render::render_jobs(&splats, degree, &jobs, config.gs.background, path_dir)?;
+    super::render::render_jobs(
+        &super::render::Model::Splats(splats, degree),
+        &jobs,
+        config.gs.background,
+        path_dir,
+    )?;
     Ok(())
 }
 

@@ -17,6 +17,7 @@ mod remove;
 mod render;
 mod synth;
 mod train;
+mod train_nerf;
 
 #[derive(Parser, Debug)]
 #[command(

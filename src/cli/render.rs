@@ -1,5 +1,6 @@
-//! `homer render`: renders a splat model (`.ply`) at a scene's test poses, or along a camera
-//! path interpolated through all its poses, to PNG frames (and, for a path, `OUT/preview.gif`).
+//! `homer render`: renders a splat model (`.ply`) or a NeRF (`homer train --backend nerf`'s
+//! `model`, told apart by its magic bytes) at a scene's test poses, or along a camera path
+//! interpolated through all its poses, to PNG frames (and, for a path, `OUT/preview.gif`).
 
 use std::path::PathBuf;
 
@@ -7,6 +8,7 @@ use anyhow::Context;
 use clap::Args;
 
 use homer::field::gs::ply;
+use homer::field::nerf::model::{NerfModel, is_nerf_file};
 use homer::scene::{LoadOptions, Scene, Split};
 
 use super::CommonArgs;
@@ -14,7 +16,7 @@ use super::train::render_name;
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
-    /// The model (3DGS .ply).
+    /// The model: a 3DGS .ply or a NeRF model file.
     #[arg(long)]
     pub model: PathBuf,
     /// Scene whose cameras to render.
@@ -44,10 +46,15 @@ pub(super) fn path_jobs(scene: &Scene, frames: usize) -> anyhow::Result<Vec<Job>
         .collect())
 }
 
+/// A trained model of either backend.
+pub(super) enum Model {
+    Splats(homer::field::gs::splats::Splats, u32),
+    Nerf(Box<NerfModel>),
+}
+
 /// Renders every job into `out` (with a progress bar) and returns the frames.
 pub(super) fn render_jobs(
-    splats: &homer::field::gs::Splats,
-    degree: u32,
+    model: &Model,
     jobs: &[Job],
     background: [f32; 3],
     out: &std::path::Path,
@@ -56,8 +63,14 @@ pub(super) fn render_jobs(
     let bar = homer::progress::bar(jobs.len() as u64, "render");
     let mut frames = Vec::with_capacity(jobs.len());
     for (name, camera, pose) in jobs {
-        let img = homer::train::render_image(splats, degree, camera, pose, background)
-            .with_context(|| format!("rendering {name}"))?;
+        let img = match model {
+            Model::Splats(splats, degree) => {
+                homer::train::render_image(splats, *degree, camera, pose, background)
+                    .with_context(|| format!("rendering {name}"))?
+            }
+            Model::Nerf(nerf) => homer::field::nerf::render::render_image(nerf, camera, pose)
+                .with_context(|| format!("rendering {name}"))?,
+        };
         homer::image::save_rgb(&img, &out.join(name))?;
         frames.push(img);
         bar.inc(1);
@@ -68,8 +81,13 @@ pub(super) fn render_jobs(
 
 pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
     let config = common.load_config(&[])?;
-    let (splats, degree) =
-        ply::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    let model = if is_nerf_file(&args.model) {
+        Model::Nerf(Box::new(NerfModel::load(&args.model)?))
+    } else {
+        let (splats, degree) =
+            ply::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+        Model::Splats(splats, degree)
+    };
     let scene = Scene::load(
         &args.scene,
         &LoadOptions {
@@ -93,17 +111,20 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
             })
             .collect(),
     };
-    let frames = render_jobs(&splats, degree, &jobs, config.gs.background, &args.out)?;
+    let frames = render_jobs(&model, &jobs, config.gs.background, &args.out)?;
     if args.path.is_some() {
         // An animated preview beside the frames (what report.html shows for a path).
         let gif = args.out.join("preview.gif");
         homer::report::html::write_gif(&gif, &frames, 12)
             .with_context(|| format!("writing {}", gif.display()))?;
     }
+    let what = match &model {
+        Model::Splats(splats, _) => format!("{} splats", splats.len()),
+        Model::Nerf(nerf) => format!("a NeRF trained {} steps", nerf.steps),
+    };
     println!(
-        "rendered {} frames of {} splats to {}",
+        "rendered {} frames of {what} to {}",
         jobs.len(),
-        splats.len(),
         args.out.display()
     );
     Ok(())
