@@ -113,7 +113,15 @@ fn nerf_train_render_eval_and_resume() {
         "--path",
         "2",
     ]);
-    assert_eq!(std::fs::read_dir(&frames).unwrap().count(), 2);
+    let frame_count = std::fs::read_dir(&frames)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .is_ok_and(|e| e.file_name().to_string_lossy().starts_with("frame_"))
+        })
+        .count();
+    assert_eq!(frame_count, 2);
+    assert!(frames.join("preview.gif").exists());
     let scores = dir.path().join("scores.json");
     ok(&[
         "eval",

@@ -11,9 +11,11 @@
 //!
 //! - nothing refines or resets after the last optimisation step (the model written is always
 //!   an optimised one), and
-//! - nothing refines or resets in the last `recovery_steps` steps (at most a quarter of the
-//!   run): an opacity reset makes every splat nearly transparent and a split leaves
-//!   unoptimised children, which need steps to recover.
+//! - nothing refines or resets in the last `recovery_steps` steps (500, at most a quarter of
+//!   the run): an opacity reset makes every splat nearly transparent and a split leaves
+//!   unoptimised children, which need steps to recover. On llff_fern (3000 steps, reset at
+//!   750) the training PSNR fell from 25.3 to 14.2 dB and needed 140 steps to climb back, so
+//!   the default leaves over three times that.
 //!
 //! Steps are counted as gsplat counts them: `index` is the 0-based index of the optimisation
 //! step just taken; a run of `steps` steps has indices `0..steps`.
