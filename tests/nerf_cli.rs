@@ -131,6 +131,11 @@ fn nerf_train_render_eval_and_resume() {
         &s(&scene.join("images_4")),
         "--out",
         &s(&scores),
+        // 40×30 views are below LPIPS' smallest input; this test checks the PSNR path.
+        "--lpips",
+        "off",
+        "--fid",
+        "off",
     ]);
     let from_eval = json(&scores)["mean_psnr"].as_f64().unwrap();
     let from_train = metrics["psnr"].as_f64().unwrap();

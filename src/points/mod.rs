@@ -29,6 +29,9 @@ use crate::image::RgbImage;
 use crate::models::matcher::{Match, Matcher, MatcherError};
 use crate::scene::{Camera, Pose};
 
+/// A point and its colour: world position, RGB in [0, 1] (the trainer's `TrainInput::points`).
+pub type ColouredPoint = ([f32; 3], [f32; 3]);
+
 /// Configuration section `[points]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -98,7 +101,7 @@ pub struct TriangulationStats {
 /// Points (world position, RGB in [0, 1]) and how they were made.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TriangulatedPoints {
-    pub points: Vec<([f32; 3], [f32; 3])>,
+    pub points: Vec<ColouredPoint>,
     pub stats: TriangulationStats,
 }
 

@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+use super::ColouredPoint;
 use crate::fsutil::{self, WriteError};
 
 const HEADER_FIELDS: &str = "property float x\nproperty float y\nproperty float z\n\
@@ -28,7 +29,7 @@ fn to_u8(c: f32) -> u8 {
 }
 
 /// Writes `points` (position, RGB in [0, 1]) to `path` atomically.
-pub fn save(points: &[([f32; 3], [f32; 3])], path: &Path) -> Result<(), PointsPlyError> {
+pub fn save(points: &[ColouredPoint], path: &Path) -> Result<(), PointsPlyError> {
     let mut out = format!(
         "ply\nformat binary_little_endian 1.0\ncomment homer points\nelement vertex {}\n{HEADER_FIELDS}",
         points.len()
@@ -44,7 +45,7 @@ pub fn save(points: &[([f32; 3], [f32; 3])], path: &Path) -> Result<(), PointsPl
 }
 
 /// Reads a file written by [`save`]; colours come back in [0, 1] (8-bit precision).
-pub fn load(path: &Path) -> Result<Vec<([f32; 3], [f32; 3])>, PointsPlyError> {
+pub fn load(path: &Path) -> Result<Vec<ColouredPoint>, PointsPlyError> {
     let bytes = std::fs::read(path).map_err(|source| PointsPlyError::Read {
         path: path.to_path_buf(),
         source,

@@ -11,7 +11,10 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::{PointsConfig, PointsError, PosedImage, TriangulationStats, ply, triangulate_views};
+use super::{
+    ColouredPoint, PointsConfig, PointsError, PosedImage, TriangulationStats, ply,
+    triangulate_views,
+};
 use crate::models::matcher::Matcher;
 
 /// Configuration `gs.init`.
@@ -92,7 +95,7 @@ pub fn cache_paths(dir: &Path) -> (PathBuf, PathBuf) {
     (dir.join("triangulated.ply"), dir.join("triangulated.json"))
 }
 
-fn read_cache(dir: &Path, key: &str) -> Option<(Vec<([f32; 3], [f32; 3])>, TriangulationStats)> {
+fn read_cache(dir: &Path, key: &str) -> Option<(Vec<ColouredPoint>, TriangulationStats)> {
     let (ply_path, json_path) = cache_paths(dir);
     let record: CacheRecord =
         serde_json::from_str(&std::fs::read_to_string(json_path).ok()?).ok()?;
@@ -113,13 +116,13 @@ fn read_cache(dir: &Path, key: &str) -> Option<(Vec<([f32; 3], [f32; 3])>, Trian
 /// (when needed) uses `views` and `matcher`, and caches into `cache_dir` when given.
 pub fn resolve_points(
     mode: InitMode,
-    scene_points: Vec<([f32; 3], [f32; 3])>,
+    scene_points: Vec<ColouredPoint>,
     views: &[PosedImage<'_>],
     matcher: &dyn Matcher,
     cfg: &PointsConfig,
     cache_dir: Option<&Path>,
     show_progress: bool,
-) -> Result<(Vec<([f32; 3], [f32; 3])>, PointsOrigin), ResolveError> {
+) -> Result<(Vec<ColouredPoint>, PointsOrigin), ResolveError> {
     match mode {
         InitMode::Random => {
             return Ok((
