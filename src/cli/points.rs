@@ -9,7 +9,7 @@ use clap::Args;
 
 use homer::config::Config;
 use homer::models::onnx::SessionOptions;
-use homer::points::{InitMode, PointsOrigin, PosedImage, resolve_points};
+use homer::points::{PointsOrigin, PosedImage, resolve_points, triangulates};
 use homer::report::RunReport;
 use homer::scene::{LoadOptions, Scene};
 use homer::train::{TrainInput, scene_input};
@@ -66,11 +66,7 @@ pub(super) fn choose_points(
         threads: 0,
     };
     let scene_points = std::mem::take(&mut input.points);
-    let needs_matcher = match config.gs.init {
-        InitMode::Random | InitMode::Sparse => false,
-        InitMode::Auto => scene_points.is_empty(),
-        InitMode::Triangulate => true,
-    };
+    let needs_matcher = triangulates(config.gs.init, !scene_points.is_empty());
     let views: Vec<PosedImage> = input
         .views
         .iter()
@@ -81,7 +77,8 @@ pub(super) fn choose_points(
         })
         .collect();
     let (points, origin) = report.stage("points", || -> anyhow::Result<_> {
-        // The matcher is only built when triangulation may run (XFeat loads weights).
+        // The matcher is only built when triangulation runs (XFeat loads weights); otherwise
+        // resolve_points never calls the stand-in.
         let matcher: Box<dyn homer::models::matcher::Matcher> = if needs_matcher {
             make_matcher(&config.homm, &session)?
         } else {
@@ -99,7 +96,6 @@ pub(super) fn choose_points(
             true,
         )?)
     })?;
-    drop(views);
     input.points = points;
     tracing::info!("initial points: {}", origin.describe());
     report.metric("points", &origin);

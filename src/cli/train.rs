@@ -90,21 +90,7 @@ pub(super) fn train_with_config(
     }
     let cfg = &config.gs;
     let mut report = homer::report::RunReport::new("train", config);
-    let scene = report
-        .stage("load scene", || {
-            Scene::load(
-                &args.scene,
-                &LoadOptions {
-                    image_folder: args.images.clone(),
-                },
-            )
-        })
-        .with_context(|| format!("loading the scene {}", args.scene.display()))?;
-    let mut input = report
-        .stage("load views", || {
-            scene_input::train_input(&scene, args.ignore_masks)
-        })
-        .context("reading the training views")?;
+    let (scene, mut input) = load_training_input(args, &mut report)?;
     super::points::choose_points(
         config,
         &mut input,
@@ -112,11 +98,7 @@ pub(super) fn train_with_config(
         &mut report,
     )
     .context("choosing the initial points")?;
-    if let Some(prompts_path) = &args.prompts {
-        let prompts = Prompts::load(prompts_path)?;
-        remove_before_training(config, &mut input, &prompts, &args.out, &mut report)
-            .with_context(|| format!("removing the objects of {}", prompts_path.display()))?;
-    }
+    remove_if_prompted(config, args, &mut input, &mut report)?;
     let test_views = scene_input::views_from_scene(&scene, Split::Test, false)
         .context("reading the test views")?;
     // SPIn-NeRF's test_label/ masks, when the scene has them, give the bbox scores.
@@ -218,6 +200,46 @@ pub(super) fn train_with_config(
         println!("held-out {}", scores.summary_line());
     }
     Ok(metrics)
+}
+
+/// Both backends' first stages: the scene and its training views (with ignore masks when
+/// `--ignore-masks`).
+pub(super) fn load_training_input(
+    args: &TrainArgs,
+    report: &mut RunReport,
+) -> anyhow::Result<(Scene, TrainInput)> {
+    let scene = report
+        .stage("load scene", || {
+            Scene::load(
+                &args.scene,
+                &LoadOptions {
+                    image_folder: args.images.clone(),
+                },
+            )
+        })
+        .with_context(|| format!("loading the scene {}", args.scene.display()))?;
+    let input = report
+        .stage("load views", || {
+            scene_input::train_input(&scene, args.ignore_masks)
+        })
+        .context("reading the training views")?;
+    Ok((scene, input))
+}
+
+/// With `--prompts`, removes the objects from the training views in memory (see
+/// [`remove_before_training`]).
+pub(super) fn remove_if_prompted(
+    config: &Config,
+    args: &TrainArgs,
+    input: &mut TrainInput,
+    report: &mut RunReport,
+) -> anyhow::Result<()> {
+    if let Some(prompts_path) = &args.prompts {
+        let prompts = Prompts::load(prompts_path)?;
+        remove_before_training(config, input, &prompts, &args.out, report)
+            .with_context(|| format!("removing the objects of {}", prompts_path.display()))?;
+    }
+    Ok(())
 }
 
 /// Runs `homer remove` on the training views (the prompted view must be one of them) and swaps

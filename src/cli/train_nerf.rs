@@ -7,11 +7,10 @@ use anyhow::Context;
 
 use homer::config::Config;
 use homer::field::nerf::{render, train as nerf_train};
-use homer::homm::Prompts;
-use homer::scene::{LoadOptions, Scene, Split};
+use homer::scene::Split;
 use homer::train::{TrainOptions, scene_input};
 
-use super::train::{TrainArgs, remove_before_training, render_name};
+use super::train::{TrainArgs, load_training_input, remove_if_prompted, render_name};
 
 pub(super) fn train_nerf_with_config(
     config: &Config,
@@ -19,26 +18,8 @@ pub(super) fn train_nerf_with_config(
 ) -> anyhow::Result<serde_json::Value> {
     let cfg = &config.nerf;
     let mut report = homer::report::RunReport::new("train", config);
-    let scene = report
-        .stage("load scene", || {
-            Scene::load(
-                &args.scene,
-                &LoadOptions {
-                    image_folder: args.images.clone(),
-                },
-            )
-        })
-        .with_context(|| format!("loading the scene {}", args.scene.display()))?;
-    let mut input = report
-        .stage("load views", || {
-            scene_input::train_input(&scene, args.ignore_masks)
-        })
-        .context("reading the training views")?;
-    if let Some(prompts_path) = &args.prompts {
-        let prompts = Prompts::load(prompts_path)?;
-        remove_before_training(config, &mut input, &prompts, &args.out, &mut report)
-            .with_context(|| format!("removing the objects of {}", prompts_path.display()))?;
-    }
+    let (scene, mut input) = load_training_input(args, &mut report)?;
+    remove_if_prompted(config, args, &mut input, &mut report)?;
     let test_views = scene_input::views_from_scene(&scene, Split::Test, false)
         .context("reading the test views")?;
     tracing::info!(

@@ -15,7 +15,7 @@
 pub mod ply;
 pub mod resolve;
 
-pub use resolve::{InitMode, PointsOrigin, ResolveError, resolve_points};
+pub use resolve::{InitMode, PointsOrigin, ResolveError, resolve_points, triangulates};
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -234,6 +234,9 @@ pub fn triangulate_views(
     // Pairs in order (the matcher's per-image cache then hits for consecutive pairs).
     let mut verified: Vec<(usize, usize, Vec<Match>)> = Vec::new();
     for &(a, b) in &pairs {
+        if let Some(bar) = &bar {
+            bar.inc(1);
+        }
         let matches = match matcher.match_pair(views[a].image, views[b].image) {
             Ok(m) => m,
             Err(MatcherError::ImageTooSmall { .. }) => {
@@ -254,9 +257,6 @@ pub fn triangulate_views(
             .collect();
         stats.epipolar_inliers += inliers.len();
         verified.push((a, b, inliers));
-        if let Some(b) = &bar {
-            b.inc(1);
-        }
     }
     if let Some(b) = &bar {
         b.finish_and_clear();

@@ -112,6 +112,17 @@ fn read_cache(dir: &Path, key: &str) -> Option<(Vec<ColouredPoint>, Triangulatio
     }
 }
 
+/// Whether `mode` triangulates, given whether the scene has points of its own (`sparse` without
+/// points is an error, reported by [`resolve_points`]). Callers use it to build a matcher only
+/// when one will run.
+pub fn triangulates(mode: InitMode, scene_has_points: bool) -> bool {
+    match mode {
+        InitMode::Random | InitMode::Sparse => false,
+        InitMode::Auto => !scene_has_points,
+        InitMode::Triangulate => true,
+    }
+}
+
 /// The points a run of `mode` starts from. `scene_points` are the scene's own; triangulation
 /// (when needed) uses `views` and `matcher`, and caches into `cache_dir` when given.
 pub fn resolve_points(
@@ -123,21 +134,20 @@ pub fn resolve_points(
     cache_dir: Option<&Path>,
     show_progress: bool,
 ) -> Result<(Vec<ColouredPoint>, PointsOrigin), ResolveError> {
-    match mode {
-        InitMode::Random => {
-            return Ok((
+    if !triangulates(mode, !scene_points.is_empty()) {
+        return match mode {
+            InitMode::Random => Ok((
                 Vec::new(),
                 PointsOrigin::Random {
                     reason: "gs.init = \"random\"".into(),
                 },
-            ));
-        }
-        InitMode::Sparse if scene_points.is_empty() => return Err(ResolveError::NoScenePoints),
-        InitMode::Sparse | InitMode::Auto if !scene_points.is_empty() => {
-            let count = scene_points.len();
-            return Ok((scene_points, PointsOrigin::Scene { count }));
-        }
-        _ => {}
+            )),
+            _ if scene_points.is_empty() => Err(ResolveError::NoScenePoints),
+            _ => {
+                let count = scene_points.len();
+                Ok((scene_points, PointsOrigin::Scene { count }))
+            }
+        };
     }
     let key = super::cache_key(views, matcher.name(), cfg);
     let (points, stats, cached) = match cache_dir.and_then(|d| read_cache(d, &key)) {

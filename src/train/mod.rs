@@ -778,6 +778,37 @@ mod tests {
     }
 
     #[test]
+    fn depth_aware_scale_follows_the_scene_depth_never_below_the_cameras() {
+        let at = |x: f64, near_far| {
+            let mut v = view(8, 6);
+            v.cam_to_world.translation = nalgebra::Vector3::new(x, 0.0, 0.0);
+            v.near_far = near_far;
+            v
+        };
+        // Cameras 2 apart (camera scale 1.1), content ~40 away: the depth wins.
+        let mut input = TrainInput {
+            views: vec![at(-1.0, Some((10.0, 160.0))), at(1.0, Some((10.0, 160.0)))],
+            points: Vec::new(),
+        };
+        assert!((depth_aware_scene_scale(&input) - 1.1 * 40.0).abs() < 1e-3);
+        // Points, when there are any, decide instead of the bounds (median distance 5).
+        input.points = [3.0f32, 5.0, 7.0]
+            .iter()
+            .map(|&z| ([0.0, 0.0, z], [0.5; 3]))
+            .collect();
+        assert!((depth_aware_scene_scale(&input) - 5.5).abs() < 1e-5);
+        // Content closer than the camera spread: the camera scale stays.
+        input.points = vec![([0.0, 0.0, 0.1], [0.5; 3])];
+        assert!((depth_aware_scene_scale(&input) - 1.1).abs() < 1e-6);
+        // Nothing to measure depth from: the camera scale.
+        let bare = TrainInput {
+            views: vec![at(-1.0, None), at(1.0, None)],
+            points: Vec::new(),
+        };
+        assert!((depth_aware_scene_scale(&bare) - 1.1).abs() < 1e-6);
+    }
+
+    #[test]
     fn scene_scale_follows_camera_spread() {
         let mut a = view(8, 6);
         let mut b = view(8, 6);
