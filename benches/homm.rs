@@ -5,14 +5,16 @@
 //! [--seeds 0,1,2] [--matchers builtin,xfeat]`. Prompts come from the source view's exact masks
 //! (box + interior points), the source view is the middle one, and IoU is taken over the other
 //! views. Scene generation is not timed. Also `--refits`, `--work-pixels`, `--grid`, `--refine`
-//! (segmenter / radius-search overrides) and `--verbose` (per-view IoU and status).
+//! (segmenter / radius-search overrides), `--segmenter builtin|sam|auto` (default builtin; `sam`
+//! needs scripts/fetch_models.sh) and `--verbose` (per-view IoU and status).
 
 use std::time::Instant;
 
 use homer::homm::{HommConfig, ObjectPrompt, Prompts, propagate_masks};
 use homer::models::matcher::Matcher;
 use homer::models::matcher_builtin::BuiltinMatcher;
-use homer::models::segment_builtin::BuiltinSegmenter;
+use homer::models::onnx::SessionOptions;
+use homer::models::select::build_segmenter;
 use homer::models::xfeat::{XFeatMatcher, XFeatParams};
 use homer::synth::{SynthConfig, generate};
 
@@ -65,9 +67,25 @@ fn main() {
             other => eprintln!("unknown matcher {other}"),
         }
     }
-    let segmenter = BuiltinSegmenter::new(config.builtin.clone());
+    let kind: String = arg("--segmenter", "builtin".to_string());
+    config.segmenter = match serde_json::from_value(serde_json::Value::String(kind.clone())) {
+        Ok(k) => k,
+        Err(e) => {
+            eprintln!("--segmenter {kind}: {e}");
+            std::process::exit(2);
+        }
+    };
+    let built = match build_segmenter(&config, &SessionOptions::default()) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("segmenter {kind}: {e}");
+            std::process::exit(1);
+        }
+    };
+    let segmenter = built.segmenter;
     println!(
-        "HoMM bench: {width}×{height}, {views} views, threads {}",
+        "HoMM bench: {width}×{height}, {views} views, segmenter {}, threads {}",
+        built.choice.used,
         rayon::current_num_threads()
     );
     println!(
@@ -115,7 +133,7 @@ fn main() {
                     &names,
                     &prompts,
                     matcher.as_ref(),
-                    &segmenter,
+                    segmenter.as_ref(),
                     &config,
                 ) {
                     Ok(r) => r,

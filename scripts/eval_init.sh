@@ -6,6 +6,7 @@
 # and held-out PSNR/SSIM per run. Runs in parallel (JOBS at a time).
 #
 #   scripts/eval_init.sh [OUT_DIR]     env: STEPS=600 MAX_SPLATS=30000 JOBS=5 EXTRA="--set ..."
+#                                      ONLY="fern_sparse dtu_random" (a subset of the runs)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-/tmp/homer_init}
@@ -24,6 +25,13 @@ runs=(
   "dtu_triangulate|$DTU|triangulate"
   "dtu_random|$DTU|random"
 )
+if [ -n "${ONLY:-}" ]; then
+  chosen=()
+  for r in "${runs[@]}"; do
+    for o in $ONLY; do [ "${r%%|*}" = "$o" ] && chosen+=("$r"); done
+  done
+  runs=("${chosen[@]}")
+fi
 mkdir -p "$OUT"
 for r in "${runs[@]}"; do
   IFS='|' read -r name scene init <<<"$r"

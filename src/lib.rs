@@ -4,6 +4,7 @@
 //! Each stage is a module here; no stage reads a later one, and the binary (`src/main.rs`) only
 //! parses arguments and calls into this library.
 
+pub mod cnn;
 pub mod config;
 pub mod eval;
 pub mod field;

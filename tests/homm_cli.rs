@@ -107,3 +107,68 @@ fn masks_command_writes_masks_and_summary() {
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("nope.png"));
 }
+
+/// An LLFF folder (poses_bounds.npy + images, nothing else) holds its every-8th views out for
+/// evaluation, but they show the objects like every other view: `homer masks` must give them
+/// masks too, without `--all-views`.
+#[test]
+fn llff_held_out_views_get_masks() {
+    let dir = tempfile::tempdir().unwrap();
+    let synth = generate(&SynthConfig {
+        views: 10,
+        test_views: 0,
+        width: 256,
+        height: 192,
+        objects: 1,
+        seed: 4,
+        points: 200,
+        ..Default::default()
+    })
+    .unwrap();
+    let written = dir.path().join("written");
+    write(&synth, &written).unwrap();
+    // Keep only what an LLFF capture has.
+    let llff = dir.path().join("llff");
+    let images = llff.join("images_4");
+    std::fs::create_dir_all(&images).unwrap();
+    for v in &synth.views {
+        std::fs::copy(written.join("images_4").join(&v.name), images.join(&v.name)).unwrap();
+    }
+    std::fs::copy(
+        written.join(homer::scene::POSES_BOUNDS_FILE),
+        llff.join(homer::scene::POSES_BOUNDS_FILE),
+    )
+    .unwrap();
+    let source = &synth.views[4];
+    let prompts = Prompts {
+        view: source.name.clone(),
+        objects: vec![ObjectPrompt::from_mask(&source.object_masks[0]).unwrap()],
+        keep_points: vec![],
+    };
+    let prompt_file = dir.path().join("prompts.json");
+    std::fs::write(&prompt_file, serde_json::to_string(&prompts).unwrap()).unwrap();
+    let out = dir.path().join("out");
+    let output = Command::new(env!("CARGO_BIN_EXE_homer"))
+        .args(["--set", "homm.segmenter=builtin", "masks", "--scene"])
+        .arg(&llff)
+        .args(["--images", "images_4", "--prompts"])
+        .arg(&prompt_file)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    // Views 0 and 8 are LLFF's held-out views.
+    for v in [0usize, 8, 3, 9] {
+        let view = &synth.views[v];
+        let file = std::path::Path::new(&view.name).with_extension("png");
+        let mask = homer::image::load_mask(&out.join("masks/union").join(&file), Some((256, 192)))
+            .unwrap_or_else(|e| panic!("view {v} ({}) has no mask: {e}", view.name));
+        let iou = mask.iou(&view.union_mask);
+        assert!(iou > 0.7, "view {v}: IoU {iou:.3}");
+    }
+}

@@ -26,8 +26,9 @@ use burn::tensor::module::{avg_pool2d, max_pool2d};
 use burn::tensor::ops::{AvgPoolOptions, MaxPoolOptions};
 use burn::tensor::{Device, Tensor, TensorData};
 
-use super::nn::{Conv, ModelError, require_file, to_vec};
+use super::nn::{ModelError, require_file, to_vec};
 use super::pickle::{self, Value};
+use crate::cnn::Conv2d as Conv;
 use crate::image::RgbImage;
 
 /// Where `scripts/fetch_metric_weights.sh` puts the archive.
@@ -269,11 +270,10 @@ impl Archive<'_> {
             bias[o] = beta[o] - mean[o] * inv;
         }
         Ok(Conv::new(
-            &self.device,
             w,
             [cout, cin, kh, kw],
             Some(bias),
-            stride,
+            [stride; 2],
             [ph, pw],
             true,
         ))

@@ -18,8 +18,9 @@ use burn::tensor::ops::MaxPoolOptions;
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::nn::{Conv, ModelError, hwio_to_oihw, images_to_tensor, require_file, to_vec};
+use super::nn::{ModelError, hwio_to_oihw, images_to_tensor, require_file, to_vec};
 use super::pickle::{self, Value};
+use crate::cnn::Conv2d as Conv;
 use crate::image::RgbImage;
 
 /// The backbone LPIPS compares features of.
@@ -110,7 +111,6 @@ fn flax_conv(
     index: usize,
     (cin, cout, k): (usize, usize, usize),
     (stride, padding): (usize, usize),
-    device: &Device,
 ) -> Result<Box<Conv>, ModelError> {
     let name = format!("Conv_{index}");
     let kernel = array(path, root, &[group, &name, "kernel"])?;
@@ -132,11 +132,10 @@ fn flax_conv(
         ));
     }
     Ok(Box::new(Conv::new(
-        device,
         hwio_to_oihw(&kernel.data, shape),
         [cout, cin, k, k],
         Some(bias.data),
-        stride,
+        [stride; 2],
         [padding; 2],
         true,
     )))
@@ -160,8 +159,7 @@ impl Lpips {
         let (stages, channels) = match net {
             LpipsNet::Alex => {
                 let g = "AlexNet_0";
-                let c =
-                    |i, cin, cout, k, sp| flax_conv(path, &root, g, i, (cin, cout, k), sp, &device);
+                let c = |i, cin, cout, k, sp| flax_conv(path, &root, g, i, (cin, cout, k), sp);
                 (
                     vec![
                         Stage::Conv(c(0, 3, 64, 11, (4, 2))?),
@@ -204,7 +202,6 @@ impl Lpips {
                             index,
                             (cin, cout, 3),
                             (1, 1),
-                            &device,
                         )?));
                         cin = cout;
                         index += 1;

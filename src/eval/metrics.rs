@@ -9,6 +9,8 @@
 //! cropping a 5-pixel border, then the mean over channels. Arithmetic is in f64, as skimage does
 //! for images it reads as floats. Reference values come from scripts/make_metric_vectors.py.
 
+use rayon::prelude::*;
+
 use crate::image::{BoundingBox, Mask, RgbImage};
 
 /// Why a metric could not be computed.
@@ -122,9 +124,11 @@ pub fn ssim(a: &RgbImage, b: &RgbImage) -> Result<f64, MetricError> {
             window,
         });
     }
-    let total: f64 = (0..3)
+    let per_channel: Vec<f64> = (0..3)
+        .into_par_iter()
         .map(|c| ssim_plane(&plane(a, c), &plane(b, c), w as usize, h as usize, &kernel))
-        .sum();
+        .collect();
+    let total: f64 = per_channel.iter().sum();
     Ok(total / 3.0)
 }
 
@@ -196,29 +200,31 @@ fn reflect_index(i: i64, n: usize) -> usize {
 
 /// Separable correlation with `kernel`: along y first, then x, as scipy filters axis 0 then 1.
 fn gaussian_filter(data: &[f64], w: usize, h: usize, kernel: &[f64]) -> Vec<f64> {
-    let r = (kernel.len() / 2) as i64;
+    let r = kernel.len() / 2;
+    // Rows are summed whole (taps in kernel order, as the per-pixel definition does), so the
+    // inner loops run along contiguous memory and the values are the same to the last bit.
     let mut tmp = vec![0.0; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (k, &wt) in kernel.iter().enumerate() {
-                let yy = reflect_index(y as i64 + k as i64 - r, h);
-                acc += wt * data[yy * w + x];
+    tmp.par_chunks_mut(w).enumerate().for_each(|(y, out)| {
+        for (k, &wt) in kernel.iter().enumerate() {
+            let yy = reflect_index(y as i64 + k as i64 - r as i64, h);
+            for (o, &v) in out.iter_mut().zip(&data[yy * w..(yy + 1) * w]) {
+                *o += wt * v;
             }
-            tmp[y * w + x] = acc;
         }
-    }
+    });
     let mut out = vec![0.0; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
+    out.par_chunks_mut(w)
+        .zip(tmp.par_chunks(w))
+        .for_each(|(out, row)| {
+            let padded: Vec<f64> = (0..w + 2 * r)
+                .map(|i| row[reflect_index(i as i64 - r as i64, w)])
+                .collect();
             for (k, &wt) in kernel.iter().enumerate() {
-                let xx = reflect_index(x as i64 + k as i64 - r, w);
-                acc += wt * tmp[y * w + xx];
+                for (o, &v) in out.iter_mut().zip(&padded[k..k + w]) {
+                    *o += wt * v;
+                }
             }
-            out[y * w + x] = acc;
-        }
-    }
+        });
     out
 }
 

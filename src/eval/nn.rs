@@ -1,12 +1,10 @@
 //! What the two metric networks (LPIPS, FID's Inception) share: the error type for their weight
-//! files, a biased convolution layer on burn tensors, and the conversion of images to NCHW
-//! tensors on burn's `flex` CPU device (the backend the crate already builds; no GPU stack).
+//! files and the conversion of images to NCHW
+//! tensors on burn's `flex` CPU device (the backend the crate already builds; no GPU stack). Their
+//! convolutions are [`crate::cnn::Conv2d`].
 
 use std::path::{Path, PathBuf};
 
-use burn::tensor::activation::relu;
-use burn::tensor::module::conv2d;
-use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::image::RgbImage;
@@ -63,47 +61,6 @@ pub(crate) fn require_file(path: &Path) -> Result<(), ModelError> {
             path: path.to_path_buf(),
             hint: SETUP_HINT.to_string(),
         })
-    }
-}
-
-/// A convolution with bias and an optional ReLU (batch norms are folded in at load time).
-pub(crate) struct Conv {
-    pub weight: Tensor<4>,
-    pub bias: Option<Tensor<1>>,
-    pub options: ConvOptions<2>,
-    pub relu: bool,
-}
-
-impl Conv {
-    /// `weight` is OIHW, row-major.
-    pub fn new(
-        device: &Device,
-        weight: Vec<f32>,
-        shape: [usize; 4],
-        bias: Option<Vec<f32>>,
-        stride: usize,
-        padding: [usize; 2],
-        relu: bool,
-    ) -> Self {
-        Self {
-            weight: Tensor::from_data(TensorData::new(weight, shape), device),
-            bias: bias.map(|b| {
-                let n = b.len();
-                Tensor::from_data(TensorData::new(b, [n]), device)
-            }),
-            options: ConvOptions::new([stride; 2], padding, [1, 1], 1),
-            relu,
-        }
-    }
-
-    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let y = conv2d(
-            x,
-            self.weight.clone(),
-            self.bias.clone(),
-            self.options.clone(),
-        );
-        if self.relu { relu(y) } else { y }
     }
 }
 

@@ -13,6 +13,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::fid::{self, FidError};
@@ -338,50 +339,60 @@ pub fn score_views(
     let mut timings = Timings::default();
     let mut absent = models.absent.clone();
     let t = Instant::now();
+    type Scored = (ViewScores, Option<(RgbImage, RgbImage)>);
+    let scored: Vec<Result<Scored, ScoreError>> = views
+        .par_iter()
+        .map(|v| {
+            let metric = |source| ScoreError::Metric {
+                view: v.name.to_string(),
+                source,
+            };
+            let psnr = metrics::psnr(v.render, v.gt).map_err(metric)?;
+            let ssim = metrics::ssim(v.render, v.gt).map_err(metric)?;
+            let bbox = match v.mask {
+                Some(m) if m.dimensions() != v.render.dimensions() => {
+                    return Err(ScoreError::MaskSize {
+                        view: v.name.to_string(),
+                        mask_w: m.width(),
+                        mask_h: m.height(),
+                        width: v.render.width(),
+                        height: v.render.height(),
+                    });
+                }
+                Some(m) => m.bounding_box(),
+                None => None,
+            };
+            let (mut bbox_psnr, mut bbox_ssim) = (None, None);
+            let mut crop_pair = None;
+            if let Some(b) = &bbox {
+                let (cr, cg) = (
+                    crop(v.render, b).map_err(metric)?,
+                    crop(v.gt, b).map_err(metric)?,
+                );
+                bbox_psnr = Some(metrics::psnr(&cr, &cg).map_err(metric)?);
+                // SSIM needs an 11×11 window: smaller boxes get no SSIM rather than an error.
+                bbox_ssim = metrics::ssim(&cr, &cg).ok();
+                crop_pair = Some((cr, cg));
+            }
+            let scores = ViewScores {
+                name: v.name.to_string(),
+                psnr,
+                ssim,
+                lpips: None,
+                bbox,
+                bbox_psnr,
+                bbox_ssim,
+                bbox_lpips: None,
+            };
+            Ok((scores, crop_pair))
+        })
+        .collect();
     let mut images = Vec::with_capacity(views.len());
     let mut crops: Vec<Option<(RgbImage, RgbImage)>> = Vec::with_capacity(views.len());
-    for v in views {
-        let metric = |source| ScoreError::Metric {
-            view: v.name.to_string(),
-            source,
-        };
-        let psnr = metrics::psnr(v.render, v.gt).map_err(metric)?;
-        let ssim = metrics::ssim(v.render, v.gt).map_err(metric)?;
-        let bbox = match v.mask {
-            Some(m) if m.dimensions() != v.render.dimensions() => {
-                return Err(ScoreError::MaskSize {
-                    view: v.name.to_string(),
-                    mask_w: m.width(),
-                    mask_h: m.height(),
-                    width: v.render.width(),
-                    height: v.render.height(),
-                });
-            }
-            Some(m) => m.bounding_box(),
-            None => None,
-        };
-        let (mut bbox_psnr, mut bbox_ssim) = (None, None);
-        let mut crop_pair = None;
-        if let Some(b) = &bbox {
-            let (cr, cg) = (
-                crop(v.render, b).map_err(metric)?,
-                crop(v.gt, b).map_err(metric)?,
-            );
-            bbox_psnr = Some(metrics::psnr(&cr, &cg).map_err(metric)?);
-            // SSIM needs an 11×11 window: smaller boxes get no SSIM rather than an error.
-            bbox_ssim = metrics::ssim(&cr, &cg).ok();
-            crop_pair = Some((cr, cg));
-        }
-        images.push(ViewScores {
-            name: v.name.to_string(),
-            psnr,
-            ssim,
-            lpips: None,
-            bbox,
-            bbox_psnr,
-            bbox_ssim,
-            bbox_lpips: None,
-        });
+    // The first failing view in view order, as the sequential loop reported it.
+    for s in scored {
+        let (scores, crop_pair) = s?;
+        images.push(scores);
         crops.push(crop_pair);
     }
     timings.psnr_ssim = t.elapsed().as_secs_f64();

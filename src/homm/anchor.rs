@@ -41,6 +41,15 @@ pub struct AnchorConfig {
     pub use_box: bool,
     /// Descriptor of the shape term.
     pub shape_context: ShapeContextParams,
+    /// When the chosen mask runs along a side of the box prompt (one that is not the image
+    /// border), that side is moved out by `box_grow` × the box's size and the chosen prompt is
+    /// asked again, up to this many times. A box segmenter cannot give more than its box, and
+    /// the box comes from the warped mask, so a part of the object that the previous view did
+    /// not show (it turns into view, or was cut off) is otherwise never taken in. 0 = off.
+    pub box_grow_rounds: usize,
+    pub box_grow: f64,
+    /// A side counts as touched when this fraction of the band of pixels just inside it is mask.
+    pub box_touch: f64,
 }
 
 impl Default for AnchorConfig {
@@ -55,6 +64,9 @@ impl Default for AnchorConfig {
             refine_steps: 3,
             use_box: false,
             shape_context: ShapeContextParams::default(),
+            box_grow_rounds: 2,
+            box_grow: 0.2,
+            box_touch: 0.15,
         }
     }
 }
@@ -70,6 +82,8 @@ pub struct AnchorResult {
     pub cost: f64,
     pub iou_coarse: f64,
     pub evaluations: usize,
+    /// How many times the box prompt was widened (see [`AnchorConfig::box_grow_rounds`]).
+    pub box_grown: usize,
 }
 
 /// `count` points just outside `mask`, evenly spread by angle around its centroid: along each
@@ -262,10 +276,39 @@ pub fn refine(
             }
         }
     }
-    let evaluations = cache.len();
-    let Some((rel, cost, iou, mask)) = cache.into_iter().min_by(|a, b| a.1.total_cmp(&b.1)) else {
+    let mut evaluations = cache.len();
+    let Some((rel, cost, iou, mut mask)) = cache.into_iter().min_by(|a, b| a.1.total_cmp(&b.1))
+    else {
         return Ok(None);
     };
+    let mut grown = 0;
+    if let Some(mut b) = bbox {
+        for _ in 0..config.box_grow_rounds {
+            let Some(wider) = grown_box(&mask, b, config) else {
+                break;
+            };
+            let prompt = circle_prompt(
+                coarse,
+                centre,
+                rel * equivalent,
+                negative,
+                Some(wider),
+                inside_only,
+                config,
+            );
+            let m = prepared.segment(&prompt)?;
+            evaluations += 1;
+            // The wider box must extend the mask, not swap it for something else (the
+            // background the box now also holds).
+            if m.count() <= mask.count() || m.iou(&mask) < 0.6 {
+                break;
+            }
+            mask = m;
+            b = wider;
+            grown += 1;
+        }
+    }
+    let iou = if grown > 0 { mask.iou(coarse) } else { iou };
     Ok(Some(AnchorResult {
         mask,
         radius_px: rel * equivalent,
@@ -273,7 +316,52 @@ pub fn refine(
         cost,
         iou_coarse: iou,
         evaluations,
+        box_grown: grown,
     }))
+}
+
+/// `bbox` with every side the mask runs along (and that is not the image border) moved out,
+/// or `None` when no side is touched. See [`AnchorConfig::box_grow_rounds`].
+fn grown_box(mask: &Mask, bbox: [f32; 4], config: &AnchorConfig) -> Option<[f32; 4]> {
+    let (w, h) = (mask.width() as f32, mask.height() as f32);
+    let [x0, y0, x1, y1] = bbox;
+    let (bw, bh) = (x1 - x0, y1 - y0);
+    if bw < 4.0 || bh < 4.0 {
+        return None;
+    }
+    const BAND: f32 = 3.0;
+    // Fraction of mask pixels in the band [xa, xb) × [ya, yb) (pixel centres).
+    let filled = |xa: f32, xb: f32, ya: f32, yb: f32| -> f64 {
+        let (xs, xe) = (xa.max(0.0) as i64, (xb.min(w)).ceil() as i64);
+        let (ys, ye) = (ya.max(0.0) as i64, (yb.min(h)).ceil() as i64);
+        let (mut hit, mut all) = (0usize, 0usize);
+        for y in ys..ye {
+            for x in xs..xe {
+                all += 1;
+                hit += usize::from(mask.get(x, y));
+            }
+        }
+        if all == 0 {
+            0.0
+        } else {
+            hit as f64 / all as f64
+        }
+    };
+    let touched = |f: f64| f >= config.box_touch;
+    let (gx, gy) = (config.box_grow as f32 * bw, config.box_grow as f32 * bh);
+    let left = x0 > 1.0 && touched(filled(x0, x0 + BAND, y0, y1));
+    let right = x1 < w - 1.0 && touched(filled(x1 - BAND, x1, y0, y1));
+    let top = y0 > 1.0 && touched(filled(x0, x1, y0, y0 + BAND));
+    let bottom = y1 < h - 1.0 && touched(filled(x0, x1, y1 - BAND, y1));
+    if !(left || right || top || bottom) {
+        return None;
+    }
+    Some([
+        if left { (x0 - gx).max(0.0) } else { x0 },
+        if top { (y0 - gy).max(0.0) } else { y0 },
+        if right { (x1 + gx).min(w) } else { x1 },
+        if bottom { (y1 + gy).min(h) } else { y1 },
+    ])
 }
 
 #[cfg(test)]
@@ -323,5 +411,68 @@ mod tests {
         let (bbox, neg) = extra_prompts(&coarse, &style, &AnchorConfig::default());
         assert_eq!(bbox, Some([20.0, 10.0, 60.0, 50.0]));
         assert_eq!(neg.len(), 4);
+    }
+
+    /// A box segmenter: the true object, cut to the prompt's box (what a box-prompted SAM does
+    /// with an object that extends past its box).
+    struct BoxCut(Mask);
+
+    impl PreparedImage for BoxCut {
+        fn segment(&self, prompt: &SegmentPrompt) -> Result<Mask, SegmentError> {
+            let [x0, y0, x1, y1] = prompt.bbox.unwrap_or([0.0, 0.0, 1e9, 1e9]);
+            Ok(Mask::from_fn(self.0.width(), self.0.height(), |x, y| {
+                let (fx, fy) = (x as f32 + 0.5, y as f32 + 0.5);
+                self.0.get(x as i64, y as i64) && fx >= x0 && fx < x1 && fy >= y0 && fy < y1
+            }))
+        }
+    }
+
+    #[test]
+    fn a_mask_cut_off_by_its_box_gets_a_wider_box() {
+        // The object runs from x = 20 to 140; the warped mask saw only up to x = 90.
+        let truth = Mask::from_fn(200, 120, |x, y| {
+            (20..140).contains(&x) && (30..90).contains(&y)
+        });
+        let coarse = Mask::from_fn(200, 120, |x, y| {
+            (20..90).contains(&x) && (30..90).contains(&y)
+        });
+        let the_box = [10.0, 20.0, 95.0, 100.0];
+        let bbox = Some(the_box);
+        let seg = BoxCut(truth.clone());
+        let off = AnchorConfig {
+            box_grow_rounds: 0,
+            ..AnchorConfig::default()
+        };
+        let cut = refine(&seg, &coarse, &[], bbox, true, &off)
+            .unwrap()
+            .unwrap();
+        assert_eq!(cut.box_grown, 0);
+        assert!(cut.mask.iou(&truth) < 0.65, "{}", cut.mask.iou(&truth));
+        let on = AnchorConfig::default();
+        let r = refine(&seg, &coarse, &[], bbox, true, &on)
+            .unwrap()
+            .unwrap();
+        assert_eq!(r.box_grown, 2, "{r:?}");
+        assert!(
+            r.mask.iou(&truth) > cut.mask.iou(&truth) + 0.2,
+            "{}",
+            r.mask.iou(&truth)
+        );
+        let b = r.mask.bounding_box().unwrap();
+        // Two rounds: 95 → 112 → 132.4, so the object up to x = 131 (of 139).
+        assert_eq!((b.x0, b.y0, b.x1, b.y1), (20, 30, 131, 89));
+        // Only the touched side moves, by box_grow × the box's width.
+        let g = grown_box(&cut.mask, the_box, &on).unwrap();
+        assert_eq!(g, [10.0, 20.0, 95.0 + 0.2 * 85.0, 100.0]);
+        // A mask well inside its box asks for nothing.
+        let small = Mask::from_fn(200, 120, |x, y| {
+            (40..60).contains(&x) && (40..60).contains(&y)
+        });
+        assert_eq!(grown_box(&small, [18.0, 28.0, 92.0, 92.0], &on), None);
+        // A side at the image border is not moved.
+        let edge = Mask::from_fn(200, 120, |x, y| x < 50 && (30..90).contains(&y));
+        let g = grown_box(&edge, [0.0, 28.0, 50.0, 92.0], &on).unwrap();
+        assert_eq!(g[0], 0.0);
+        assert!(g[2] > 50.0);
     }
 }

@@ -163,6 +163,9 @@ pub enum ObjectStatus {
         /// IoU with the warped mask below `homm.flag_refined_iou`: kept, but flagged for review.
         #[serde(default)]
         disagrees: bool,
+        /// Times the box prompt was widened because the mask ran along its side.
+        #[serde(default)]
+        box_grown: usize,
     },
     /// The refined mask disagreed with the coarse one; the coarse mask is used.
     CoarseFallback { pixels: usize, iou_coarse: f64 },

@@ -439,6 +439,7 @@ pub fn propagate_masks(
                         cost: r.cost,
                         reacquired: track.lost,
                         disagrees: r.iou_coarse < config.flag_refined_iou,
+                        box_grown: r.box_grown,
                     };
                     (r.mask, st)
                 }

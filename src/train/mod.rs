@@ -104,6 +104,11 @@ pub struct GsConfig {
     /// Depth range of the random initialisation, as fractions of the scene scale, used when a
     /// view has no near/far bounds.
     pub init_depth: [f32; 2],
+    /// Starting from points, also start random splats (as `init_random_count` does, in
+    /// proportion) along the rays of image cells of this many pixels that no point projects
+    /// into: sparse points cover the textured parts of a capture, and a bare table or wall with
+    /// no point on it otherwise has no splat to grow from. 0 turns it off.
+    pub init_fill_cell_px: u32,
     /// A random background colour each step (penalises transparency), else `background`.
     pub random_background: bool,
     pub background: [f32; 3],
@@ -148,6 +153,7 @@ impl Default for GsConfig {
             init_opacity: 0.1,
             init_random_count: 20_000,
             init_depth: [0.05, 1.5],
+            init_fill_cell_px: 16,
             random_background: false,
             background: [0.0, 0.0, 0.0],
             max_bad_steps: 20,
@@ -230,7 +236,8 @@ pub struct Trained {
     pub resumed_from: Option<u64>,
     pub skipped_steps: u64,
     pub scene_scale: f32,
-    pub init: &'static str,
+    /// How the splats were initialised (or "resumed from checkpoint").
+    pub init: String,
     pub seconds: f64,
     pub history: Vec<StepLog>,
     /// The refinement schedule this run used (recomputed for the run's length on resume).
@@ -366,15 +373,38 @@ fn random_frustum_init(
     scale: f32,
     rng: &mut impl Rng,
 ) -> Splats {
-    let mut points = Vec::with_capacity(cfg.init_random_count);
-    let mut colors = Vec::with_capacity(cfg.init_random_count);
-    for _ in 0..cfg.init_random_count {
-        let view = &input.views[rng.random_range(0..input.views.len())];
+    let (points, colors) =
+        frustum_samples(input, cfg, scale, cfg.init_random_count, rng, |_, _| true);
+    splats::from_points(&points, &colors, cfg.init_opacity, rng)
+}
+
+/// `count` points along the rays of random training pixels for which `wanted(view, (x, y))`
+/// holds (at random depths within the view's bounds), coloured by those pixels. Gives up after
+/// 20 × `count` draws, so a predicate that holds almost nowhere yields fewer points.
+fn frustum_samples(
+    input: &TrainInput,
+    cfg: &GsConfig,
+    scale: f32,
+    count: usize,
+    rng: &mut impl Rng,
+    wanted: impl Fn(usize, (u32, u32)) -> bool,
+) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    let mut points = Vec::with_capacity(count);
+    let mut colors = Vec::with_capacity(count);
+    let mut draws = 0usize;
+    while points.len() < count && draws < count.saturating_mul(20) {
+        draws += 1;
+        let index = rng.random_range(0..input.views.len());
+        let view = &input.views[index];
         let (w, h) = view.image.dimensions();
         let (u, v) = (
             rng.random_range(0.0..w as f64),
             rng.random_range(0.0..h as f64),
         );
+        let pixel = ((u as u32).min(w - 1), (v as u32).min(h - 1));
+        if !wanted(index, pixel) {
+            continue;
+        }
         let (near, far) = view.near_far.unwrap_or((
             (cfg.init_depth[0] * scale) as f64,
             (cfg.init_depth[1] * scale) as f64,
@@ -385,12 +415,41 @@ fn random_frustum_init(
             .cam_to_world
             .camera_to_world(&nalgebra::Point3::from(dir * depth));
         points.push([p.x as f32, p.y as f32, p.z as f32]);
-        let px = view
-            .image
-            .get_pixel((u as u32).min(w - 1), (v as u32).min(h - 1));
+        let px = view.image.get_pixel(pixel.0, pixel.1);
         colors.push([px[0], px[1], px[2]]);
     }
-    splats::from_points(&points, &colors, cfg.init_opacity, rng)
+    (points, colors)
+}
+
+/// Per view, which `cell × cell` image cells at least one of `points` projects into (in front
+/// of the camera), row-major; and the fraction of cells covered over all views.
+fn point_coverage(input: &TrainInput, points: &[[f32; 3]], cell: u32) -> (Vec<Vec<bool>>, f64) {
+    use rayon::prelude::*;
+    let grids: Vec<Vec<bool>> = input
+        .views
+        .par_iter()
+        .map(|view| {
+            let (w, h) = view.image.dimensions();
+            let (gw, gh) = (w.div_ceil(cell) as usize, h.div_ceil(cell) as usize);
+            let mut grid = vec![false; gw * gh];
+            for p in points {
+                let world = nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                let Some((u, v)) = view
+                    .camera
+                    .project_pinhole(&view.cam_to_world.world_to_camera(&world))
+                else {
+                    continue;
+                };
+                if u >= 0.0 && v >= 0.0 && u < w as f64 && v < h as f64 {
+                    grid[(v as u32 / cell) as usize * gw + (u as u32 / cell) as usize] = true;
+                }
+            }
+            grid
+        })
+        .collect();
+    let total: usize = grids.iter().map(Vec::len).sum();
+    let covered: usize = grids.iter().map(|g| g.iter().filter(|&&c| c).count()).sum();
+    (grids, covered as f64 / total.max(1) as f64)
 }
 
 fn initial_splats(
@@ -398,11 +457,11 @@ fn initial_splats(
     cfg: &GsConfig,
     scale: f32,
     rng: &mut impl Rng,
-) -> (Splats, &'static str) {
+) -> (Splats, String) {
     if input.points.is_empty() || cfg.init == crate::points::InitMode::Random {
         return (
             random_frustum_init(input, cfg, scale, rng),
-            "random in the training frustums",
+            "random in the training frustums".to_string(),
         );
     }
     let mut pts: Vec<&([f32; 3], [f32; 3])> = input.points.iter().collect();
@@ -414,11 +473,32 @@ fn initial_splats(
         }
         pts.truncate(cfg.max_splats);
     }
-    let positions: Vec<[f32; 3]> = pts.iter().map(|p| p.0).collect();
-    let colors: Vec<[f32; 3]> = pts.iter().map(|p| p.1).collect();
+    let mut positions: Vec<[f32; 3]> = pts.iter().map(|p| p.0).collect();
+    let mut colors: Vec<[f32; 3]> = pts.iter().map(|p| p.1).collect();
+    let mut how = "sparse points".to_string();
+    if cfg.init_fill_cell_px > 0 {
+        let cell = cfg.init_fill_cell_px;
+        let (grids, covered) = point_coverage(input, &positions, cell);
+        let want = ((1.0 - covered) * cfg.init_random_count as f64).round() as usize;
+        let room = cfg.max_splats.saturating_sub(positions.len());
+        let (fill, fill_colors) =
+            frustum_samples(input, cfg, scale, want.min(room), rng, |view, (x, y)| {
+                let gw = input.views[view].image.width().div_ceil(cell);
+                !grids[view][((y / cell) * gw + x / cell) as usize]
+            });
+        how = format!(
+            "{} sparse points (covering {:.1} % of the {cell}-px image cells) + {} random in \
+             the uncovered cells",
+            positions.len(),
+            100.0 * covered,
+            fill.len()
+        );
+        positions.extend(fill);
+        colors.extend(fill_colors);
+    }
     (
         splats::from_points(&positions, &colors, cfg.init_opacity, rng),
-        "sparse points",
+        how,
     )
 }
 
@@ -527,7 +607,7 @@ pub fn train_gs(
                     ck.adam,
                     ck.densify,
                     ck.step,
-                    "resumed from checkpoint",
+                    "resumed from checkpoint".to_string(),
                 )
             }
             (None, true) => {
@@ -540,7 +620,7 @@ pub fn train_gs(
                 let (s, how) = initial_splats(input, cfg, scale, &mut rng);
                 tracing::info!(
                     splats = s.len(),
-                    init = how,
+                    init = %how,
                     scene_scale = scale,
                     "initialised"
                 );
@@ -806,6 +886,63 @@ mod tests {
             points: Vec::new(),
         };
         assert!((depth_aware_scene_scale(&bare) - 1.1).abs() < 1e-6);
+    }
+
+    #[test]
+    fn starting_from_points_fills_only_the_cells_no_point_covers() {
+        // One 64×48 view looking down +z; points at depth 2 cover the left half of its image.
+        let mut v = view(64, 48);
+        v.camera = Camera::pinhole(1, 64, 48, 40.0, 40.0, 32.0, 24.0);
+        v.near_far = Some((1.0, 3.0));
+        let points: Vec<([f32; 3], [f32; 3])> = (0..32)
+            .flat_map(|x| (0..48).map(move |y| (x, y)))
+            .map(|(x, y)| {
+                let (u, w) = (x as f64 + 0.5, y as f64 + 0.5);
+                let d = v.camera.unproject_pinhole(u, w) * 2.0;
+                ([d.x as f32, d.y as f32, d.z as f32], [0.5; 3])
+            })
+            .collect();
+        let input = TrainInput {
+            views: vec![v.clone()],
+            points: points.clone(),
+        };
+        let cfg = GsConfig {
+            init_random_count: 400,
+            ..GsConfig::default()
+        };
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+        let (splats, how) = initial_splats(&input, &cfg, 1.0, &mut rng);
+        let fill = splats.len() - points.len();
+        // Half the cells are uncovered: half the random budget.
+        assert_eq!(fill, 200, "{how}");
+        assert!(
+            how.contains("50.0 %") && how.contains("200 random"),
+            "{how}"
+        );
+        for i in points.len()..splats.len() {
+            let m = splats.mean(i);
+            let p = nalgebra::Point3::new(m[0] as f64, m[1] as f64, m[2] as f64);
+            let (u, _) = v.camera.project_pinhole(&p).unwrap();
+            assert!(
+                u >= 32.0 - 1e-3,
+                "fill splat {i} projects to u = {u}, a covered cell"
+            );
+            assert!(
+                (1.0..=3.0 + 1e-3).contains(&p.z),
+                "depth {} outside near/far",
+                p.z
+            );
+        }
+        // Off: the points alone.
+        let off = GsConfig {
+            init_fill_cell_px: 0,
+            ..cfg
+        };
+        let (splats, how) = initial_splats(&input, &off, 1.0, &mut rng);
+        assert_eq!(
+            (splats.len(), how.as_str()),
+            (points.len(), "sparse points")
+        );
     }
 
     #[test]

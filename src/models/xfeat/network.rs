@@ -9,9 +9,9 @@
 use std::path::Path;
 
 use burn::store::pytorch_reader::{DType, PytorchReader};
-use burn::tensor::activation::{relu, sigmoid};
-use burn::tensor::module::{avg_pool2d, conv2d, interpolate};
-use burn::tensor::ops::{AvgPoolOptions, ConvOptions, InterpolateMode, InterpolateOptions};
+use burn::tensor::activation::sigmoid;
+use burn::tensor::module::{avg_pool2d, interpolate};
+use burn::tensor::ops::{AvgPoolOptions, InterpolateMode, InterpolateOptions};
 use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::models::matcher::MatcherError;
@@ -19,21 +19,7 @@ use crate::models::matcher::MatcherError;
 /// BatchNorm2d's default epsilon.
 const BN_EPS: f32 = 1e-5;
 
-struct Conv {
-    weight: Tensor<4>,
-    bias: Tensor<1>,
-    stride: usize,
-    padding: usize,
-    relu: bool,
-}
-
-impl Conv {
-    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let options = ConvOptions::new([self.stride; 2], [self.padding; 2], [1, 1], 1);
-        let y = conv2d(x, self.weight.clone(), Some(self.bias.clone()), options);
-        if self.relu { relu(y) } else { y }
-    }
-}
+use crate::cnn::Conv2d as Conv;
 
 fn run(layers: &[Conv], mut x: Tensor<4>) -> Tensor<4> {
     for layer in layers {
@@ -70,7 +56,6 @@ pub struct XFeatNetwork {
 struct Weights<'a> {
     reader: PytorchReader,
     path: &'a Path,
-    device: Device,
 }
 
 impl Weights<'_> {
@@ -116,19 +101,6 @@ impl Weights<'_> {
             .collect())
     }
 
-    fn conv_tensors(
-        &self,
-        weight: Vec<f32>,
-        bias: Vec<f32>,
-        shape: [usize; 4],
-    ) -> (Tensor<4>, Tensor<1>) {
-        let n = bias.len();
-        (
-            Tensor::from_data(TensorData::new(weight, shape), &self.device),
-            Tensor::from_data(TensorData::new(bias, [n]), &self.device),
-        )
-    }
-
     /// `prefix.layer.0` conv without bias + `prefix.layer.1` BatchNorm without affine + ReLU,
     /// folded into one biased convolution.
     fn basic(
@@ -151,28 +123,28 @@ impl Weights<'_> {
                 .for_each(|v| *v *= inv_std);
             bias[o] = -mean[o] * inv_std;
         }
-        let (weight, bias) = self.conv_tensors(w, bias, [cout, cin, k, k]);
-        Ok(Conv {
-            weight,
-            bias,
-            stride,
-            padding: k / 2,
-            relu: true,
-        })
+        Ok(Conv::new(
+            w,
+            [cout, cin, k, k],
+            Some(bias),
+            [stride; 2],
+            [k / 2; 2],
+            true,
+        ))
     }
 
     /// A plain biased convolution (`prefix.weight`, `prefix.bias`), no activation.
     fn plain(&self, prefix: &str, cin: usize, cout: usize, k: usize) -> Result<Conv, MatcherError> {
         let w = self.values(&format!("{prefix}.weight"), &[cout, cin, k, k])?;
         let b = self.values(&format!("{prefix}.bias"), &[cout])?;
-        let (weight, bias) = self.conv_tensors(w, b, [cout, cin, k, k]);
-        Ok(Conv {
-            weight,
-            bias,
-            stride: 1,
-            padding: k / 2,
-            relu: false,
-        })
+        Ok(Conv::new(
+            w,
+            [cout, cin, k, k],
+            Some(b),
+            [1, 1],
+            [k / 2; 2],
+            false,
+        ))
     }
 }
 
@@ -192,11 +164,7 @@ impl XFeatNetwork {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-        let w = Weights {
-            reader,
-            path,
-            device: device.clone(),
-        };
+        let w = Weights { reader, path };
         let basic = |p: &str, cin, cout, k, s| w.basic(p, cin, cout, k, s);
         Ok(Self {
             device: device.clone(),
