@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # What one would run on a GPU machine. The Gaussian rasteriser and loss are burn custom ops
 # with flex (CPU, rayon) kernels only — there is no CubeCL kernel yet — so a GPU box measures
-# the same CPU path on its (many) cores; `--features gpu` only adds burn-wgpu for XFeat.
+# the same CPU path on its (many) cores; `--features gpu` only builds burn-wgpu, which nothing uses yet.
 #
 #   scripts/gpu_bench.sh [SCENE_DIR]     (default: a generated 320×240 scene)
 set -euo pipefail
