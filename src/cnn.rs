@@ -63,12 +63,8 @@ impl Conv2d {
         }
     }
 
-    pub fn out_channels(&self) -> usize {
-        self.out_channels
-    }
-
     /// Output size for an input of `h × w`.
-    pub fn output_size(&self, h: usize, w: usize) -> (usize, usize) {
+    fn output_size(&self, h: usize, w: usize) -> (usize, usize) {
         let size = |n: usize, k: usize, s: usize, p: usize| (n + 2 * p).saturating_sub(k) / s + 1;
         (
             size(h, self.kernel[0], self.stride[0], self.padding[0]),

@@ -337,10 +337,11 @@ impl NerfCheckpoint {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use rand::SeedableRng;
 
+    /// The smallest architecture the tests train (shared with the training tests).
     pub(crate) fn tiny_config() -> NerfConfig {
         NerfConfig {
             levels: 2,

@@ -427,20 +427,9 @@ mod tests {
         NerfConfig {
             steps: 40,
             rays_per_batch: 32,
-            levels: 2,
-            log2_table: 8,
-            max_res: 32,
-            hidden: 8,
-            color_hidden: 8,
-            appearance_dim: 4,
-            proposal_levels: 2,
-            proposal_log2_table: 6,
-            proposal_max_res: vec![16],
-            proposal_samples: vec![8],
-            field_samples: 4,
             checkpoint_every: 0,
             max_bad_steps: 3,
-            ..NerfConfig::default()
+            ..crate::field::nerf::model::tests::tiny_config()
         }
     }
 
