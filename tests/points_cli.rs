@@ -79,10 +79,6 @@ fn points_are_triangulated_on_the_surfaces_and_training_uses_them() {
     let info = ok(&["info", "--scene", &s(&scene)]);
     assert!(info.contains("points       0 (none in the scene"), "{info}");
 
-    let ply = dir.path().join("points.ply");
-    ok(&["points", "--scene", &s(&scene), "--out", &s(&ply)]);
-    let points = homer::points::ply::load(&ply).unwrap();
-    assert!(points.len() >= 300, "{} points", points.len());
     let spacing = median(
         truth
             .iter()
@@ -93,22 +89,51 @@ fn points_are_triangulated_on_the_surfaces_and_training_uses_them() {
             })
             .collect(),
     );
-    let off = median(
-        points
-            .iter()
-            .map(|(p, _)| nearest([p[0] as f64, p[1] as f64, p[2] as f64], &truth))
-            .collect(),
-    );
-    // On the surfaces: about as far from the nearest reference point as reference points are
-    // from each other (random points in the scene's box would be several units away).
-    assert!(
-        off < 3.0 * spacing,
-        "median {off:.3} from the surfaces, spacing {spacing:.3}"
-    );
-    let record: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(ply.with_extension("json")).unwrap())
-            .unwrap();
-    assert_eq!(record["metrics"]["points"]["source"], "triangulated");
+    // The default matcher (XFeat when set-up fetched its weights) and the built-in one.
+    let xfeat_fetched = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(homer::models::xfeat::DEFAULT_WEIGHTS)
+        .is_file();
+    for (setting, expected) in [
+        (
+            "points.matcher=auto",
+            if xfeat_fetched { "xfeat" } else { "builtin" },
+        ),
+        ("points.matcher=builtin", "builtin"),
+    ] {
+        let ply = dir.path().join(format!("points_{expected}.ply"));
+        ok(&[
+            "--set",
+            setting,
+            "points",
+            "--scene",
+            &s(&scene),
+            "--out",
+            &s(&ply),
+        ]);
+        let points = homer::points::ply::load(&ply).unwrap();
+        assert!(points.len() >= 300, "{setting}: {} points", points.len());
+        let off = median(
+            points
+                .iter()
+                .map(|(p, _)| nearest([p[0] as f64, p[1] as f64, p[2] as f64], &truth))
+                .collect(),
+        );
+        // On the surfaces: about as far from the nearest reference point as reference points
+        // are from each other (random points in the scene's box would be several units away).
+        assert!(
+            off < 3.0 * spacing,
+            "{setting}: median {off:.3} from the surfaces, spacing {spacing:.3}"
+        );
+        let record: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(ply.with_extension("json")).unwrap())
+                .unwrap();
+        assert_eq!(record["metrics"]["points"]["source"], "triangulated");
+        assert_eq!(
+            record["metrics"]["points_matcher"]["used"], expected,
+            "{setting}: {}",
+            record["metrics"]["points_matcher"]
+        );
+    }
 
     let out = dir.path().join("train");
     let fast = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fast.toml");

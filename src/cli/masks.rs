@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use clap::Args;
 
-use homer::homm::{self, HommConfig, MatcherKind, Prompts};
+use homer::homm::{self, HommConfig, Prompts};
 use homer::models::matcher::Matcher;
 use homer::models::onnx::SessionOptions;
 use homer::scene::{Scene, Split};
@@ -249,19 +249,7 @@ pub(super) fn make_matcher(
     cfg: &HommConfig,
     session: &SessionOptions,
 ) -> anyhow::Result<Box<dyn Matcher>> {
-    Ok(match cfg.matcher {
-        MatcherKind::Builtin => Box::new(homer::models::matcher_builtin::BuiltinMatcher::new(
-            cfg.builtin_matcher.clone(),
-        )),
-        MatcherKind::Xfeat => Box::new(
-            homer::models::xfeat::XFeatMatcher::new(&cfg.xfeat)
-                .context("opening XFeat (homm.xfeat.weights; scripts/fetch_xfeat.sh)")?,
-        ),
-        MatcherKind::Loftr => Box::new(
-            homer::models::loftr::LoftrMatcher::open(&cfg.loftr, session)
-                .context("opening the LoFTR export (homm.loftr.model)")?,
-        ),
-    })
+    homer::models::build_matcher(cfg, session).context("setting up the matcher (homm.matcher)")
 }
 
 /// The segmenter the configuration names (the library's factory), its choice logged.

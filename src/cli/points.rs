@@ -15,7 +15,6 @@ use homer::scene::{LoadOptions, Scene};
 use homer::train::{TrainInput, scene_input};
 
 use super::CommonArgs;
-use super::masks::make_matcher;
 
 #[derive(Args, Debug)]
 pub struct PointsArgs {
@@ -76,11 +75,16 @@ pub(super) fn choose_points(
             pose: &v.cam_to_world,
         })
         .collect();
+    let mut matcher_choice = None;
     let (points, origin) = report.stage("points", || -> anyhow::Result<_> {
         // The matcher is only built when triangulation runs (XFeat loads weights); otherwise
         // resolve_points never calls the stand-in.
         let matcher: Box<dyn homer::models::matcher::Matcher> = if needs_matcher {
-            make_matcher(&config.homm, &session)?
+            let built = homer::models::build_points_matcher(&config.points, &config.homm, &session)
+                .context("setting up the points matcher (points.matcher)")?;
+            built.choice.log();
+            matcher_choice = Some(built.choice);
+            built.matcher
         } else {
             Box::new(homer::models::matcher_builtin::BuiltinMatcher::new(
                 config.homm.builtin_matcher.clone(),
@@ -97,6 +101,9 @@ pub(super) fn choose_points(
         )?)
     })?;
     input.points = points;
+    if let Some(choice) = matcher_choice {
+        report.metric("points_matcher", &choice);
+    }
     tracing::info!("initial points: {}", origin.describe());
     report.metric("points", &origin);
     Ok(origin)

@@ -17,4 +17,7 @@ pub mod segmenter;
 pub mod select;
 pub mod xfeat;
 
-pub use select::{BuiltSegmenter, ModelChoice, ModelError, build_segmenter};
+pub use select::{
+    BuiltMatcher, BuiltSegmenter, ModelChoice, ModelError, build_matcher, build_points_matcher,
+    build_segmenter,
+};

@@ -6,15 +6,23 @@
 //! cut otherwise; [`ModelChoice`] says which ran and why, for the console and the run record.
 //! Naming a model explicitly (`"sam"`, `"sam2"`) whose files are missing is an error naming the
 //! file and the set-up step, never a silent fall-back.
+//!
+//! Matchers are chosen here too: HoMM's (`homm.matcher`, named explicitly) and the one that
+//! finds the correspondences homer triangulates its own points from (`points.matcher`, whose
+//! `auto` takes XFeat when its weights were fetched: on real captures it gives three times the
+//! built-in matcher's points).
 
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::homm::{HommConfig, SegmenterKind};
+use crate::homm::{HommConfig, MatcherKind, SegmenterKind};
+use crate::models::matcher::{Matcher, MatcherError};
 use crate::models::onnx::{OnnxError, SessionOptions};
 use crate::models::sam::{SamSegmenter, locate};
 use crate::models::segmenter::Segmenter;
+use crate::models::xfeat::{XFeatMatcher, XFeatParams};
+use crate::points::{PointsConfig, PointsMatcherKind};
 
 /// Which implementation of a part ran, as recorded in run.json / report.json.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -66,6 +74,12 @@ pub enum ModelError {
         kind: String,
         #[source]
         source: OnnxError,
+    },
+    #[error("opening {kind}: {source}")]
+    OpenMatcher {
+        kind: String,
+        #[source]
+        source: MatcherError,
     },
     #[error("{0}")]
     Other(String),
@@ -231,6 +245,128 @@ pub fn fetched_models_for_test(paths: &[&str]) -> Option<Vec<PathBuf>> {
     Some(found.into_iter().flatten().collect())
 }
 
+/// A matcher with the record of why it was chosen.
+pub struct BuiltMatcher {
+    pub matcher: Box<dyn Matcher>,
+    pub choice: ModelChoice,
+}
+
+fn builtin_matcher(cfg: &HommConfig) -> Box<dyn Matcher> {
+    Box::new(crate::models::matcher_builtin::BuiltinMatcher::new(
+        cfg.builtin_matcher.clone(),
+    ))
+}
+
+fn xfeat_matcher(
+    params: &XFeatParams,
+    setting: &str,
+    cache_images: usize,
+) -> Result<(Box<dyn Matcher>, PathBuf), ModelError> {
+    let path = locate(&params.weights).ok_or_else(|| ModelError::FileMissing {
+        setting: setting.into(),
+        kind: "xfeat".into(),
+        path: params.weights.clone(),
+    })?;
+    let params = XFeatParams {
+        weights: path.clone(),
+        ..params.clone()
+    };
+    let matcher = XFeatMatcher::new(&params)
+        .map_err(|source| ModelError::OpenMatcher {
+            kind: "XFeat".into(),
+            source,
+        })?
+        .with_cache_capacity(cache_images);
+    Ok((Box::new(matcher), path))
+}
+
+/// The matcher `homm.matcher` names (HoMM pairs adjacent views, so two cached images suffice).
+pub fn build_matcher(
+    cfg: &HommConfig,
+    session: &SessionOptions,
+) -> Result<Box<dyn Matcher>, ModelError> {
+    Ok(match cfg.matcher {
+        MatcherKind::Builtin => builtin_matcher(cfg),
+        MatcherKind::Xfeat => xfeat_matcher(&cfg.xfeat, "homm.matcher", 2)?.0,
+        MatcherKind::Loftr => Box::new(
+            crate::models::loftr::LoftrMatcher::open(&cfg.loftr, session).map_err(|source| {
+                ModelError::Open {
+                    kind: "the LoFTR export (homm.loftr.model)".into(),
+                    source,
+                }
+            })?,
+        ),
+    })
+}
+
+/// The matcher homer's own points are triangulated from (`points.matcher`; see the module
+/// header). Each view is matched with `points.neighbours` following ones, so XFeat keeps that
+/// many images' features.
+pub fn build_points_matcher(
+    points: &PointsConfig,
+    homm: &HommConfig,
+    session: &SessionOptions,
+) -> Result<BuiltMatcher, ModelError> {
+    let cache_images = points.neighbours.max(1) + 1;
+    let choice = |requested: &str, used: &str, files: Vec<PathBuf>, reason: String| ModelChoice {
+        part: "points matcher".into(),
+        requested: requested.into(),
+        used: used.into(),
+        files,
+        reason,
+    };
+    Ok(match points.matcher {
+        PointsMatcherKind::Builtin => BuiltMatcher {
+            matcher: builtin_matcher(homm),
+            choice: choice("builtin", "builtin", Vec::new(), "asked for".into()),
+        },
+        PointsMatcherKind::Xfeat => {
+            let (matcher, path) = xfeat_matcher(&points.xfeat, "points.matcher", cache_images)?;
+            BuiltMatcher {
+                matcher,
+                choice: choice("xfeat", "xfeat", vec![path], "asked for".into()),
+            }
+        }
+        PointsMatcherKind::Homm => {
+            let used = match homm.matcher {
+                MatcherKind::Builtin => "builtin",
+                MatcherKind::Xfeat => "xfeat",
+                MatcherKind::Loftr => "loftr",
+            };
+            BuiltMatcher {
+                matcher: build_matcher(homm, session)?,
+                choice: choice("homm", used, Vec::new(), "homm.matcher".into()),
+            }
+        }
+        PointsMatcherKind::Auto => match locate(&points.xfeat.weights) {
+            Some(_) => {
+                let (matcher, path) = xfeat_matcher(&points.xfeat, "points.matcher", cache_images)?;
+                BuiltMatcher {
+                    matcher,
+                    choice: choice(
+                        "auto",
+                        "xfeat",
+                        vec![path],
+                        "auto: XFeat weights present".into(),
+                    ),
+                }
+            }
+            None => BuiltMatcher {
+                matcher: builtin_matcher(homm),
+                choice: choice(
+                    "auto",
+                    "builtin",
+                    Vec::new(),
+                    format!(
+                        "XFeat weights {} not found (scripts/setup.sh fetches them)",
+                        points.xfeat.weights.display()
+                    ),
+                ),
+            },
+        },
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -259,5 +395,34 @@ mod tests {
             .unwrap()
             .to_string();
         assert!(err.contains("homm.sam2.encoder"), "{err}");
+    }
+
+    #[test]
+    fn points_matcher_auto_uses_xfeat_only_when_its_weights_are_there() {
+        let homm = HommConfig::default();
+        let mut points = PointsConfig::default();
+        points.xfeat.weights = "/nonexistent/xfeat.pt".into();
+        let built = build_points_matcher(&points, &homm, &SessionOptions::default()).unwrap();
+        assert_eq!(built.choice.used, "builtin");
+        assert_eq!(built.matcher.name(), "builtin-brief");
+        assert!(built.choice.reason.contains("/nonexistent/xfeat.pt"));
+        points.matcher = PointsMatcherKind::Xfeat;
+        let err = build_points_matcher(&points, &homm, &SessionOptions::default())
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            err.contains("/nonexistent/xfeat.pt") && err.contains("points.matcher"),
+            "{err}"
+        );
+        let weights = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join(crate::models::xfeat::DEFAULT_WEIGHTS);
+        if weights.is_file() {
+            points.matcher = PointsMatcherKind::Auto;
+            points.xfeat.weights = weights.clone();
+            let built = build_points_matcher(&points, &homm, &SessionOptions::default()).unwrap();
+            assert_eq!(built.choice.used, "xfeat");
+            assert_eq!(built.choice.files, vec![weights]);
+        }
     }
 }

@@ -5,12 +5,16 @@
 //! The poses are known, so no structure-from-motion is needed: views are matched pairwise
 //! along the capture (each with its next few neighbours, with the configured `Matcher`),
 //! matches that disagree with the pair's epipolar geometry are dropped, the remaining ones are
-//! chained into multi-view tracks (a union–find over the views' keypoints; a track that lands
-//! on two keypoints of one view is ambiguous and dropped), and each track is triangulated and
+//! chained into multi-view tracks (a union–find over the views' keypoints, joining the
+//! matches closest to their epipolar lines first and refusing a join that would put two
+//! keypoints of one view in a track: on repetitive texture a learned matcher's chains of
+//! matches otherwise merge into a few huge inconsistent tracks, and dropping those would drop
+//! most of the matches), and each track is triangulated and
 //! checked (`geometry::triangulate`: cheirality, reprojection error, parallax). Each point is
-//! coloured by the mean of its observed pixels. Splat training starts from these instead of
-//! random points, which on real captures is most of the difference between a sharp model and
-//! a blurred one full of floaters.
+//! coloured by the mean of its observed pixels. The matcher is XFeat when its weights were
+//! fetched (`points.matcher = "auto"`, chosen in `models::select`), else the built-in one.
+//! Splat training starts from these instead of random points, which on real captures is most
+//! of the difference between a sharp model and a blurred one full of floaters.
 
 pub mod ply;
 pub mod resolve;
@@ -27,15 +31,47 @@ use serde::{Deserialize, Serialize};
 use crate::geometry::triangulate::{Observation, Rejection, TriangulationChecks, triangulate};
 use crate::image::RgbImage;
 use crate::models::matcher::{Match, Matcher, MatcherError};
+use crate::models::xfeat::XFeatParams;
 use crate::scene::{Camera, Pose};
 
 /// A point and its colour: world position, RGB in [0, 1] (the trainer's `TrainInput::points`).
 pub type ColouredPoint = ([f32; 3], [f32; 3]);
 
+/// Which matcher finds the correspondences the points are triangulated from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PointsMatcherKind {
+    /// XFeat (with `points.xfeat`) when its weights are there, else the built-in matcher.
+    #[default]
+    Auto,
+    Xfeat,
+    /// The built-in matcher with `homm.builtin_matcher`'s settings.
+    Builtin,
+    /// Whatever `homm.matcher` names, with its settings.
+    Homm,
+}
+
+/// XFeat's settings for triangulation: the reference's 4096 keypoints and a lower detection
+/// threshold than HoMM's, since a point cloud wants every reliable keypoint and a homography
+/// only a few hundred, and Lowe's ratio test at 0.8 (COLMAP's default), since chained
+/// matches on repetitive texture make points at the wrong depth that no check rejects.
+pub fn points_xfeat_params() -> XFeatParams {
+    XFeatParams {
+        max_keypoints: 4096,
+        detection_threshold: 0.01,
+        max_ratio: 0.8,
+        ..XFeatParams::default()
+    }
+}
+
 /// Configuration section `[points]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PointsConfig {
+    /// The matcher (see [`PointsMatcherKind`]).
+    pub matcher: PointsMatcherKind,
+    /// XFeat's settings when it is the matcher.
+    pub xfeat: XFeatParams,
     /// Each view is matched with this many following views (capture order).
     pub neighbours: usize,
     /// Matches farther than this from their epipolar line (Sampson distance, pixels) are dropped.
@@ -58,6 +94,8 @@ pub struct PointsConfig {
 impl Default for PointsConfig {
     fn default() -> Self {
         Self {
+            matcher: PointsMatcherKind::Auto,
+            xfeat: points_xfeat_params(),
             neighbours: 3,
             max_epipolar_px: 2.0,
             max_reprojection_px: 2.0,
@@ -86,7 +124,11 @@ pub struct TriangulationStats {
     pub matches: usize,
     pub epipolar_inliers: usize,
     pub tracks: usize,
-    pub ambiguous_tracks: usize,
+    /// Matches not joined into a track because the track already held another keypoint of
+    /// one of the two views.
+    pub conflicting_matches: usize,
+    /// Tracks that failed the reprojection check and passed it without one observation.
+    pub dropped_observations: usize,
     pub points: usize,
     pub rejected_degenerate: usize,
     pub rejected_cheirality: usize,
@@ -162,11 +204,21 @@ fn key(view: usize, p: [f32; 2]) -> KeypointKey {
     (view, p[0].to_bits(), p[1].to_bits())
 }
 
-struct UnionFind {
+/// A union–find over keypoints whose sets never hold two keypoints of one view: each root
+/// keeps the sorted views of its set.
+struct TrackSets {
     parent: Vec<usize>,
+    views: Vec<Vec<usize>>,
 }
 
-impl UnionFind {
+impl TrackSets {
+    fn new(keypoint_views: impl Iterator<Item = usize>) -> Self {
+        let views: Vec<Vec<usize>> = keypoint_views.map(|v| vec![v]).collect();
+        Self {
+            parent: (0..views.len()).collect(),
+            views,
+        }
+    }
     fn find(&mut self, mut i: usize) -> usize {
         while self.parent[i] != i {
             self.parent[i] = self.parent[self.parent[i]];
@@ -174,11 +226,33 @@ impl UnionFind {
         }
         i
     }
-    fn union(&mut self, a: usize, b: usize) {
+    /// Joins the sets of `a` and `b` unless they share a view; false when refused.
+    fn join(&mut self, a: usize, b: usize) -> bool {
         let (ra, rb) = (self.find(a), self.find(b));
-        if ra != rb {
-            self.parent[ra.max(rb)] = ra.min(rb);
+        if ra == rb {
+            return true;
         }
+        let (va, vb) = (&self.views[ra], &self.views[rb]);
+        let (mut i, mut j) = (0, 0);
+        while i < va.len() && j < vb.len() {
+            match va[i].cmp(&vb[j]) {
+                std::cmp::Ordering::Equal => return false,
+                std::cmp::Ordering::Less => i += 1,
+                std::cmp::Ordering::Greater => j += 1,
+            }
+        }
+        // The larger set's root survives, so a keypoint's path to its root stays short.
+        let (keep, gone) = if va.len() >= vb.len() {
+            (ra, rb)
+        } else {
+            (rb, ra)
+        };
+        let moved = std::mem::take(&mut self.views[gone]);
+        let kept = &mut self.views[keep];
+        kept.extend(moved);
+        kept.sort_unstable();
+        self.parent[gone] = keep;
+        true
     }
 }
 
@@ -198,6 +272,9 @@ fn sample(image: &RgbImage, p: [f64; 2]) -> [f32; 3] {
         top * (1.0 - fy) + bottom * fy
     })
 }
+
+/// A pair of views and its matches that passed the epipolar test, with their Sampson distance.
+type VerifiedPair = (usize, usize, Vec<(Match, f64)>);
 
 /// Matches, tracks and triangulates `views` (in capture order).
 pub fn triangulate_views(
@@ -232,7 +309,7 @@ pub fn triangulate_views(
         ..Default::default()
     };
     // Pairs in order (the matcher's per-image cache then hits for consecutive pairs).
-    let mut verified: Vec<(usize, usize, Vec<Match>)> = Vec::new();
+    let mut verified: Vec<VerifiedPair> = Vec::new();
     for &(a, b) in &pairs {
         if let Some(bar) = &bar {
             bar.inc(1);
@@ -251,9 +328,13 @@ pub fn triangulate_views(
             stats.pairs_failed += 1;
             continue;
         };
-        let inliers: Vec<Match> = matches
+        let inliers: Vec<(Match, f64)> = matches
             .into_iter()
-            .filter(|m| sampson_px(&f, m) <= cfg.max_epipolar_px)
+            .map(|m| {
+                let d = sampson_px(&f, &m);
+                (m, d)
+            })
+            .filter(|(_, d)| *d <= cfg.max_epipolar_px)
             .collect();
         stats.epipolar_inliers += inliers.len();
         verified.push((a, b, inliers));
@@ -261,7 +342,7 @@ pub fn triangulate_views(
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
-    // Tracks: union–find over keypoints.
+    // Tracks: union–find over keypoints, best matches (nearest their epipolar line) first.
     let mut ids: HashMap<KeypointKey, usize> = HashMap::new();
     let mut pixels: Vec<(usize, [f64; 2])> = Vec::new();
     let mut id_of = |view: usize, p: [f32; 2], pixels: &mut Vec<(usize, [f64; 2])>| {
@@ -272,21 +353,23 @@ pub fn triangulate_views(
     };
     let mut edges = Vec::new();
     for (a, b, matches) in &verified {
-        for m in matches {
+        for (m, d) in matches {
             let ia = id_of(*a, m.a, &mut pixels);
             let ib = id_of(*b, m.b, &mut pixels);
-            edges.push((ia, ib));
+            edges.push((*d, ia, ib));
         }
     }
-    let mut uf = UnionFind {
-        parent: (0..pixels.len()).collect(),
-    };
-    for (a, b) in edges {
-        uf.union(a, b);
+    // A stable sort: equal distances keep the pairs' order, so the tracks are deterministic.
+    edges.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut sets = TrackSets::new(pixels.iter().map(|p| p.0));
+    for (_, a, b) in edges {
+        if !sets.join(a, b) {
+            stats.conflicting_matches += 1;
+        }
     }
     let mut tracks: HashMap<usize, Vec<usize>> = HashMap::new();
     for i in 0..pixels.len() {
-        let root = uf.find(i);
+        let root = sets.find(i);
         tracks.entry(root).or_default().push(i);
     }
     let min_views = cfg.min_track_views.max(2);
@@ -298,17 +381,11 @@ pub fn triangulate_views(
     tracks.iter_mut().for_each(|t| t.sort_unstable());
     tracks.sort_unstable();
     stats.tracks = tracks.len();
+    let stats_dropped = std::sync::atomic::AtomicUsize::new(0);
     let results: Vec<Result<(Vec<usize>, crate::geometry::triangulate::Triangulated), Rejection>> =
         tracks
             .par_iter()
-            .filter_map(|track| {
-                let mut seen_views: Vec<usize> = track.iter().map(|&i| pixels[i].0).collect();
-                seen_views.sort_unstable();
-                seen_views.dedup();
-                // Two keypoints of one view in one track: the chain of matches is inconsistent.
-                if seen_views.len() != track.len() {
-                    return None;
-                }
+            .map(|track| {
                 let obs: Vec<Observation> = track
                     .iter()
                     .map(|&i| {
@@ -324,10 +401,24 @@ pub fn triangulate_views(
                     max_reprojection_px: cfg.max_reprojection_px,
                     min_parallax_deg: cfg.min_parallax_deg,
                 };
-                Some(triangulate(&obs, &checks).map(|t| (track.clone(), t)))
+                match triangulate(&obs, &checks) {
+                    Err(Rejection::Reprojection) if track.len() > min_views => {
+                        // One wrong keypoint in a long track (a match that passed its pair's
+                        // epipolar test by lying along the line): the track without it.
+                        drop_one_observation(&obs, &checks)
+                            .map(|(left_out, t)| {
+                                let mut shorter = track.clone();
+                                shorter.remove(left_out);
+                                stats_dropped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                                (shorter, t)
+                            })
+                            .ok_or(Rejection::Reprojection)
+                    }
+                    r => r.map(|t| (track.clone(), t)),
+                }
             })
             .collect();
-    stats.ambiguous_tracks = stats.tracks - results.len();
+    stats.dropped_observations = stats_dropped.into_inner();
     let mut kept = Vec::new();
     for r in results {
         match r {
@@ -380,10 +471,32 @@ pub fn triangulate_views(
     Ok(TriangulatedPoints { points, stats })
 }
 
+/// Bumped when the same matches would make different points, so older caches are not reused.
+const TRIANGULATION_VERSION: u64 = 3;
+
+/// The track without the observation whose removal leaves the smallest mean reprojection
+/// error, among those that pass every check; the index left out.
+fn drop_one_observation(
+    obs: &[Observation<'_>],
+    checks: &TriangulationChecks,
+) -> Option<(usize, crate::geometry::triangulate::Triangulated)> {
+    (0..obs.len())
+        .filter_map(|left_out| {
+            let rest: Vec<Observation> = obs
+                .iter()
+                .enumerate()
+                .filter(|&(i, _)| i != left_out)
+                .map(|(_, o)| *o)
+                .collect();
+            triangulate(&rest, checks).ok().map(|t| (left_out, t))
+        })
+        .min_by(|a, b| a.1.mean_error_px.total_cmp(&b.1.mean_error_px))
+}
+
 /// A content key for a set of posed images and settings: cached points are reused only for the
 /// same images, cameras, poses, matcher and configuration.
 pub fn cache_key(views: &[PosedImage<'_>], matcher_name: &str, cfg: &PointsConfig) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ TRIANGULATION_VERSION;
     let mut mix = |v: u64| {
         h ^= v;
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
@@ -575,6 +688,94 @@ mod tests {
         assert!(s.points > 250, "{s:?}");
         assert!(
             wrong * 50 < s.points,
+            "{wrong} stray points of {}",
+            s.points
+        );
+    }
+
+    #[test]
+    fn track_sets_refuse_two_keypoints_of_one_view() {
+        // Keypoints 0, 1 in view 0; 2 in view 1; 3 in view 2.
+        let mut sets = TrackSets::new([0, 0, 1, 2].into_iter());
+        assert!(sets.join(0, 2));
+        assert!(sets.join(2, 3));
+        assert!(
+            !sets.join(1, 3),
+            "keypoint 1 would share a track with keypoint 0"
+        );
+        assert!(sets.join(3, 0), "already one track");
+        assert_ne!(sets.find(1), sets.find(0));
+        assert_eq!(sets.find(3), sets.find(0));
+    }
+
+    /// The oracle's matches plus, for every point, a wrong match to the true keypoint of another
+    /// point that lies close to its epipolar line (repetitive texture: right-looking, wrong).
+    struct RepetitiveMatcher(OracleMatcher);
+
+    impl Matcher for RepetitiveMatcher {
+        fn name(&self) -> &str {
+            "repetitive"
+        }
+        fn match_pair(&self, a: &RgbImage, b: &RgbImage) -> Result<Vec<Match>, MatcherError> {
+            let o = &self.0;
+            let (va, vb) = (o.view_of(a), o.view_of(b));
+            let views = posed(o);
+            let f = fundamental(&views[va], &views[vb]).expect("a baseline");
+            let seen: Vec<([f32; 2], [f32; 2])> = o
+                .points
+                .iter()
+                .filter_map(|p| Some((o.project(va, p)?, o.project(vb, p)?)))
+                .collect();
+            let mut out: Vec<Match> = Vec::new();
+            for (i, &(pa, pb)) in seen.iter().enumerate() {
+                out.push(Match {
+                    a: pa,
+                    b: pb,
+                    score: 1.0,
+                });
+                let wrong = seen
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, _)| j != i)
+                    .map(|(_, &(_, qb))| {
+                        let m = Match {
+                            a: pa,
+                            b: qb,
+                            score: 1.0,
+                        };
+                        (sampson_px(&f, &m), m)
+                    })
+                    .min_by(|x, y| x.0.total_cmp(&y.0));
+                if let Some((d, m)) = wrong
+                    && d > 0.01
+                    && d < 1.5
+                {
+                    out.push(m);
+                }
+            }
+            Ok(out)
+        }
+    }
+
+    #[test]
+    fn wrong_matches_near_their_epipolar_line_do_not_break_the_tracks() {
+        let m = RepetitiveMatcher(oracle(0));
+        let views = posed(&m.0);
+        let out = triangulate_views(&views, &m, &PointsConfig::default(), false).unwrap();
+        let s = &out.stats;
+        assert!(s.conflicting_matches > 50, "{s:?}");
+        assert!(s.points > 250, "{s:?}");
+        assert!(s.mean_track_length > 4.0, "{s:?}");
+        let wrong = out
+            .points
+            .iter()
+            .filter(|(p, _)| {
+                let p = Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                m.0.points.iter().all(|q| (q - p).norm() > 0.05)
+            })
+            .count();
+        assert!(
+            wrong * 20 < s.points,
             "{wrong} stray points of {}",
             s.points
         );

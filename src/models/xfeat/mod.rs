@@ -41,6 +41,11 @@ pub struct XFeatParams {
     pub detection_threshold: f32,
     /// Smallest cosine similarity of an accepted match.
     pub min_cossim: f32,
+    /// Lowe's ratio test on descriptor distances: a match is kept only when its distance is
+    /// below this fraction of the distance to the second-best candidate (1 = off). Repetitive
+    /// texture gives several equally good candidates; chained along a capture, such matches
+    /// triangulate into consistent points at the wrong depth.
+    pub max_ratio: f32,
 }
 
 impl Default for XFeatParams {
@@ -51,6 +56,7 @@ impl Default for XFeatParams {
             max_keypoints: 2048,
             detection_threshold: 0.05,
             min_cossim: 0.82,
+            max_ratio: 1.0,
         }
     }
 }
@@ -100,6 +106,13 @@ impl XFeatMatcher {
             params: params.clone(),
             cache: FeatureCache::new(2),
         })
+    }
+
+    /// Keeps the features of the last `images` images instead of two (a view matched with
+    /// several neighbours in turn is then described once).
+    pub fn with_cache_capacity(mut self, images: usize) -> Self {
+        self.cache = FeatureCache::new(images.max(1));
+        self
     }
 
     /// `DEFAULT_WEIGHTS` under `root`.
@@ -198,30 +211,58 @@ impl XFeatMatcher {
             .into_data()
             .try_to_vec::<f32>()
             .map_err(|e| MatcherError::Inference(format!("{e:?}")))?;
-        let mut best_col = vec![(f32::NEG_INFINITY, 0usize); na];
-        let mut best_row = vec![(f32::NEG_INFINITY, 0usize); nb];
-        for i in 0..na {
-            for j in 0..nb {
-                let s = sim[i * nb + j];
-                if s > best_col[i].0 {
-                    best_col[i] = (s, j);
-                }
-                if s > best_row[j].0 {
-                    best_row[j] = (s, i);
-                }
+        Ok(
+            mutual_matches(&sim, na, nb, self.params.min_cossim, self.params.max_ratio)
+                .into_iter()
+                .map(|(i, j, s)| Match {
+                    a: a.points[i],
+                    b: b.points[j],
+                    score: s,
+                })
+                .collect(),
+        )
+    }
+}
+
+/// Mutual nearest neighbours `(row, column, cosine)` of a row-major `na × nb` cosine-similarity
+/// matrix of unit descriptors, above `min_cossim` and passing the ratio test (`max_ratio`, on
+/// distances sqrt(2 − 2 cos); 1 or more = off).
+fn mutual_matches(
+    sim: &[f32],
+    na: usize,
+    nb: usize,
+    min_cossim: f32,
+    max_ratio: f32,
+) -> Vec<(usize, usize, f32)> {
+    let distance = |cos: f32| (2.0 - 2.0 * cos).max(0.0).sqrt();
+    let mut best_col = vec![(f32::NEG_INFINITY, 0usize); na];
+    let mut second_col = vec![f32::NEG_INFINITY; na];
+    let mut best_row = vec![(f32::NEG_INFINITY, 0usize); nb];
+    for i in 0..na {
+        for j in 0..nb {
+            let s = sim[i * nb + j];
+            if s > best_col[i].0 {
+                second_col[i] = best_col[i].0;
+                best_col[i] = (s, j);
+            } else if s > second_col[i] {
+                second_col[i] = s;
+            }
+            if s > best_row[j].0 {
+                best_row[j] = (s, i);
             }
         }
-        Ok(best_col
-            .iter()
-            .enumerate()
-            .filter(|&(i, &(s, j))| best_row[j].1 == i && s > self.params.min_cossim)
-            .map(|(i, &(s, j))| Match {
-                a: a.points[i],
-                b: b.points[j],
-                score: s,
-            })
-            .collect())
     }
+    let passes_ratio = |i: usize, s: f32| {
+        max_ratio >= 1.0
+            || second_col[i] == f32::NEG_INFINITY
+            || distance(s) < max_ratio * distance(second_col[i])
+    };
+    best_col
+        .iter()
+        .enumerate()
+        .filter(|&(i, &(s, j))| best_row[j].1 == i && s > min_cossim && passes_ratio(i, s))
+        .map(|(i, &(s, j))| (i, j, s))
+        .collect()
 }
 
 impl Matcher for XFeatMatcher {
@@ -390,6 +431,18 @@ fn sample_bicubic(map: &[f32], w: usize, h: usize, u: f64, t: f64) -> [f32; DIM]
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn ratio_test_drops_matches_with_a_close_second_candidate() {
+        // Row 0 has one clear partner (column 0); row 1 two near-equal ones (columns 1, 2),
+        // as on repetitive texture.
+        let sim = [0.99, 0.10, 0.20, 0.10, 0.95, 0.94];
+        let all = super::mutual_matches(&sim, 2, 3, 0.82, 1.0);
+        assert_eq!(all, vec![(0, 0, 0.99), (1, 1, 0.95)]);
+        let unique = super::mutual_matches(&sim, 2, 3, 0.82, 0.8);
+        assert_eq!(unique, vec![(0, 0, 0.99)]);
+        assert!(super::mutual_matches(&sim, 2, 3, 0.97, 1.0).len() == 1);
+    }
+
     use super::*;
     use crate::geometry::{RansacParams, estimate_homography};
     use crate::models::matcher_builtin::testing::textured;
