@@ -55,13 +55,15 @@ impl ModelChoice {
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
     #[error(
-        "{setting} = \"{kind}\" needs {} but it is not there; run scripts/setup.sh (scripts/fetch_models.sh fetches it)",
+        "{setting} = \"{kind}\" needs {} but it is not there; run scripts/setup.sh ({fetch} fetches it)",
         path.display()
     )]
     FileMissing {
         setting: String,
         kind: String,
         path: PathBuf,
+        /// The set-up step that fetches the file.
+        fetch: &'static str,
     },
     #[error("{setting} = \"{kind}\" needs {what}; set it in the configuration")]
     NotConfigured {
@@ -160,6 +162,7 @@ pub fn build_segmenter(
                     setting: "homm.segmenter".into(),
                     kind: "sam".into(),
                     path,
+                    fetch: "scripts/fetch_models.sh",
                 });
             }
             open_sam("asked for".into())
@@ -266,6 +269,7 @@ fn xfeat_matcher(
         setting: setting.into(),
         kind: "xfeat".into(),
         path: params.weights.clone(),
+        fetch: "scripts/fetch_xfeat.sh",
     })?;
     let params = XFeatParams {
         weights: path.clone(),
@@ -315,18 +319,27 @@ pub fn build_points_matcher(
         files,
         reason,
     };
-    Ok(match points.matcher {
-        PointsMatcherKind::Builtin => BuiltMatcher {
-            matcher: builtin_matcher(homm),
-            choice: choice("builtin", "builtin", Vec::new(), "asked for".into()),
-        },
-        PointsMatcherKind::Xfeat => {
-            let (matcher, path) = xfeat_matcher(&points.xfeat, "points.matcher", cache_images)?;
-            BuiltMatcher {
-                matcher,
-                choice: choice("xfeat", "xfeat", vec![path], "asked for".into()),
-            }
+    let xfeat_reason = match points.matcher {
+        PointsMatcherKind::Xfeat => Some("asked for".to_string()),
+        PointsMatcherKind::Auto if locate(&points.xfeat.weights).is_some() => {
+            Some("auto: XFeat weights present".to_string())
         }
+        _ => None,
+    };
+    let requested = match points.matcher {
+        PointsMatcherKind::Auto => "auto",
+        PointsMatcherKind::Xfeat => "xfeat",
+        PointsMatcherKind::Builtin => "builtin",
+        PointsMatcherKind::Homm => "homm",
+    };
+    if let Some(reason) = xfeat_reason {
+        let (matcher, path) = xfeat_matcher(&points.xfeat, "points.matcher", cache_images)?;
+        return Ok(BuiltMatcher {
+            matcher,
+            choice: choice(requested, "xfeat", vec![path], reason),
+        });
+    }
+    Ok(match points.matcher {
         PointsMatcherKind::Homm => {
             let used = match homm.matcher {
                 MatcherKind::Builtin => "builtin",
@@ -335,34 +348,25 @@ pub fn build_points_matcher(
             };
             BuiltMatcher {
                 matcher: build_matcher(homm, session)?,
-                choice: choice("homm", used, Vec::new(), "homm.matcher".into()),
+                choice: choice(requested, used, Vec::new(), "homm.matcher".into()),
             }
         }
-        PointsMatcherKind::Auto => match locate(&points.xfeat.weights) {
-            Some(_) => {
-                let (matcher, path) = xfeat_matcher(&points.xfeat, "points.matcher", cache_images)?;
-                BuiltMatcher {
-                    matcher,
-                    choice: choice(
-                        "auto",
-                        "xfeat",
-                        vec![path],
-                        "auto: XFeat weights present".into(),
-                    ),
-                }
-            }
-            None => BuiltMatcher {
-                matcher: builtin_matcher(homm),
-                choice: choice(
-                    "auto",
-                    "builtin",
-                    Vec::new(),
-                    format!(
-                        "XFeat weights {} not found (scripts/setup.sh fetches them)",
-                        points.xfeat.weights.display()
-                    ),
+        PointsMatcherKind::Builtin => BuiltMatcher {
+            matcher: builtin_matcher(homm),
+            choice: choice(requested, "builtin", Vec::new(), "asked for".into()),
+        },
+        // auto without the weights (xfeat itself returned above or failed in xfeat_matcher)
+        PointsMatcherKind::Auto | PointsMatcherKind::Xfeat => BuiltMatcher {
+            matcher: builtin_matcher(homm),
+            choice: choice(
+                requested,
+                "builtin",
+                Vec::new(),
+                format!(
+                    "XFeat weights {} not found (scripts/setup.sh fetches them)",
+                    points.xfeat.weights.display()
                 ),
-            },
+            ),
         },
     })
 }
@@ -412,7 +416,9 @@ mod tests {
             .unwrap()
             .to_string();
         assert!(
-            err.contains("/nonexistent/xfeat.pt") && err.contains("points.matcher"),
+            err.contains("/nonexistent/xfeat.pt")
+                && err.contains("points.matcher")
+                && err.contains("scripts/fetch_xfeat.sh"),
             "{err}"
         );
         let weights = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -431,18 +431,6 @@ fn sample_bicubic(map: &[f32], w: usize, h: usize, u: f64, t: f64) -> [f32; DIM]
 
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn ratio_test_drops_matches_with_a_close_second_candidate() {
-        // Row 0 has one clear partner (column 0); row 1 two near-equal ones (columns 1, 2),
-        // as on repetitive texture.
-        let sim = [0.99, 0.10, 0.20, 0.10, 0.95, 0.94];
-        let all = super::mutual_matches(&sim, 2, 3, 0.82, 1.0);
-        assert_eq!(all, vec![(0, 0, 0.99), (1, 1, 0.95)]);
-        let unique = super::mutual_matches(&sim, 2, 3, 0.82, 0.8);
-        assert_eq!(unique, vec![(0, 0, 0.99)]);
-        assert!(super::mutual_matches(&sim, 2, 3, 0.97, 1.0).len() == 1);
-    }
-
     use super::*;
     use crate::geometry::{RansacParams, estimate_homography};
     use crate::models::matcher_builtin::testing::textured;
@@ -456,6 +444,18 @@ mod tests {
             path.display()
         );
         path
+    }
+
+    #[test]
+    fn ratio_test_drops_matches_with_a_close_second_candidate() {
+        // Row 0 has one clear partner (column 0); row 1 two near-equal ones (columns 1, 2),
+        // as on repetitive texture.
+        let sim = [0.99, 0.10, 0.20, 0.10, 0.95, 0.94];
+        let all = mutual_matches(&sim, 2, 3, 0.82, 1.0);
+        assert_eq!(all, vec![(0, 0, 0.99), (1, 1, 0.95)]);
+        let unique = mutual_matches(&sim, 2, 3, 0.82, 0.8);
+        assert_eq!(unique, vec![(0, 0, 0.99)]);
+        assert_eq!(mutual_matches(&sim, 2, 3, 0.97, 1.0).len(), 1);
     }
 
     #[test]
