@@ -13,14 +13,12 @@
 
 use std::path::{Path, PathBuf};
 
-use burn::tensor::module::max_pool2d;
-use burn::tensor::ops::MaxPoolOptions;
-use burn::tensor::{Device, Tensor};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::nn::{ModelError, hwio_to_oihw, images_to_tensor, require_file, to_vec};
+use super::nn::{ModelError, hwio_to_oihw, require_file};
 use super::pickle::{self, Value};
-use crate::cnn::Conv2d as Conv;
+use crate::cnn::{Conv2d as Conv, FeatureMap, PoolKind};
 use crate::image::RgbImage;
 
 /// The backbone LPIPS compares features of.
@@ -74,13 +72,12 @@ enum Stage {
     Tap,
 }
 
-/// A loaded LPIPS network on burn's flex CPU device.
+/// A loaded LPIPS network (its layers are `crate::cnn`'s, on the CPU).
 pub struct Lpips {
     net: LpipsNet,
-    device: Device,
     stages: Vec<Stage>,
-    /// `[1, C, 1, 1]` weights of the five lin layers.
-    lins: Vec<Tensor<4>>,
+    /// Per-channel weights of the five lin layers.
+    lins: Vec<Vec<f32>>,
     path: PathBuf,
 }
 
@@ -155,7 +152,6 @@ impl Lpips {
             source,
         })?;
         let root = pickle::parse(&bytes).map_err(|e| ModelError::bad(path, e.to_string()))?;
-        let device = Device::flex();
         let (stages, channels) = match net {
             LpipsNet::Alex => {
                 let g = "AlexNet_0";
@@ -221,14 +217,10 @@ impl Lpips {
                     format!("{group}/Conv_0/kernel has shape {:?}", k.shape),
                 ));
             }
-            lins.push(Tensor::from_data(
-                burn::tensor::TensorData::new(k.data, [1, c, 1, 1]),
-                &device,
-            ));
+            lins.push(k.data);
         }
         Ok(Self {
             net,
-            device,
             stages,
             lins,
             path: path.to_path_buf(),
@@ -240,14 +232,12 @@ impl Lpips {
     }
 
     /// The five compared feature maps of a batch already in the network's input scale.
-    fn features(&self, mut x: Tensor<4>) -> Vec<Tensor<4>> {
+    fn features(&self, mut x: FeatureMap) -> Vec<FeatureMap> {
         let mut taps = Vec::with_capacity(5);
         for stage in &self.stages {
             match stage {
-                Stage::Conv(c) => x = c.forward(x),
-                Stage::Pool(k, s) => {
-                    x = max_pool2d(x, MaxPoolOptions::new([*k, *k]).with_stride([*s, *s]))
-                }
+                Stage::Conv(c) => x = c.apply(&x),
+                Stage::Pool(k, s) => x = x.pool(PoolKind::Max, *k, *s, 0),
                 Stage::Tap => taps.push(x.clone()),
             }
         }
@@ -288,33 +278,67 @@ impl Lpips {
                 height: h,
             });
         }
-        let all: Vec<&RgbImage> = a.iter().chain(b).copied().collect();
-        // [0, 1] → [−1, 1] → the scaling layer, per channel.
-        let x = images_to_tensor(&all, &self.device, |v| v * 2.0 - 1.0);
-        let shift = Tensor::<1>::from_floats(SHIFT, &self.device).reshape([1, 3, 1, 1]);
-        let scale = Tensor::<1>::from_floats(SCALE, &self.device).reshape([1, 3, 1, 1]);
-        let x = (x - shift) / scale;
-        let mut total: Option<Tensor<4>> = None;
-        for (f, lin) in self.features(x).into_iter().zip(&self.lins) {
-            let norm = f.clone().powi_scalar(2).sum_dim(1).sqrt() + NORM_EPS;
-            let unit = f / norm;
-            let f0 = unit.clone().narrow(0, 0, n);
-            let f1 = unit.narrow(0, n, n);
-            let d = (f0 - f1).powi_scalar(2);
-            // The lin layer is a 1×1 conv without bias: a weighted sum over channels.
-            let weighted = (d * lin.clone()).sum_dim(1);
-            let layer = weighted.mean_dim(2).mean_dim(3);
-            total = Some(match total {
-                Some(t) => t + layer,
-                None => layer,
-            });
+        // [0, 1] → [−1, 1] → the scaling layer, per channel; homer's images are pixel-major.
+        let (w, h) = (w as usize, h as usize);
+        let mut data = Vec::with_capacity(2 * n * h * w * 3);
+        for img in a.iter().chain(b) {
+            data.extend(
+                img.pixels()
+                    .flat_map(|p| (0..3).map(move |c| (p.0[c] * 2.0 - 1.0 - SHIFT[c]) / SCALE[c])),
+            );
         }
-        let total = total.ok_or_else(|| ModelError::Output("no LPIPS layers".into()))?;
-        Ok(to_vec(total)?.into_iter().map(f64::from).collect())
+        let x = FeatureMap {
+            data,
+            n: 2 * n,
+            h,
+            w,
+            channels: 3,
+        };
+        let mut total = vec![0.0f64; n];
+        let taps = self.features(x);
+        if taps.len() != self.lins.len() {
+            return Err(ModelError::Output(
+                "LPIPS layers and lin weights differ".into(),
+            ));
+        }
+        for (f, lin) in taps.iter().zip(&self.lins) {
+            let c = f.channels;
+            let plane = f.h * f.w * c;
+            for (pair, sum) in total.iter_mut().enumerate() {
+                let f0 = &f.data[pair * plane..(pair + 1) * plane];
+                let f1 = &f.data[(n + pair) * plane..(n + pair + 1) * plane];
+                let layer: f64 = f0
+                    .par_chunks(c * 256)
+                    .zip(f1.par_chunks(c * 256))
+                    .map(|(p0, p1)| {
+                        p0.chunks_exact(c)
+                            .zip(p1.chunks_exact(c))
+                            .map(|(u, v)| f64::from(weighted_unit_distance(u, v, lin)))
+                            .sum::<f64>()
+                    })
+                    .sum();
+                *sum += layer / (f.h * f.w) as f64;
+            }
+        }
+        Ok(total)
     }
 
     /// LPIPS distance of two images of the same size.
     pub fn distance(&self, a: &RgbImage, b: &RgbImage) -> Result<f64, ModelError> {
         Ok(self.distances(&[a], &[b])?[0])
     }
+}
+
+/// One pixel's term: `Σ_c lin_c (u_c/(‖u‖ + ε) − v_c/(‖v‖ + ε))²`, in f32 as the reference.
+fn weighted_unit_distance(u: &[f32], v: &[f32], lin: &[f32]) -> f32 {
+    let norm = |x: &[f32]| x.iter().map(|a| a * a).sum::<f32>().sqrt() + NORM_EPS;
+    let (nu, nv) = (norm(u), norm(v));
+    u.iter()
+        .zip(v)
+        .zip(lin)
+        .map(|((a, b), l)| {
+            let d = a / nu - b / nv;
+            l * d * d
+        })
+        .sum()
 }
