@@ -40,9 +40,9 @@ fn nerf_train_render_eval_and_resume() {
         "--views",
         "6",
         "--width",
-        "40",
+        "48",
         "--height",
-        "30",
+        "36",
         "--objects",
         "0",
     ]);
@@ -77,10 +77,33 @@ fn nerf_train_render_eval_and_resume() {
         ok(&refs);
     };
     train("20", false);
-    for f in ["model", "metrics.json", "run.json", "checkpoint.bin"] {
+    for f in [
+        "model",
+        "metrics.json",
+        "run.json",
+        "checkpoint.bin",
+        "report.html",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     let metrics = json(&out.join("metrics.json"));
+    // The splat backend's scores: LPIPS and FID/KID keys (null where a set is too small or the
+    // weights are absent), the protocol and per-view records with the box scores.
+    for key in ["lpips", "fid", "kid", "bbox_psnr"] {
+        assert!(metrics.get(key).is_some(), "metrics.json lacks {key}");
+    }
+    assert!(metrics["scores"]["protocol"].is_object() || metrics["scores"]["protocol"].is_string());
+    assert_eq!(metrics["per_view"].as_array().map(Vec::len), Some(2));
+    let alexnet = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/.cache/models/lpips/alexnet.ckpt"
+    );
+    if Path::new(alexnet).is_file() {
+        let lpips = metrics["lpips"]
+            .as_f64()
+            .expect("LPIPS scored when its weights are present");
+        assert!((0.0..=1.5).contains(&lpips), "LPIPS {lpips}");
+    }
     assert_eq!(metrics["steps"], 20);
     assert_eq!(metrics["backend"], "nerf");
     assert_eq!(metrics["test_views"], 2);
@@ -92,7 +115,7 @@ fn nerf_train_render_eval_and_resume() {
     assert_eq!(renders.len(), 2);
     for r in &renders {
         let img = homer::image::load_rgb(r).unwrap();
-        assert_eq!(img.dimensions(), (40, 30), "{}", r.display());
+        assert_eq!(img.dimensions(), (48, 36), "{}", r.display());
     }
     let run = json(&out.join("run.json"));
     assert!(
@@ -131,7 +154,7 @@ fn nerf_train_render_eval_and_resume() {
         &s(&scene.join("images_4")),
         "--out",
         &s(&scores),
-        // 40×30 views are below LPIPS' smallest input; this test checks the PSNR path.
+        // This test checks the PSNR path against the training's own scores.
         "--lpips",
         "off",
         "--fid",

@@ -1,7 +1,8 @@
 //! `homer train --backend nerf`: the same contract as the splat backend (same arguments,
 //! `--prompts` removal in memory, `--resume`), with the NeRF's outputs: OUT/model (the format
 //! of `homer::field::nerf::model`), OUT/renders/test/<name>.png at each held-out view's
-//! resolution, OUT/metrics.json, OUT/run.json and OUT/checkpoint.bin.
+//! resolution, OUT/metrics.json (scored as the splat backend's: PSNR, SSIM, LPIPS, FID/KID, full
+//! image and mask box), OUT/run.json, OUT/report.html and OUT/checkpoint.bin.
 
 use anyhow::Context;
 
@@ -22,6 +23,7 @@ pub(super) fn train_nerf_with_config(
     remove_if_prompted(config, args, &mut input, &mut report)?;
     let test_views = scene_input::views_from_scene(&scene, Split::Test, false)
         .context("reading the test views")?;
+    let test_masks = super::pages::test_masks(&scene)?;
     tracing::info!(
         train = input.views.len(),
         test = test_views.len(),
@@ -42,38 +44,30 @@ pub(super) fn train_nerf_with_config(
         .with_context(|| format!("writing {}", model_path.display()))?;
     let render_dir = args.out.join("renders").join("test");
     homer::fsutil::ensure_dir(&render_dir)?;
-    let mut per_view = Vec::new();
-    let (mut psnr_sum, mut ssim_sum) = (0.0, 0.0);
     report.stage("render test views", || -> anyhow::Result<()> {
         let bar = homer::progress::bar(test_views.len() as u64, "render");
         for v in &test_views {
             let img = render::render_image(&trained.model, &v.camera, &v.cam_to_world)
                 .with_context(|| format!("rendering {}", v.name))?;
-            let path = render_dir.join(render_name(&v.name));
-            homer::image::save_rgb(&img, &path)?;
-            // Scored as written (8-bit PNG), as the splat backend does.
-            let img = homer::image::load_rgb(&path)?;
-            let psnr =
-                homer::eval::psnr(&img, &v.image).with_context(|| format!("scoring {}", v.name))?;
-            let ssim =
-                homer::eval::ssim(&img, &v.image).with_context(|| format!("scoring {}", v.name))?;
-            psnr_sum += psnr;
-            ssim_sum += ssim;
-            per_view.push(serde_json::json!({ "name": v.name, "psnr": psnr, "ssim": ssim }));
+            homer::image::save_rgb(&img, &render_dir.join(render_name(&v.name)))?;
             bar.inc(1);
         }
         bar.finish_and_clear();
         Ok(())
     })?;
-    let n = test_views.len().max(1) as f64;
+    // Scored as written (8-bit PNG) with the splat backend's protocol and scorer.
+    let scores = report
+        .stage("score test views", || {
+            super::pages::score_test_renders(&test_views, &test_masks, &render_dir, &config.eval)
+        })
+        .context("scoring the test views")?;
     let trained_steps = trained.steps_done - trained.resumed_from.unwrap_or(0);
-    let metrics = serde_json::json!({
-        "protocol": "held-out test views, full image, rendered PNG (8-bit) against the source image",
+    let mut metrics = serde_json::json!({
+        "protocol": "held-out test views, rendered PNG (8-bit) against the source image; full image and inside the bounding box of the view's mask (see scores.protocol)",
         "backend": "nerf",
         "test_views": test_views.len(),
-        "psnr": if test_views.is_empty() { None } else { Some(psnr_sum / n) },
-        "ssim": if test_views.is_empty() { None } else { Some(ssim_sum / n) },
-        "per_view": per_view,
+        "per_view": &scores.images,
+        "scores": &scores,
         "steps": trained.steps_done,
         "rays_per_batch": cfg.rays_per_batch,
         "train_seconds": trained.seconds,
@@ -82,28 +76,42 @@ pub(super) fn train_nerf_with_config(
         "resumed_from": trained.resumed_from,
         "skipped_steps": trained.skipped_steps,
     });
+    if let serde_json::Value::Object(map) = &mut metrics {
+        // psnr, ssim, lpips, bbox_*, fid, kid: null where absent (e.g. no test views).
+        let empty = test_views.is_empty();
+        map.extend(
+            scores
+                .summary()
+                .into_iter()
+                .map(|(k, v)| (k, if empty { serde_json::Value::Null } else { v })),
+        );
+    }
     homer::fsutil::write_json_atomic(&args.out.join("metrics.json"), &metrics)?;
     if let serde_json::Value::Object(map) = &metrics {
         for (k, v) in map {
-            if k != "per_view" {
+            if k != "per_view" && k != "scores" {
                 report.metric(k, v);
             }
         }
     }
     report.metric("history", &trained.history);
     report.write(&args.out.join("run.json"))?;
+    super::pages::train_page(
+        &args.out,
+        &report,
+        &scores,
+        &test_views,
+        &test_masks,
+        &render_dir,
+    )?;
     println!(
-        "trained the NeRF {} steps ({:.0} s); held-out PSNR {} SSIM {} over {} views -> {}",
+        "trained the NeRF {} steps ({:.0} s) -> {}",
         trained.steps_done,
         trained.seconds,
-        metrics["psnr"]
-            .as_f64()
-            .map_or("n/a".into(), |v| format!("{v:.2} dB")),
-        metrics["ssim"]
-            .as_f64()
-            .map_or("n/a".into(), |v| format!("{v:.4}")),
-        test_views.len(),
         args.out.display()
     );
+    if !test_views.is_empty() {
+        println!("held-out {}", scores.summary_line());
+    }
     Ok(metrics)
 }
