@@ -4,6 +4,8 @@
 # single (dev, optimised) profile.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# The shared build directory (CI and the other scripts build there; a plain target/ would rebuild burn).
+source scripts/env.sh
 cargo build --quiet --bin homer
 bin="${CARGO_TARGET_DIR:-target}/debug/homer"
 tmp="$(mktemp -d)"

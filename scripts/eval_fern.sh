@@ -7,6 +7,8 @@
 #   env: STEPS=7000 TIME_LIMIT=0 MAX_SPLATS=150000 CONFIG=configs/default.toml
 # The splat cap keeps a 7k-step run near an hour on two CPU cores; 504×378 views need no more.
 set -euo pipefail
+# The shared build directory (CI and the other scripts build there; a plain target/ would rebuild burn).
+source "$(dirname "$0")/env.sh"
 SCENE=${1:-../shared/data/llff_fern}
 OUT=${2:-/tmp/homer_fern}
 STEPS=${STEPS:-7000}

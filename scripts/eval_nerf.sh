@@ -8,6 +8,8 @@
 #   env: STEPS=2000 TIME_LIMIT=0 CONFIG=configs/fast.toml SEED=0 FERN=../shared/data/llff_fern
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# The shared build directory (CI and the other scripts build there; a plain target/ would rebuild burn).
+source scripts/env.sh
 WHAT=${1:?usage: scripts/eval_nerf.sh synth|fern [OUT_DIR]}
 OUT=${2:-/tmp/homer_nerf_$WHAT}
 STEPS=${STEPS:-2000}

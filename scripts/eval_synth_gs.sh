@@ -6,6 +6,8 @@
 #   scripts/eval_synth_gs.sh [OUT_DIR]     env: STEPS=1500 SEED=0
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# The shared build directory (CI and the other scripts build there; a plain target/ would rebuild burn).
+source scripts/env.sh
 OUT=${1:-/tmp/homer_synth_gs}
 STEPS=${STEPS:-1500}
 SEED=${SEED:-0}
