@@ -226,6 +226,48 @@ pub fn score_test_renders(
     Ok(homer::eval::score_render_files(&views, cfg, true)?)
 }
 
+/// Completes a training's `metrics.json`: the shared protocol line, the test views' scores
+/// (`per_view`, `scores`, and the summary keys psnr, ssim, lpips, bbox_*, fid, kid: null where
+/// there are no test views), writes it to `OUT/metrics.json` and copies the scalar entries into
+/// the run record. Both backends report through here, so their files agree key for key.
+pub fn write_train_metrics(
+    out: &Path,
+    metrics: &mut serde_json::Value,
+    scores: &EvalScores,
+    test_views: usize,
+    report: &mut RunReport,
+) -> anyhow::Result<()> {
+    let serde_json::Value::Object(map) = metrics else {
+        anyhow::bail!("training metrics must be a JSON object");
+    };
+    map.insert(
+        "protocol".into(),
+        "held-out test views, rendered PNG (8-bit) against the source image; full image and inside the bounding box of the view's mask (see scores.protocol)".into(),
+    );
+    map.insert("test_views".into(), test_views.into());
+    map.insert("per_view".into(), serde_json::to_value(&scores.images)?);
+    map.insert("scores".into(), serde_json::to_value(scores)?);
+    map.extend(scores.summary().into_iter().map(|(k, v)| {
+        (
+            k,
+            if test_views == 0 {
+                serde_json::Value::Null
+            } else {
+                v
+            },
+        )
+    }));
+    homer::fsutil::write_json_atomic(&out.join("metrics.json"), metrics)?;
+    if let serde_json::Value::Object(map) = &*metrics {
+        for (k, v) in map {
+            if k != "per_view" && k != "scores" {
+                report.metric(k, v);
+            }
+        }
+    }
+    Ok(())
+}
+
 /// `OUT/report.html` of `homer train`: scores, curves, test views, timings, and the camera-path
 /// preview when `OUT/renders/path/` holds frames.
 pub fn train_page(

@@ -147,10 +147,6 @@ pub(super) fn train_with_config(
         })
         .context("scoring the test views")?;
     let mut metrics = serde_json::json!({
-        "protocol": "held-out test views, rendered PNG (8-bit) against the source image; full image and inside the bounding box of the view's mask (see scores.protocol)",
-        "test_views": test_views.len(),
-        "per_view": &scores.images,
-        "scores": &scores,
         "steps": trained.steps_done,
         "splats": trained.splats.len(),
         "train_seconds": trained.seconds,
@@ -161,24 +157,13 @@ pub(super) fn train_with_config(
         "scene_scale": trained.scene_scale,
         "schedule": trained.schedule,
     });
-    if let serde_json::Value::Object(map) = &mut metrics {
-        // psnr, ssim, lpips, bbox_*, fid, kid: null where absent (e.g. no test views).
-        let empty = test_views.is_empty();
-        map.extend(
-            scores
-                .summary()
-                .into_iter()
-                .map(|(k, v)| (k, if empty { serde_json::Value::Null } else { v })),
-        );
-    }
-    homer::fsutil::write_json_atomic(&args.out.join("metrics.json"), &metrics)?;
-    if let serde_json::Value::Object(map) = &metrics {
-        for (k, v) in map {
-            if k != "per_view" && k != "scores" {
-                report.metric(k, v);
-            }
-        }
-    }
+    super::pages::write_train_metrics(
+        &args.out,
+        &mut metrics,
+        &scores,
+        test_views.len(),
+        &mut report,
+    )?;
     report.metric("history", &trained.history);
     report.write(&args.out.join("run.json"))?;
     super::pages::train_page(

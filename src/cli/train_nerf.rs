@@ -63,11 +63,7 @@ pub(super) fn train_nerf_with_config(
         .context("scoring the test views")?;
     let trained_steps = trained.steps_done - trained.resumed_from.unwrap_or(0);
     let mut metrics = serde_json::json!({
-        "protocol": "held-out test views, rendered PNG (8-bit) against the source image; full image and inside the bounding box of the view's mask (see scores.protocol)",
         "backend": "nerf",
-        "test_views": test_views.len(),
-        "per_view": &scores.images,
-        "scores": &scores,
         "steps": trained.steps_done,
         "rays_per_batch": cfg.rays_per_batch,
         "train_seconds": trained.seconds,
@@ -76,24 +72,13 @@ pub(super) fn train_nerf_with_config(
         "resumed_from": trained.resumed_from,
         "skipped_steps": trained.skipped_steps,
     });
-    if let serde_json::Value::Object(map) = &mut metrics {
-        // psnr, ssim, lpips, bbox_*, fid, kid: null where absent (e.g. no test views).
-        let empty = test_views.is_empty();
-        map.extend(
-            scores
-                .summary()
-                .into_iter()
-                .map(|(k, v)| (k, if empty { serde_json::Value::Null } else { v })),
-        );
-    }
-    homer::fsutil::write_json_atomic(&args.out.join("metrics.json"), &metrics)?;
-    if let serde_json::Value::Object(map) = &metrics {
-        for (k, v) in map {
-            if k != "per_view" && k != "scores" {
-                report.metric(k, v);
-            }
-        }
-    }
+    super::pages::write_train_metrics(
+        &args.out,
+        &mut metrics,
+        &scores,
+        test_views.len(),
+        &mut report,
+    )?;
     report.metric("history", &trained.history);
     report.write(&args.out.join("run.json"))?;
     super::pages::train_page(
