@@ -5,10 +5,13 @@
 //! steps; later steps skip the proposals' backward on most steps. The last columns time the
 //! main hash grid's forward and backward kernels alone for that batch's field samples.
 //!
-//! Run: `cargo bench --profile dev --bench nerf_step` (`NERF_BENCH_QUICK=1`: fast preset only).
+//! Run: `cargo bench --profile dev --bench nerf_step` (`NERF_BENCH_QUICK=1`: fast preset only;
+//! `NERF_BENCH_DEVICE=gpu` with `--features gpu`: the whole step on a wgpu adapter; the kernel
+//! columns stay the CPU kernels').
 
 use std::time::Instant;
 
+use homer::device::{DeviceRequest, select};
 use homer::field::nerf::hash::{self, GridLayout, GridSpec};
 use homer::field::nerf::{NerfConfig, train::train_nerf};
 use homer::image::RgbImage;
@@ -63,6 +66,17 @@ fn fast() -> NerfConfig {
 fn main() {
     let quick = std::env::var_os("NERF_BENCH_QUICK").is_some();
     let input = input();
+    let request = match std::env::var("NERF_BENCH_DEVICE").as_deref() {
+        Ok("gpu") => DeviceRequest::Gpu,
+        Ok("auto") => DeviceRequest::Auto,
+        _ => DeviceRequest::Cpu,
+    };
+    let device = select(request, true, "NeRF trainer").expect("the requested device");
+    println!("device: {}", device.description);
+    let opts = TrainOptions {
+        device,
+        ..Default::default()
+    };
     let presets: Vec<(&str, NerfConfig)> = if quick {
         vec![("fast", fast())]
     } else {
@@ -87,7 +101,7 @@ fn main() {
                 checkpoint_every: 0,
                 ..base.clone()
             };
-            let t = train_nerf(&input, &cfg, &TrainOptions::default()).expect("training runs");
+            let t = train_nerf(&input, &cfg, &opts).expect("training runs");
             let n = rays * cfg.field_samples;
             let pos: Vec<f32> = (0..n * 3).map(|_| rng.random_range(0.3..0.7)).collect();
             let t0 = Instant::now();

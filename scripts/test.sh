@@ -10,4 +10,12 @@ export HOMER_REQUIRE_ORT=1
 export HOMER_REQUIRE_BROWSER=1
 # Likewise the LPIPS/FID reference tests: set-up fetched their weights.
 export HOMER_REQUIRE_METRIC_WEIGHTS=1
-cargo test --locked "$@"
+# The GPU kernels (`--features gpu`) are built and checked wherever a Vulkan driver is installed
+# (set-up installs Mesa's lavapipe, which runs them on the CPU): one build covers every test.
+features=()
+if [ -z "${HOMER_NO_GPU:-}" ] && compgen -G "/usr/share/vulkan/icd.d/*.json" >/dev/null; then
+  features=(--features gpu)
+else
+  echo "test: no Vulkan driver (or HOMER_NO_GPU set): the GPU kernels are not built or tested" >&2
+fi
+cargo test --locked "${features[@]}" "$@"

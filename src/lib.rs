@@ -6,6 +6,7 @@
 
 pub mod cnn;
 pub mod config;
+pub mod device;
 pub mod eval;
 pub mod field;
 pub mod fsutil;

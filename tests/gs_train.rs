@@ -169,7 +169,7 @@ fn training_improves_held_out_psnr_and_resumes_from_a_checkpoint() {
         &TrainOptions {
             checkpoint: Some(ck.clone()),
             resume: true,
-            show_progress: false,
+            ..Default::default()
         },
     )
     .unwrap();

@@ -2,6 +2,7 @@
 //! splat model, 64×48): held-out PSNR must rise well above the untrained field's, a resumed run
 //! must continue from its checkpoint, and the saved model must render what training produced.
 
+use burn::tensor::Device;
 use homer::field::gs::sh;
 use homer::field::gs::splats::{SplatInit, Splats, logit};
 use homer::field::nerf::NerfConfig;
@@ -52,7 +53,7 @@ fn views(gt: &Splats, count: usize, phase: f64) -> Vec<TrainView> {
 fn held_out_psnr(model: &NerfModel, test: &[TrainView]) -> f64 {
     let (mut mse, mut n) = (0.0, 0.0);
     for v in test {
-        let img = render_image(model, &v.camera, &v.cam_to_world).unwrap();
+        let img = render_image(model, &v.camera, &v.cam_to_world, &Device::flex()).unwrap();
         for (a, b) in img.as_raw().iter().zip(v.image.as_raw()) {
             mse += ((a - b) as f64).powi(2);
             n += 1.0;
@@ -107,7 +108,7 @@ fn nerf_training_fits_held_out_views_and_resumes() {
         &TrainOptions {
             checkpoint: Some(ck.clone()),
             resume: true,
-            show_progress: false,
+            ..Default::default()
         },
     )
     .unwrap();
@@ -138,7 +139,59 @@ fn nerf_training_fits_held_out_views_and_resumes() {
     let path = dir.path().join("model");
     resumed.model.save(&path).unwrap();
     let loaded = NerfModel::load(&path).unwrap();
-    let a = render_image(&loaded, &test[0].camera, &test[0].cam_to_world).unwrap();
-    let b = render_image(&resumed.model, &test[0].camera, &test[0].cam_to_world).unwrap();
+    let cpu = Device::flex();
+    let a = render_image(&loaded, &test[0].camera, &test[0].cam_to_world, &cpu).unwrap();
+    let b = render_image(&resumed.model, &test[0].camera, &test[0].cam_to_world, &cpu).unwrap();
     assert_eq!(a.as_raw(), b.as_raw());
+}
+
+/// The same training on a wgpu adapter (lavapipe where there is no GPU) reaches the CPU's
+/// PSNR band: the hash-encoding kernels, the MLPs and the renderer on the device agree with
+/// flex closely enough that the optimisation follows the same course.
+#[cfg(feature = "gpu")]
+#[test]
+fn nerf_training_on_the_gpu_matches_the_cpu() {
+    use homer::device::{ComputeDevice, DeviceRequest, select};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+    let gt = ground_truth(&mut rng);
+    let input = TrainInput {
+        views: views(&gt, 24, 0.0),
+        points: Vec::new(),
+    };
+    let test = views(&gt, 3, 0.3);
+    let gpu = select(DeviceRequest::Gpu, true, "NeRF trainer").expect("a wgpu adapter");
+    let run = |device: ComputeDevice| {
+        let opts = TrainOptions {
+            device,
+            ..Default::default()
+        };
+        train_nerf(&input, &config(150), &opts).unwrap()
+    };
+    let on_gpu = run(gpu.clone());
+    let on_cpu = run(ComputeDevice::cpu());
+    let psnr_gpu = held_out_psnr(&on_gpu.model, &test);
+    let psnr_cpu = held_out_psnr(&on_cpu.model, &test);
+    eprintln!(
+        "150 steps: held-out PSNR {psnr_cpu:.2} dB on the CPU ({:.3} s/step), {psnr_gpu:.2} dB on {} \
+         ({:.3} s/step)",
+        on_cpu.seconds / 150.0,
+        gpu.description,
+        on_gpu.seconds / 150.0
+    );
+    assert!(psnr_gpu > 20.0, "gpu {psnr_gpu:.2} dB");
+    assert!(
+        (psnr_gpu - psnr_cpu).abs() < 1.0,
+        "cpu {psnr_cpu:.2} dB, gpu {psnr_gpu:.2} dB"
+    );
+    // Rendering on the device gives the CPU's image up to rounding.
+    let v = &test[0];
+    let a = render_image(&on_gpu.model, &v.camera, &v.cam_to_world, &gpu.device).unwrap();
+    let b = render_image(&on_gpu.model, &v.camera, &v.cam_to_world, &Device::flex()).unwrap();
+    let max_diff = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(max_diff <= 2.0 / 255.0, "render differs by {max_diff}");
 }

@@ -124,6 +124,7 @@ pub fn run(common: &CommonArgs, args: DemoArgs) -> anyhow::Result<()> {
         resume: false,
         ignore_masks: false,
         prompts: Some(prompts_path),
+        device: homer::device::DeviceRequest::Auto,
     };
     let train_metrics = report.stage("remove + train + render", || {
         train_with_config(&config, &train_args)

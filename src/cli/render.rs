@@ -68,8 +68,11 @@ pub(super) fn render_jobs(
                 homer::train::render_image(splats, *degree, camera, pose, background)
                     .with_context(|| format!("rendering {name}"))?
             }
-            Model::Nerf(nerf) => homer::field::nerf::render::render_image(nerf, camera, pose)
-                .with_context(|| format!("rendering {name}"))?,
+            Model::Nerf(nerf) => {
+                let cpu = burn::tensor::Device::flex();
+                homer::field::nerf::render::render_image(nerf, camera, pose, &cpu)
+                    .with_context(|| format!("rendering {name}"))?
+            }
         };
         homer::image::save_rgb(&img, &out.join(name))?;
         frames.push(img);

@@ -50,6 +50,10 @@ pub struct TrainArgs {
     /// Remove the prompted objects first (`homer remove`) and train on the inpainted views.
     #[arg(long)]
     pub prompts: Option<PathBuf>,
+    /// Where to train: `auto` takes a hardware GPU when homer is built with `--features gpu`
+    /// and the trainer has GPU kernels (the NeRF does; the splat trainer not yet).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub device: homer::device::DeviceRequest,
 }
 
 /// File name of a render for view `name`: its stem with `.png`.
@@ -110,10 +114,13 @@ pub(super) fn train_with_config(
         "scene loaded"
     );
     homer::fsutil::ensure_dir(&args.out)?;
+    let device = homer::device::select(args.device, false, "splat trainer")?;
+    report.metric("device", device.record(args.device));
     let opts = TrainOptions {
         checkpoint: Some(args.out.join("checkpoint.bin")),
         resume: args.resume,
         show_progress: true,
+        device,
     };
     let trained = report
         .stage("train", || train::train_gs(&input, cfg, &opts))

@@ -30,10 +30,14 @@ pub(super) fn train_nerf_with_config(
         "scene loaded"
     );
     homer::fsutil::ensure_dir(&args.out)?;
+    let device = homer::device::select(args.device, true, "NeRF trainer")?;
+    tracing::info!("training on {}", device.description);
+    report.metric("device", device.record(args.device));
     let opts = TrainOptions {
         checkpoint: Some(args.out.join("checkpoint.bin")),
         resume: args.resume,
         show_progress: true,
+        device,
     };
     let trained = report
         .stage("train", || nerf_train::train_nerf(&input, cfg, &opts))
@@ -47,8 +51,13 @@ pub(super) fn train_nerf_with_config(
     report.stage("render test views", || -> anyhow::Result<()> {
         let bar = homer::progress::bar(test_views.len() as u64, "render");
         for v in &test_views {
-            let img = render::render_image(&trained.model, &v.camera, &v.cam_to_world)
-                .with_context(|| format!("rendering {}", v.name))?;
+            let img = render::render_image(
+                &trained.model,
+                &v.camera,
+                &v.cam_to_world,
+                &opts.device.device,
+            )
+            .with_context(|| format!("rendering {}", v.name))?;
             homer::image::save_rgb(&img, &render_dir.join(render_name(&v.name)))?;
             bar.inc(1);
         }

@@ -215,6 +215,8 @@ pub struct TrainOptions {
     /// Continue from `checkpoint` (an error if it does not exist).
     pub resume: bool,
     pub show_progress: bool,
+    /// Where the tensors live; the splat trainer runs on the CPU only (`ComputeDevice::cpu`).
+    pub device: crate::device::ComputeDevice,
 }
 
 /// A sample of the training curve.
@@ -273,6 +275,8 @@ pub enum TrainError {
          gradient; lower the learning rates or check the input images"
     )]
     Diverged { step: u64, count: u32 },
+    #[error(transparent)]
+    Placement(#[from] crate::device::DeviceError),
     #[error("--resume: no checkpoint at {0}")]
     NoCheckpoint(PathBuf),
     #[error(transparent)]
@@ -558,6 +562,12 @@ pub fn train_gs(
 ) -> Result<Trained, TrainError> {
     if input.views.is_empty() {
         return Err(TrainError::NoViews);
+    }
+    if opts.device.is_gpu() {
+        return Err(crate::device::DeviceError::Unsupported {
+            what: "splat trainer".to_string(),
+        }
+        .into());
     }
     let device = training_device();
     let views: Vec<StepTarget> = input

@@ -18,6 +18,8 @@
 
 pub mod field;
 pub mod hash;
+#[cfg(feature = "gpu")]
+pub mod hash_gpu;
 pub mod model;
 pub mod op;
 pub mod render;

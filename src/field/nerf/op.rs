@@ -1,9 +1,11 @@
 //! The hash encoding as a burn custom operation with a hand-written autodiff backward.
 //!
-//! `HashEncodeOps` is a burn backend extension like the splat rasteriser's (`field::gs::op`):
-//! on `Flex` it runs the CPU kernel of `hash.rs`; on `Autodiff<Flex>` it records one graph
-//! node whose backward scatter-adds the output gradient into the table (`hash::backward`), so
-//! the MLPs after it are ordinary burn tensor code that autodiff differentiates end to end.
+//! `HashEncodeOps` is a burn backend extension like the splat rasteriser's (`field::gs::op`).
+//! Each device supplies two kernels through `HashKernels`: on `Flex` the CPU ones of `hash.rs`,
+//! and, built with `--features gpu`, on `Cube` (wgpu) the CubeCL ones of `hash_gpu.rs`. On
+//! `Autodiff<B>` the op records one graph node whose backward scatter-adds the output gradient
+//! into the table with that device's kernel, so the MLPs after it are ordinary burn tensor code
+//! that autodiff differentiates end to end, on whichever device the tensors live.
 //! Positions are constants of a step (the sampler makes them) and get no gradient.
 
 use std::sync::Arc;
@@ -22,7 +24,7 @@ use super::hash::{self, GridLayout};
 use crate::field::gs::op::{UnsupportedDevice, flex_values};
 
 /// The hash encoding as a burn backend extension (see the module header).
-#[backend_extension(Flex, Autodiff)]
+#[backend_extension(Flex, Cube: cfg(feature = "gpu"), Autodiff)]
 pub trait HashEncodeOps: Backend {
     /// Encodes `positions [N, 3]` (unit cube) with the flat `table [P]` laid out by `layout`;
     /// returns `[N, levels · features]`.
@@ -33,8 +35,48 @@ pub trait HashEncodeOps: Backend {
     ) -> FloatTensor<Self>;
 }
 
+/// The two kernels of one device: the forward and the table gradient. The autodiff node is
+/// written once over this trait, so each device adds only its kernels.
+pub trait HashKernels: Backend {
+    fn encode_forward(
+        layout: &GridLayout,
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+    ) -> FloatTensor<Self>;
+
+    /// The gradient `[P]` of the table for the output gradient `d_out [N, levels · features]`.
+    fn encode_backward(
+        layout: &GridLayout,
+        positions: FloatTensor<Self>,
+        d_out: FloatTensor<Self>,
+    ) -> FloatTensor<Self>;
+}
+
 fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(values, shape))
+}
+
+impl HashKernels for Flex {
+    fn encode_forward(
+        layout: &GridLayout,
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        let pos = flex_values(positions);
+        let n = pos.len() / 3;
+        let out = hash::forward(layout, &flex_values(table), &pos);
+        flex_tensor(out, vec![n, layout.out_dim()])
+    }
+
+    fn encode_backward(
+        layout: &GridLayout,
+        positions: FloatTensor<Self>,
+        d_out: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        let g = hash::backward(layout, &flex_values(positions), &flex_values(d_out));
+        let len = g.len();
+        flex_tensor(g, vec![len])
+    }
 }
 
 impl HashEncodeOps for Flex {
@@ -43,24 +85,51 @@ impl HashEncodeOps for Flex {
         positions: FloatTensor<Self>,
         layout: Arc<GridLayout>,
     ) -> FloatTensor<Self> {
-        let pos = flex_values(positions);
-        let n = pos.len() / 3;
-        let out = hash::forward(&layout, &flex_values(table), &pos);
-        flex_tensor(out, vec![n, layout.out_dim()])
+        Self::encode_forward(&layout, table, positions)
+    }
+}
+
+#[cfg(feature = "gpu")]
+impl HashKernels for burn::backend::Cube {
+    fn encode_forward(
+        layout: &GridLayout,
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        super::hash_gpu::encode(layout, table, positions)
+    }
+
+    fn encode_backward(
+        layout: &GridLayout,
+        positions: FloatTensor<Self>,
+        d_out: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        super::hash_gpu::backward(layout, positions, d_out)
+    }
+}
+
+#[cfg(feature = "gpu")]
+impl HashEncodeOps for burn::backend::Cube {
+    fn hash_encode(
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+        layout: Arc<GridLayout>,
+    ) -> FloatTensor<Self> {
+        Self::encode_forward(&layout, table, positions)
     }
 }
 
 #[derive(Debug)]
-struct HashState {
+struct HashState<B: Backend> {
     layout: Arc<GridLayout>,
-    positions: Vec<f32>,
+    positions: FloatTensor<B>,
 }
 
 #[derive(Debug)]
 struct HashBackward;
 
-impl Backward<Flex, 2> for HashBackward {
-    type State = Arc<HashState>;
+impl<B: HashKernels> Backward<B, 2> for HashBackward {
+    type State = Arc<HashState<B>>;
 
     fn backward(
         self,
@@ -68,36 +137,27 @@ impl Backward<Flex, 2> for HashBackward {
         grads: &mut AutodiffGradients,
         _checkpointer: &mut Checkpointer,
     ) {
-        let d_out = flex_values(grads.consume::<Flex>(&ops.node));
+        let d_out = grads.consume::<B>(&ops.node);
         let [table, _positions] = ops.parents;
         if let Some(node) = table {
             let state = ops.state;
-            let g = hash::backward(&state.layout, &state.positions, &d_out);
-            let len = g.len();
-            grads.register::<Flex>(node.id, flex_tensor(g, vec![len]));
+            let g = B::encode_backward(&state.layout, state.positions.clone(), d_out);
+            grads.register::<B>(node.id, g);
         }
     }
 }
 
-impl<C: CheckpointStrategy> HashEncodeOps for Autodiff<Flex, C> {
+impl<B: HashKernels, C: CheckpointStrategy> HashEncodeOps for Autodiff<B, C> {
     fn hash_encode(
         table: FloatTensor<Self>,
         positions: FloatTensor<Self>,
         layout: Arc<GridLayout>,
     ) -> FloatTensor<Self> {
         let guards = [table.node(), positions.node()];
-        let pos = flex_values(positions.into_primitive());
-        let n = pos.len() / 3;
-        let out = hash::forward(&layout, &flex_values(table.into_primitive()), &pos);
-        let out = flex_tensor(out, vec![n, layout.out_dim()]);
+        let positions = positions.into_primitive();
+        let out = B::encode_forward(&layout, table.into_primitive(), positions.clone());
         match HashBackward.prepare::<C>(guards).compute_bound().stateful() {
-            OpsKind::Tracked(prep) => prep.finish(
-                Arc::new(HashState {
-                    layout,
-                    positions: pos,
-                }),
-                out,
-            ),
+            OpsKind::Tracked(prep) => prep.finish(Arc::new(HashState { layout, positions }), out),
             OpsKind::UnTracked(prep) => prep.finish(out),
         }
     }
@@ -114,9 +174,15 @@ pub fn encode(table: Tensor<1>, positions: Tensor<2>, layout: &Arc<GridLayout>) 
     Tensor::<2>::from_dispatch(out)
 }
 
-/// The op runs on burn's flex backend only (see `field::gs::op` for why).
+/// The op has kernels for burn's flex backend and, built with `gpu`, for its CubeCL one.
 pub fn check_device(device: &Device) -> Result<(), UnsupportedDevice> {
-    if matches!(device.as_dispatch(), DispatchDevice::Flex(_)) {
+    let supported = match device.as_dispatch() {
+        DispatchDevice::Flex(_) => true,
+        #[cfg(feature = "gpu")]
+        DispatchDevice::Cube(_) => true,
+        _ => false,
+    };
+    if supported {
         Ok(())
     } else {
         Err(UnsupportedDevice {

@@ -138,12 +138,12 @@ pub fn render_image(
     model: &NerfModel,
     camera: &Camera,
     pose: &Pose,
+    device: &Device,
 ) -> Result<RgbImage, NerfError> {
     check_camera(camera, "render")?;
-    let device = Device::flex();
-    super::op::check_device(&device)?;
+    super::op::check_device(device)?;
     let cfg = &model.config;
-    let tensors = FieldTensors::new(&model.arch, &model.params, &device, |_| false);
+    let tensors = FieldTensors::new(&model.arch, &model.params, device, |_| false);
     let anneal = sampler::anneal(model.steps, cfg.anneal_slope, cfg.anneal_steps);
     let (w, h) = (camera.width as usize, camera.height as usize);
     let mut out = Vec::with_capacity(w * h * 3);
@@ -155,7 +155,7 @@ pub fn render_image(
             rays.origins.push(o);
             rays.dirs.push(d);
         }
-        let m = march::<rand_pcg::Pcg64>(&model.arch, cfg, &tensors, &rays, anneal, None, &device);
+        let m = march::<rand_pcg::Pcg64>(&model.arch, cfg, &tensors, &rays, anneal, None, device);
         out.extend(tensor_values(m.rgb).into_iter().map(|v| v.clamp(0.0, 1.0)));
     }
     Ok(RgbImage::from_raw(w as u32, h as u32, out)

@@ -15,7 +15,7 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Tensor, TensorData};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
@@ -162,7 +162,7 @@ pub fn train_nerf(
         return Err(NerfTrainError::NoViews);
     }
     let pool = pool(input)?;
-    let device = Device::flex();
+    let device = opts.device.device.clone();
     super::op::check_device(&device).map_err(NerfError::from)?;
     let ad = device.clone().autodiff();
     let num_images = input.views.len();
