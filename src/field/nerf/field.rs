@@ -195,6 +195,14 @@ impl FieldTensors {
         }
     }
 
+    /// Wraps tensors already on the device (`resident::ResidentParams::leaves`).
+    pub fn from_leaves(arch: &Architecture, params: Vec<Tensor<1>>) -> Self {
+        Self {
+            params,
+            shapes: arch.specs.iter().map(|s| s.shape.clone()).collect(),
+        }
+    }
+
     fn matrix(&self, i: usize) -> Tensor<2> {
         let s = &self.shapes[i];
         self.params[i].clone().reshape([s[0], s[1]])

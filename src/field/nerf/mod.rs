@@ -23,6 +23,7 @@ pub mod hash_gpu;
 pub mod model;
 pub mod op;
 pub mod render;
+pub mod resident;
 pub mod sampler;
 pub mod train;
 pub mod volume;

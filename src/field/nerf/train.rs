@@ -6,7 +6,8 @@
 //! autodiff-flex device; loss = RGB MSE + `interlevel_mult` · interlevel + `distortion_mult` ·
 //! distortion; burn autodiff (the hash grids' backward is the custom op's); Adam (eps 1e−15)
 //! on every tensor that received a gradient, with one learning rate decaying exponentially
-//! from `lr` to `lr_final` over the run. The proposal fields get gradients only on nerfacto's
+//! from `lr` to `lr_final` over the run (on a GPU the parameters, moments and update stay on
+//! the device, `resident.rs`). The proposal fields get gradients only on nerfacto's
 //! update steps (an interval rising from 1 to 5 over the warm-up), otherwise they run as
 //! constants, which also skips their backward. A non-finite loss or gradient skips the step;
 //! more than `max_bad_steps` in a row stop the run with an error. Checkpoints (parameters,
@@ -22,6 +23,7 @@ use serde::Serialize;
 use super::field::{Architecture, FieldTensors};
 use super::model::{AdamState, ModelError, NerfCheckpoint, NerfModel};
 use super::render::{self, Rays};
+use super::resident::ResidentParams;
 use super::sampler::{self, SceneNorm};
 use super::{NerfConfig, NerfError, volume};
 use crate::field::gs::op::tensor_values;
@@ -234,6 +236,10 @@ pub fn train_nerf(
         }
         Ok(())
     };
+    let mut resident = opts
+        .device
+        .is_gpu()
+        .then(|| ResidentParams::upload(&model.params, &adam_state, &device));
     let started = Instant::now();
     let mut times = [Duration::ZERO; 3];
     let mut history = Vec::new();
@@ -285,9 +291,11 @@ pub fn train_nerf(
             target
                 .extend_from_slice(&pool.targets[vi as usize][p as usize * 3..p as usize * 3 + 3]);
         }
-        let leaves = FieldTensors::new(&model.arch, &model.params, &ad, |i| {
-            update || !Architecture::is_proposal_param(i)
-        });
+        let track = |i| update || !Architecture::is_proposal_param(i);
+        let leaves = match &resident {
+            Some(r) => FieldTensors::from_leaves(&model.arch, r.leaves(track)),
+            None => FieldTensors::new(&model.arch, &model.params, &ad, track),
+        };
         let marched = render::march(
             &model.arch,
             cfg,
@@ -317,19 +325,30 @@ pub fn train_nerf(
         let loss_value = tensor_values(loss.clone().detach())[0];
         let t1 = Instant::now();
         let grads = loss.backward();
-        let grad_values: Vec<Option<Vec<f32>>> = leaves
-            .params
-            .iter()
-            .map(|p| p.grad(&grads).map(tensor_values))
-            .collect();
+        let tensor_grads: Vec<Option<Tensor<1>>> =
+            leaves.params.iter().map(|p| p.grad(&grads)).collect();
+        // On the device only a finiteness flag comes back; on the CPU the gradients themselves.
+        let (grads_finite, grad_values) = match &resident {
+            Some(_) => {
+                let probe = ResidentParams::non_finite_probe(&tensor_grads, &device);
+                (tensor_values(probe)[0].is_finite(), Vec::new())
+            }
+            None => {
+                let values: Vec<Option<Vec<f32>>> = tensor_grads
+                    .iter()
+                    .map(|g| g.clone().map(tensor_values))
+                    .collect();
+                let ok = values
+                    .iter()
+                    .flatten()
+                    .all(|g| g.iter().all(|v| v.is_finite()));
+                (ok, values)
+            }
+        };
         let t2 = Instant::now();
         step += 1;
         model.steps = step;
-        let finite = loss_value.is_finite()
-            && grad_values
-                .iter()
-                .flatten()
-                .all(|g| g.iter().all(|v| v.is_finite()));
+        let finite = loss_value.is_finite() && grads_finite;
         if !finite {
             skipped += 1;
             bad_run += 1;
@@ -348,6 +367,13 @@ pub fn train_nerf(
         }
         bad_run = 0;
         let lr = learning_rate(cfg, step);
+        if let Some(r) = resident.as_mut() {
+            for (i, g) in tensor_grads.into_iter().enumerate() {
+                if let Some(g) = g {
+                    r.step(i, g, lr, cfg.adam_eps);
+                }
+            }
+        }
         for (i, g) in grad_values.iter().enumerate() {
             if let Some(g) = g {
                 adam_state.t[i] += 1;
@@ -393,8 +419,14 @@ pub fn train_nerf(
             });
         }
         if cfg.checkpoint_every > 0 && step.is_multiple_of(cfg.checkpoint_every) {
+            if let Some(r) = &resident {
+                r.download(&mut model.params, &mut adam_state);
+            }
             save(&model, &adam_state)?;
         }
+    }
+    if let Some(r) = &resident {
+        r.download(&mut model.params, &mut adam_state);
     }
     save(&model, &adam_state)?;
     if let Some(b) = &bar {
