@@ -211,3 +211,41 @@ mod gpu {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cpu_is_always_available_and_auto_never_fails() {
+        assert_eq!(select(DeviceRequest::Cpu, true, "x").unwrap().kind, "cpu");
+        assert_eq!(select(DeviceRequest::Auto, false, "x").unwrap().kind, "cpu");
+        // Without a hardware GPU (or without the feature) auto is the CPU, never an error.
+        let auto = select(DeviceRequest::Auto, true, "x").unwrap();
+        assert!(auto.kind == "cpu" || !auto.description.contains("Cpu"));
+    }
+
+    #[test]
+    fn asking_for_a_gpu_a_trainer_cannot_use_is_an_error() {
+        let e = select(DeviceRequest::Gpu, false, "splat trainer").unwrap_err();
+        assert!(
+            e.to_string().contains("splat trainer has no GPU kernels"),
+            "{e}"
+        );
+    }
+
+    #[cfg(not(feature = "gpu"))]
+    #[test]
+    fn asking_for_a_gpu_without_the_feature_says_how_to_build_it() {
+        let e = select(DeviceRequest::Gpu, true, "NeRF trainer").unwrap_err();
+        assert!(e.to_string().contains("--features gpu"), "{e}");
+    }
+
+    #[test]
+    fn the_record_names_request_kind_and_adapter() {
+        let r = ComputeDevice::cpu().record(DeviceRequest::Auto);
+        assert_eq!(r["requested"], "auto");
+        assert_eq!(r["kind"], "cpu");
+        assert_eq!(r["adapter"], "CPU (flex)");
+    }
+}

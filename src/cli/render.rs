@@ -29,6 +29,10 @@ pub struct RenderArgs {
     /// Render N frames along a path through all views (in name order) instead of the test views.
     #[arg(long, value_name = "N")]
     pub path: Option<usize>,
+    /// Where to render a NeRF (`auto`: a hardware GPU when built with `--features gpu`); splats
+    /// render on the CPU.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub device: homer::device::DeviceRequest,
 }
 
 /// A frame to render: file name, camera, pose.
@@ -49,7 +53,8 @@ pub(super) fn path_jobs(scene: &Scene, frames: usize) -> anyhow::Result<Vec<Job>
 /// A trained model of either backend.
 pub(super) enum Model {
     Splats(homer::field::gs::splats::Splats, u32),
-    Nerf(Box<NerfModel>),
+    /// The model and the device it renders on.
+    Nerf(Box<NerfModel>, burn::tensor::Device),
 }
 
 /// Renders every job into `out` (with a progress bar) and returns the frames.
@@ -68,9 +73,8 @@ pub(super) fn render_jobs(
                 homer::train::render_image(splats, *degree, camera, pose, background)
                     .with_context(|| format!("rendering {name}"))?
             }
-            Model::Nerf(nerf) => {
-                let cpu = burn::tensor::Device::flex();
-                homer::field::nerf::render::render_image(nerf, camera, pose, &cpu)
+            Model::Nerf(nerf, device) => {
+                homer::field::nerf::render::render_image(nerf, camera, pose, device)
                     .with_context(|| format!("rendering {name}"))?
             }
         };
@@ -85,8 +89,11 @@ pub(super) fn render_jobs(
 pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
     let config = common.load_config(&[])?;
     let model = if is_nerf_file(&args.model) {
-        Model::Nerf(Box::new(NerfModel::load(&args.model)?))
+        let device = homer::device::select(args.device, true, "NeRF renderer")?;
+        tracing::info!("rendering on {}", device.description);
+        Model::Nerf(Box::new(NerfModel::load(&args.model)?), device.device)
     } else {
+        homer::device::select(args.device, false, "splat renderer")?;
         let (splats, degree) =
             ply::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
         Model::Splats(splats, degree)
@@ -123,7 +130,7 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
     }
     let what = match &model {
         Model::Splats(splats, _) => format!("{} splats", splats.len()),
-        Model::Nerf(nerf) => format!("a NeRF trained {} steps", nerf.steps),
+        Model::Nerf(nerf, _) => format!("a NeRF trained {} steps", nerf.steps),
     };
     println!(
         "rendered {} frames of {what} to {}",
