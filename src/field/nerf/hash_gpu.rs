@@ -5,13 +5,14 @@
 //! vertices with their trilinear weights, and look each up densely (`x + y·res + z·res²`,
 //! clamped at the border) or through instant-ngp's spatial hash.
 //!
-//! - The forward writes its `features` outputs straight from registers: each thread owns its
-//!   slot of the output, so no synchronisation is needed.
+//! - The forward writes its `features` outputs itself: each thread owns its slot of the
+//!   output, so no synchronisation is needed.
 //! - The backward scatter-adds `weight · ∂L/∂out` into the table gradient. Threads of
-//!   different points hit the same entries, so the adds are atomic. WGSL has no atomic float
-//!   add (wgpu only offers one behind an optional feature), so each add is a compare-and-swap
-//!   loop on the value's bits, as burn's own deformable-convolution backward does. Zero output
-//!   gradients (rays that contributed nothing) skip the loop.
+//!   different points hit the same entries, so the adds are atomic: the adapter's own atomic
+//!   float add where it has one (wgpu's `SHADER_FLOAT32_ATOMIC`; NVIDIA, AMD and lavapipe do),
+//!   else a compare-and-swap loop on the value's bits, as burn's deformable-convolution backward
+//!   does (plain WGSL has no float atomics). Zero output gradients (rays that contributed
+//!   nothing) skip the adds.
 //!
 //! The level layout (scale, resolution, offset, hash mask) travels as two small arrays, so one
 //! compiled kernel serves every grid with the same number of levels and features.
@@ -97,26 +98,56 @@ fn encode_kernel(
     }
 }
 
+/// How the backward adds a float atomically.
 #[cube]
-fn atomic_add_f32(target: &mut Atomic<u32>, value: f32) {
-    let mut current = target.load();
-    loop {
-        let expected = current;
-        let updated = (f32::from_bits(expected) + value).to_bits();
-        current = target.compare_exchange_weak(expected, updated);
-        if current == expected {
-            break;
+trait AtomicAddF32: Send + Sync + 'static {
+    type Proxy: Numeric;
+
+    fn add(target: &mut Atomic<Self::Proxy>, value: f32);
+}
+
+/// A compare-and-swap loop on the value's bits: for adapters without atomic float adds (WGSL
+/// without wgpu's `SHADER_FLOAT32_ATOMIC`).
+#[derive(CubeType)]
+struct CasAdd;
+
+/// The adapter's own atomic float add.
+#[derive(CubeType)]
+struct NativeAdd;
+
+#[cube]
+impl AtomicAddF32 for CasAdd {
+    type Proxy = u32;
+
+    fn add(target: &mut Atomic<u32>, value: f32) {
+        let mut current = target.load();
+        loop {
+            let expected = current;
+            let updated = (f32::from_bits(expected) + value).to_bits();
+            current = target.compare_exchange_weak(expected, updated);
+            if current == expected {
+                break;
+            }
         }
     }
 }
 
+#[cube]
+impl AtomicAddF32 for NativeAdd {
+    type Proxy = f32;
+
+    fn add(target: &mut Atomic<f32>, value: f32) {
+        target.fetch_add(value);
+    }
+}
+
 #[cube(launch_unchecked)]
-fn encode_backward_kernel(
+fn encode_backward_kernel<A: AtomicAddF32>(
     positions: &Tensor<f32>,
     d_out: &Tensor<f32>,
     scales: &Tensor<f32>,
     level_info: &Tensor<u32>,
-    grad: &mut Tensor<Atomic<u32>>,
+    grad: &mut Tensor<Atomic<A::Proxy>>,
     first_point: u32,
     points: u32,
     #[comptime] levels: u32,
@@ -155,10 +186,21 @@ fn encode_backward_kernel(
         for f in 0..feats {
             let g = w * d_out[o + f];
             if g != 0.0f32 {
-                atomic_add_f32(&mut grad[row + f], g);
+                A::add(&mut grad[row + f], g);
             }
         }
     }
+}
+
+/// Whether the adapter adds `f32` atomically (Vulkan, Metal and DX12 GPUs mostly do, through
+/// wgpu's `SHADER_FLOAT32_ATOMIC`); the compare-and-swap loop is the fallback.
+pub fn native_float_atomics(client: &cubecl::client::Client) -> bool {
+    client
+        .properties()
+        .atomic_type_usage(cubecl::ir::Type::atomic(cubecl::ir::ElemType::Float(
+            cubecl::ir::FloatKind::F32,
+        )))
+        .contains(cubecl::features::AtomicUsage::Add)
 }
 
 /// The level layout on the device: scales `[L]` and (res, offset, hash mask or 0) `[L, 3]`.
@@ -254,11 +296,22 @@ pub fn encode(
     out
 }
 
-/// The table gradient `[P]` for output gradient `d_out [N, levels · features]`.
+/// The table gradient `[P]` for output gradient `d_out [N, levels · features]`, with the
+/// adapter's atomic float add where it has one.
 pub fn backward(
     layout: &GridLayout,
     positions: FloatTensor<Cube>,
     d_out: FloatTensor<Cube>,
+) -> FloatTensor<Cube> {
+    let native = native_float_atomics(&positions.client);
+    backward_with(layout, positions, d_out, native)
+}
+
+fn backward_with(
+    layout: &GridLayout,
+    positions: FloatTensor<Cube>,
+    d_out: FloatTensor<Cube>,
+    native: bool,
 ) -> FloatTensor<Cube> {
     check_layout(layout);
     let positions = into_contiguous(positions);
@@ -277,10 +330,15 @@ pub fn backward(
         let threads = points * levels;
         let cube_dim = CubeDim::new(&positions.client, threads);
         let cube_count = calculate_cube_count_elemwise(&positions.client, threads, cube_dim);
-        // SAFETY: as in `encode`; the gradient has the table's `params()` entries, viewed as
-        // the `u32` bits the compare-and-swap works on.
+        let launch = if native {
+            encode_backward_kernel::launch_unchecked::<NativeAdd>
+        } else {
+            encode_backward_kernel::launch_unchecked::<CasAdd>
+        };
+        // SAFETY: as in `encode`; the gradient has the table's `params()` `f32` entries (seen as
+        // their `u32` bits by the compare-and-swap kernel).
         unsafe {
-            encode_backward_kernel::launch_unchecked(
+            launch(
                 &positions.client,
                 cube_count,
                 cube_dim,
@@ -404,6 +462,49 @@ mod tests {
         );
         assert!(err < 1e-5 * scale.max(1.0), "max |Δ| {err}");
         assert!(got.iter().any(|&g| g != 0.0));
+    }
+
+    /// Both atomic adds against the CPU kernel, whichever the adapter would choose.
+    #[test]
+    fn both_atomic_adds_give_the_cpu_gradient() {
+        let layout = layout();
+        let device = gpu();
+        let n = 2000;
+        let pos = positions(n);
+        let w = random(n * layout.out_dim(), -1.0, 1.0, 6);
+        let expected = hash::backward(&layout, &pos, &w);
+        let scale = expected.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let burn::backend::DispatchDevice::Cube(cube) = device.as_dispatch() else {
+            panic!("not a cube device: {device:?}");
+        };
+        let client = cube.client();
+        let upload = |v: &[f32], shape: [usize; 2]| {
+            let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_ne_bytes()).collect();
+            super::CubeTensor::new_contiguous(
+                client.clone(),
+                cube.clone(),
+                super::Shape::new(shape),
+                client.create_from_slice(&bytes),
+                super::DType::F32,
+            )
+        };
+        let native_available = super::native_float_atomics(&client);
+        eprintln!("adapter adds f32 atomically: {native_available}");
+        for native in [false, true] {
+            if native && !native_available {
+                continue;
+            }
+            let p = upload(&pos, [n, 3]);
+            let d = upload(&w, [n, layout.out_dim()]);
+            let g = super::backward_with(&layout, p, d, native);
+            let got: Vec<f32> = burn_cubecl::ops::into_data_sync(g).try_to_vec().unwrap();
+            let err = max_abs_diff(&got, &expected);
+            eprintln!("native atomics {native}: max |Δ| {err:.2e}");
+            assert!(
+                err < 1e-5 * scale.max(1.0),
+                "native {native}: max |Δ| {err}"
+            );
+        }
     }
 
     #[test]
