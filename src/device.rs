@@ -97,7 +97,11 @@ pub fn select(
         DeviceRequest::Auto => match gpu::open(false) {
             Ok(device) => Ok(device),
             Err(DeviceError::NotBuilt | DeviceError::NoAdapter { .. }) => Ok(ComputeDevice::cpu()),
-            Err(e) => Err(e),
+            Err(e) => {
+                // The user did not insist on a GPU: say why it was not used and go on.
+                tracing::warn!("{e}; training on the CPU instead");
+                Ok(ComputeDevice::cpu())
+            }
         },
     }
 }
