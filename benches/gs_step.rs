@@ -50,6 +50,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
+    // As the binary does (src/memory.rs).
+    homer::memory::keep_large_buffers();
     let quick = std::env::var("GS_BENCH_QUICK").is_ok();
     let sizes: &[(u32, u32)] = if quick {
         &[(160, 120)]

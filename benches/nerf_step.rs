@@ -64,6 +64,8 @@ fn fast() -> NerfConfig {
 }
 
 fn main() {
+    // As the binary does (src/memory.rs).
+    homer::memory::keep_large_buffers();
     let quick = std::env::var_os("NERF_BENCH_QUICK").is_some();
     let input = input();
     let request = match std::env::var("NERF_BENCH_DEVICE").as_deref() {

@@ -14,6 +14,7 @@ pub mod geometry;
 pub mod homm;
 pub mod image;
 pub mod inpaint;
+pub mod memory;
 pub mod models;
 pub mod points;
 pub mod progress;

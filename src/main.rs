@@ -3,5 +3,6 @@
 mod cli;
 
 fn main() -> std::process::ExitCode {
+    homer::memory::keep_large_buffers();
     cli::main()
 }
