@@ -195,3 +195,53 @@ fn nerf_training_on_the_gpu_matches_the_cpu() {
         .fold(0.0f32, f32::max);
     assert!(max_diff <= 2.0 / 255.0, "render differs by {max_diff}");
 }
+
+/// A checkpoint written from the device-resident parameters (GPU run) resumes on the CPU and
+/// keeps improving: the host copy made for it carries the trained state and the Adam moments.
+#[cfg(feature = "gpu")]
+#[test]
+fn a_gpu_checkpoint_resumes_on_the_cpu() {
+    use homer::device::{ComputeDevice, DeviceRequest, select};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+    let gt = ground_truth(&mut rng);
+    let input = TrainInput {
+        views: views(&gt, 24, 0.0),
+        points: Vec::new(),
+    };
+    let test = views(&gt, 3, 0.3);
+    let dir = tempfile::tempdir().unwrap();
+    let ck = dir.path().join("checkpoint.bin");
+    let gpu = select(DeviceRequest::Gpu, true, "NeRF trainer").expect("a wgpu adapter");
+    let first = train_nerf(
+        &input,
+        &config(100),
+        &TrainOptions {
+            checkpoint: Some(ck.clone()),
+            device: gpu,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let resumed = train_nerf(
+        &input,
+        &config(200),
+        &TrainOptions {
+            checkpoint: Some(ck),
+            resume: true,
+            device: ComputeDevice::cpu(),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(resumed.resumed_from, Some(100));
+    let psnr_gpu = held_out_psnr(&first.model, &test);
+    let psnr_resumed = held_out_psnr(&resumed.model, &test);
+    eprintln!(
+        "100 steps on the GPU {psnr_gpu:.2} dB, resumed to 200 on the CPU {psnr_resumed:.2} dB"
+    );
+    assert!(psnr_gpu > 20.0, "gpu {psnr_gpu:.2} dB");
+    assert!(
+        psnr_resumed > psnr_gpu + 1.0,
+        "gpu {psnr_gpu:.2} dB, resumed {psnr_resumed:.2} dB"
+    );
+}
