@@ -79,15 +79,20 @@ fn config(steps: u64) -> NerfConfig {
     }
 }
 
-#[test]
-fn nerf_training_fits_held_out_views_and_resumes() {
+/// 24 training views and 3 held-out views of one generated splat scene.
+fn scene() -> (TrainInput, Vec<TrainView>) {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
     let gt = ground_truth(&mut rng);
     let input = TrainInput {
         views: views(&gt, 24, 0.0),
         points: Vec::new(),
     };
-    let test = views(&gt, 3, 0.3);
+    (input, views(&gt, 3, 0.3))
+}
+
+#[test]
+fn nerf_training_fits_held_out_views_and_resumes() {
+    let (input, test) = scene();
     let dir = tempfile::tempdir().unwrap();
     let ck = dir.path().join("checkpoint.bin");
     let untrained = train_nerf(&input, &config(0), &TrainOptions::default()).unwrap();
@@ -152,13 +157,7 @@ fn nerf_training_fits_held_out_views_and_resumes() {
 #[test]
 fn nerf_training_on_the_gpu_matches_the_cpu() {
     use homer::device::{ComputeDevice, DeviceRequest, select};
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
-    let gt = ground_truth(&mut rng);
-    let input = TrainInput {
-        views: views(&gt, 24, 0.0),
-        points: Vec::new(),
-    };
-    let test = views(&gt, 3, 0.3);
+    let (input, test) = scene();
     let gpu = select(DeviceRequest::Gpu, true, "NeRF trainer").expect("a wgpu adapter");
     let run = |device: ComputeDevice| {
         let opts = TrainOptions {
@@ -202,13 +201,7 @@ fn nerf_training_on_the_gpu_matches_the_cpu() {
 #[test]
 fn a_gpu_checkpoint_resumes_on_the_cpu() {
     use homer::device::{ComputeDevice, DeviceRequest, select};
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
-    let gt = ground_truth(&mut rng);
-    let input = TrainInput {
-        views: views(&gt, 24, 0.0),
-        points: Vec::new(),
-    };
-    let test = views(&gt, 3, 0.3);
+    let (input, test) = scene();
     let dir = tempfile::tempdir().unwrap();
     let ck = dir.path().join("checkpoint.bin");
     let gpu = select(DeviceRequest::Gpu, true, "NeRF trainer").expect("a wgpu adapter");

@@ -56,6 +56,26 @@ pub struct TrainArgs {
     pub device: homer::device::DeviceRequest,
 }
 
+/// The run options of `homer train` for a trainer that `has_gpu_kernels` (or not, named `what`):
+/// OUT/checkpoint.bin, `--resume`, a progress bar, and the device `--device` resolves to, which
+/// goes into the run record.
+pub(super) fn training_options(
+    args: &TrainArgs,
+    has_gpu_kernels: bool,
+    what: &str,
+    report: &mut RunReport,
+) -> anyhow::Result<TrainOptions> {
+    let device = homer::device::select(args.device, has_gpu_kernels, what)?;
+    tracing::info!("{what} on {}", device.description);
+    report.metric("device", device.record(args.device));
+    Ok(TrainOptions {
+        checkpoint: Some(args.out.join("checkpoint.bin")),
+        resume: args.resume,
+        show_progress: true,
+        device,
+    })
+}
+
 /// File name of a render for view `name`: its stem with `.png`.
 pub fn render_name(name: &str) -> String {
     let stem = Path::new(name)
@@ -114,14 +134,7 @@ pub(super) fn train_with_config(
         "scene loaded"
     );
     homer::fsutil::ensure_dir(&args.out)?;
-    let device = homer::device::select(args.device, false, "splat trainer")?;
-    report.metric("device", device.record(args.device));
-    let opts = TrainOptions {
-        checkpoint: Some(args.out.join("checkpoint.bin")),
-        resume: args.resume,
-        show_progress: true,
-        device,
-    };
+    let opts = training_options(args, false, "splat trainer", &mut report)?;
     let trained = report
         .stage("train", || train::train_gs(&input, cfg, &opts))
         .context("training")?;

@@ -9,9 +9,11 @@ use anyhow::Context;
 use homer::config::Config;
 use homer::field::nerf::{render, train as nerf_train};
 use homer::scene::Split;
-use homer::train::{TrainOptions, scene_input};
+use homer::train::scene_input;
 
-use super::train::{TrainArgs, load_training_input, remove_if_prompted, render_name};
+use super::train::{
+    TrainArgs, load_training_input, remove_if_prompted, render_name, training_options,
+};
 
 pub(super) fn train_nerf_with_config(
     config: &Config,
@@ -30,15 +32,7 @@ pub(super) fn train_nerf_with_config(
         "scene loaded"
     );
     homer::fsutil::ensure_dir(&args.out)?;
-    let device = homer::device::select(args.device, true, "NeRF trainer")?;
-    tracing::info!("training on {}", device.description);
-    report.metric("device", device.record(args.device));
-    let opts = TrainOptions {
-        checkpoint: Some(args.out.join("checkpoint.bin")),
-        resume: args.resume,
-        show_progress: true,
-        device,
-    };
+    let opts = training_options(args, true, "NeRF trainer", &mut report)?;
     let trained = report
         .stage("train", || nerf_train::train_nerf(&input, cfg, &opts))
         .context("training the NeRF")?;

@@ -189,10 +189,7 @@ impl FieldTensors {
                 if track(i) { t.require_grad() } else { t }
             })
             .collect();
-        Self {
-            params,
-            shapes: arch.specs.iter().map(|s| s.shape.clone()).collect(),
-        }
+        Self::from_leaves(arch, params)
     }
 
     /// Wraps tensors already on the device (`resident::ResidentParams::leaves`).

@@ -54,6 +54,66 @@ fn corner_weight(bit: u32, frac: f32) -> f32 {
     select(bit == 1, frac, 1.0f32 - frac)
 }
 
+/// One point's grid cell on one level: the base vertex, the fractions and the level's layout.
+#[derive(CubeType)]
+struct LevelCell {
+    base_x: u32,
+    base_y: u32,
+    base_z: u32,
+    frac_x: f32,
+    frac_y: f32,
+    frac_z: f32,
+    res: u32,
+    offset: u32,
+    mask: u32,
+}
+
+#[cube]
+fn level_cell(
+    positions: &Tensor<f32>,
+    scales: &Tensor<f32>,
+    level_info: &Tensor<u32>,
+    point: usize,
+    level: usize,
+) -> LevelCell {
+    let scale = scales[level];
+    let (base_x, frac_x) = grid_coordinate(positions[point * 3], scale);
+    let (base_y, frac_y) = grid_coordinate(positions[point * 3 + 1], scale);
+    let (base_z, frac_z) = grid_coordinate(positions[point * 3 + 2], scale);
+    LevelCell {
+        base_x,
+        base_y,
+        base_z,
+        frac_x,
+        frac_y,
+        frac_z,
+        res: level_info[level * 3],
+        offset: level_info[level * 3 + 1],
+        mask: level_info[level * 3 + 2],
+    }
+}
+
+/// Corner `corner` (bit k = +1 along axis k) of the cell: its first table index (entry ·
+/// features) and its trilinear weight.
+#[cube]
+fn cell_corner(cell: &LevelCell, corner: u32, features: usize) -> (usize, f32) {
+    let ox = corner & 1;
+    let oy = (corner >> 1) & 1;
+    let oz = (corner >> 2) & 1;
+    let w = corner_weight(ox, cell.frac_x)
+        * corner_weight(oy, cell.frac_y)
+        * corner_weight(oz, cell.frac_z);
+    let entry = cell.offset
+        + vertex_index(
+            cell.base_x + ox,
+            cell.base_y + oy,
+            cell.base_z + oz,
+            cell.res,
+            cell.mask,
+        );
+    (entry as usize * features, w)
+}
+
 #[cube(launch_unchecked)]
 fn encode_kernel(
     table: &Tensor<f32>,
@@ -73,25 +133,14 @@ fn encode_kernel(
     }
     let level = ABSOLUTE_POS % levels_n;
     let point = first_point as usize + ABSOLUTE_POS / levels_n;
-    let scale = scales[level];
-    let res = level_info[level * 3];
-    let offset = level_info[level * 3 + 1];
-    let mask = level_info[level * 3 + 2];
-    let (bx, fx) = grid_coordinate(positions[point * 3], scale);
-    let (by, fy) = grid_coordinate(positions[point * 3 + 1], scale);
-    let (bz, fz) = grid_coordinate(positions[point * 3 + 2], scale);
+    let cell = level_cell(positions, scales, level_info, point, level);
     let o = (point * levels_n + level) * feats;
     for f in 0..feats {
         out[o + f] = 0.0f32;
     }
     #[unroll]
     for corner in 0..8u32 {
-        let ox = corner & 1;
-        let oy = (corner >> 1) & 1;
-        let oz = (corner >> 2) & 1;
-        let w = corner_weight(ox, fx) * corner_weight(oy, fy) * corner_weight(oz, fz);
-        let entry = offset + vertex_index(bx + ox, by + oy, bz + oz, res, mask);
-        let row = entry as usize * feats;
+        let (row, w) = cell_corner(&cell, corner, feats);
         for f in 0..feats {
             out[o + f] += w * table[row + f];
         }
@@ -168,21 +217,10 @@ fn encode_backward_kernel<A: AtomicAddF32>(
     if !any {
         terminate!();
     }
-    let scale = scales[level];
-    let res = level_info[level * 3];
-    let offset = level_info[level * 3 + 1];
-    let mask = level_info[level * 3 + 2];
-    let (bx, fx) = grid_coordinate(positions[point * 3], scale);
-    let (by, fy) = grid_coordinate(positions[point * 3 + 1], scale);
-    let (bz, fz) = grid_coordinate(positions[point * 3 + 2], scale);
+    let cell = level_cell(positions, scales, level_info, point, level);
     #[unroll]
     for corner in 0..8u32 {
-        let ox = corner & 1;
-        let oy = (corner >> 1) & 1;
-        let oz = (corner >> 2) & 1;
-        let w = corner_weight(ox, fx) * corner_weight(oy, fy) * corner_weight(oz, fz);
-        let entry = offset + vertex_index(bx + ox, by + oy, bz + oz, res, mask);
-        let row = entry as usize * feats;
+        let (row, w) = cell_corner(&cell, corner, feats);
         for f in 0..feats {
             let g = w * d_out[o + f];
             if g != 0.0f32 {
