@@ -5,11 +5,15 @@
 //! The last column is the rasteriser's backward alone, called directly. Random splats fill a
 //! unit cube in front of the camera with sizes of a few pixels, like a model mid-training.
 //!
-//! Run: `cargo bench --bench gs_step` (prints a table; `GS_BENCH_QUICK=1` for one small row).
+//! Run: `cargo bench --bench gs_step` (prints a table; `GS_BENCH_QUICK=1` for one small row;
+//! `GS_BENCH_DEVICE=gpu` with `--features gpu`: the step on a wgpu adapter, where the GPU runs
+//! asynchronously, so only the step column, which ends on reading the gradients back, is a
+//! wall time; the last column stays the CPU rasteriser's).
 
 use std::time::Instant;
 
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Tensor, TensorData};
+use homer::device::{DeviceRequest, select};
 use homer::field::gs::op::{RasterSettings, SplatTensors};
 use homer::field::gs::raster::{RenderCamera, backward, render};
 use homer::field::gs::sh;
@@ -70,7 +74,14 @@ fn main() {
         "| image | splats | forward ms | loss ms | backward ms | step ms | raster backward alone ms |"
     );
     println!("| --- | --- | --- | --- | --- | --- | --- |");
-    let device = Device::flex();
+    let request = match std::env::var("GS_BENCH_DEVICE").as_deref() {
+        Ok("gpu") => DeviceRequest::Gpu,
+        Ok("auto") => DeviceRequest::Auto,
+        _ => DeviceRequest::Cpu,
+    };
+    let compute = select(request, true, "splat trainer").expect("the requested device");
+    println!("device: {}", compute.description);
+    let device = compute.device;
     let ad = device.clone().autodiff();
     for &(w, h) in sizes {
         let camera = Camera::pinhole(
@@ -105,7 +116,8 @@ fn main() {
             };
             for _ in 0..reps {
                 let t0 = Instant::now();
-                let leaves = SplatTensors::from_splats(&model, &device, true).expect("flex");
+                let leaves =
+                    SplatTensors::from_splats(&model, &device, true).expect("a rasteriser device");
                 let image = leaves.render(&settings);
                 let t1 = Instant::now();
                 let loss = photometric_loss_fast(image, target_t.clone(), None, 0.2);

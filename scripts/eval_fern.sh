@@ -4,7 +4,7 @@
 # wall time and held-out PSNR/SSIM from OUT/metrics.json.
 #
 #   scripts/eval_fern.sh [SCENE_DIR] [OUT_DIR]
-#   env: STEPS=7000 TIME_LIMIT=0 MAX_SPLATS=150000 CONFIG=configs/default.toml
+#   env: STEPS=7000 TIME_LIMIT=0 MAX_SPLATS=150000 CONFIG=configs/default.toml DEVICE=auto (cpu|gpu)
 # The splat cap keeps a 7k-step run near an hour on two CPU cores; 504×378 views need no more.
 set -euo pipefail
 # The shared build directory (CI and the other scripts build there; a plain target/ would rebuild burn).
@@ -15,11 +15,12 @@ STEPS=${STEPS:-7000}
 TIME_LIMIT=${TIME_LIMIT:-0}
 MAX_SPLATS=${MAX_SPLATS:-150000}
 CONFIG=${CONFIG:-configs/default.toml}
+DEVICE=${DEVICE:-auto}
 BIN=${HOMER:-${CARGO_TARGET_DIR:-target}/debug/homer}
 [ -x "$BIN" ] || cargo build --bin homer
 start=$(date +%s)
 "$BIN" --config "$CONFIG" --set gs.time_limit_s="$TIME_LIMIT" --set gs.max_splats="$MAX_SPLATS" \
-  train --backend gs --scene "$SCENE" --images images_8 --out "$OUT" --steps "$STEPS"
+  train --backend gs --device "$DEVICE" --scene "$SCENE" --images images_8 --out "$OUT" --steps "$STEPS"
 end=$(date +%s)
 python3 - "$OUT/metrics.json" "$((end - start))" <<'PY'
 import json, sys

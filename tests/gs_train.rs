@@ -193,3 +193,47 @@ fn training_improves_held_out_psnr_and_resumes_from_a_checkpoint() {
         "150 steps {psnr_mid:.2} dB, resumed to 300 {psnr1:.2} dB"
     );
 }
+
+/// The same splat training on a wgpu adapter (lavapipe where there is no GPU) reaches the CPU's
+/// PSNR band: the projection, the tile lists, the forward and backward kernels and the loss on
+/// the device agree with flex closely enough that the optimisation, densification included,
+/// follows the same course.
+#[cfg(feature = "gpu")]
+#[test]
+fn splat_training_on_the_gpu_matches_the_cpu() {
+    use homer::device::{ComputeDevice, DeviceRequest, select};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+    let gt = ground_truth(&mut rng);
+    let input = TrainInput {
+        views: views(&gt, 12, 0.0),
+        points: Vec::new(),
+    };
+    let test = views(&gt, 4, 0.4);
+    let gpu = select(DeviceRequest::Gpu, true, "splat trainer").expect("a wgpu adapter");
+    let steps = 300;
+    let run = |device: ComputeDevice| {
+        let opts = TrainOptions {
+            device,
+            ..Default::default()
+        };
+        train_gs(&input, &config(steps), &opts).unwrap()
+    };
+    let on_gpu = run(gpu.clone());
+    let on_cpu = run(ComputeDevice::cpu());
+    let psnr_gpu = held_out_psnr(&on_gpu.splats, &test);
+    let psnr_cpu = held_out_psnr(&on_cpu.splats, &test);
+    eprintln!(
+        "{steps} steps: held-out PSNR {psnr_cpu:.2} dB on the CPU ({} splats, {:.3} s/step), \
+         {psnr_gpu:.2} dB on {} ({} splats, {:.3} s/step)",
+        on_cpu.splats.len(),
+        on_cpu.seconds / steps as f64,
+        gpu.description,
+        on_gpu.splats.len(),
+        on_gpu.seconds / steps as f64
+    );
+    assert!(psnr_gpu > 20.0, "gpu {psnr_gpu:.2} dB");
+    assert!(
+        (psnr_gpu - psnr_cpu).abs() < 1.0,
+        "cpu {psnr_cpu:.2} dB, gpu {psnr_gpu:.2} dB"
+    );
+}

@@ -134,7 +134,7 @@ pub(super) fn train_with_config(
         "scene loaded"
     );
     homer::fsutil::ensure_dir(&args.out)?;
-    let opts = training_options(args, false, "splat trainer", &mut report)?;
+    let opts = training_options(args, cfg!(feature = "gpu"), "splat trainer", &mut report)?;
     let trained = report
         .stage("train", || train::train_gs(&input, cfg, &opts))
         .context("training")?;

@@ -128,6 +128,17 @@ pub fn photometric_loss_fast(
     ignore: IgnoreMask,
     ssim_lambda: f32,
 ) -> Tensor<1> {
+    // On the GPU the loss is burn tensor code (no fused kernel yet); it is the same loss, and
+    // the tests hold the two to each other.
+    #[cfg(feature = "gpu")]
+    if crate::field::gs::op::is_cube(&render.device()) {
+        let [h, w, _] = render.dims();
+        let valid = ignore.as_deref().map(|ignore| {
+            let flags: Vec<f32> = ignore.iter().map(|&i| if i { 0.0 } else { 1.0 }).collect();
+            Tensor::<3>::from_data(TensorData::new(flags, [h, w, 1]), &render.device())
+        });
+        return super::loss::photometric_loss_tensor(render, target, valid, ssim_lambda);
+    }
     Tensor::<1>::from_dispatch(
         <burn::backend::Dispatch as PhotometricLossOps>::photometric_loss_op(
             render.into_dispatch(),

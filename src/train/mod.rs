@@ -34,7 +34,6 @@ use crate::field::gs::splats::{self, Group, Splats};
 use crate::image::{Mask, RgbImage};
 use crate::scene::{Camera, Pose};
 use adam::Adam;
-use burn::tensor::Device;
 use checkpoint::{Checkpoint, CheckpointError};
 use densify::DensifyState;
 use schedule::Schedule;
@@ -215,7 +214,7 @@ pub struct TrainOptions {
     /// Continue from `checkpoint` (an error if it does not exist).
     pub resume: bool,
     pub show_progress: bool,
-    /// Where the tensors live; the splat trainer runs on the CPU only (`ComputeDevice::cpu`).
+    /// Where each step's tensors live (flex, or the GPU with `--features gpu`).
     pub device: crate::device::ComputeDevice,
 }
 
@@ -277,12 +276,47 @@ pub enum TrainError {
     Diverged { step: u64, count: u32 },
     #[error(transparent)]
     Placement(#[from] crate::device::DeviceError),
+    #[error(
+        "step {step} failed on {device} with {splats} splats at {width}×{height}: {reason}; lower \
+         gs.max_splats or the image size, or train with --device cpu{}",
+        resume_hint(checkpoint, *step)
+    )]
+    DeviceStep {
+        step: u64,
+        splats: usize,
+        width: usize,
+        height: usize,
+        device: String,
+        reason: String,
+        checkpoint: Option<PathBuf>,
+    },
     #[error("--resume: no checkpoint at {0}")]
     NoCheckpoint(PathBuf),
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
     #[error(transparent)]
     Device(#[from] UnsupportedDevice),
+}
+
+fn resume_hint(checkpoint: &Option<PathBuf>, step: u64) -> String {
+    match checkpoint {
+        Some(path) => format!(
+            " (step {step} is saved in {}; --resume goes on from there)",
+            path.display()
+        ),
+        None => String::new(),
+    }
+}
+
+/// The text of a caught panic (wgpu reports device errors, out-of-memory included, by panicking).
+fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = panic.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = panic.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "the device reported an error".to_string()
+    }
 }
 
 /// The scene scale gsplat uses: 1.1 × the largest distance of a camera centre from their mean.
@@ -549,11 +583,6 @@ struct PreparedView {
     ignore: Option<Vec<bool>>,
 }
 
-/// The device training runs on: burn's flex backend, with autodiff for the step's graph.
-fn training_device() -> Device {
-    Device::flex()
-}
-
 /// Trains a Gaussian splat model on `input.views`.
 pub fn train_gs(
     input: &TrainInput,
@@ -563,13 +592,9 @@ pub fn train_gs(
     if input.views.is_empty() {
         return Err(TrainError::NoViews);
     }
-    if opts.device.is_gpu() {
-        return Err(crate::device::DeviceError::Unsupported {
-            what: "splat trainer".to_string(),
-        }
-        .into());
-    }
-    let device = training_device();
+    // Each step renders and differentiates on this device (flex, or Cube with `--features gpu`);
+    // the splat set, Adam and densification stay on the host between steps.
+    let device = opts.device.device.clone();
     let views: Vec<StepTarget> = input
         .views
         .iter()
@@ -692,11 +717,36 @@ pub fn train_gs(
         } else {
             cfg.background
         };
+        let run_step = || {
+            step::loss_and_gradients(&splats, view, degree, background, cfg.ssim_lambda, &device)
+        };
+        // A GPU step that fails (out of device memory, a lost device) panics inside wgpu; the
+        // host state is still the last step's, so it is saved for `--resume` and the error
+        // says what did not fit.
+        let outcome = if opts.device.is_gpu() {
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(run_step))
+        } else {
+            Ok(run_step())
+        };
         let StepOutput {
             loss: loss_value,
             psnr,
             grads,
-        } = step::loss_and_gradients(&splats, view, degree, background, cfg.ssim_lambda, &device)?;
+        } = match outcome {
+            Ok(result) => result?,
+            Err(panic) => {
+                save_checkpoint(step, &splats, &adam, &densify)?;
+                return Err(TrainError::DeviceStep {
+                    step,
+                    splats: splats.len(),
+                    width: view.camera.width,
+                    height: view.camera.height,
+                    device: opts.device.description.clone(),
+                    reason: panic_message(panic.as_ref()),
+                    checkpoint: opts.checkpoint.clone(),
+                });
+            }
+        };
         step += 1;
         if !loss_value.is_finite() || !grads.all_finite() {
             skipped += 1;
@@ -817,6 +867,34 @@ mod tests {
             cam_to_world: Pose::identity(),
             ignore: None,
             near_far: None,
+        }
+    }
+
+    #[test]
+    fn a_failed_device_step_names_what_did_not_fit_and_where_to_resume() {
+        let panic = std::panic::catch_unwind(|| {
+            panic!("Out of memory: could not allocate 1073741824 bytes");
+        })
+        .unwrap_err();
+        let err = TrainError::DeviceStep {
+            step: 4200,
+            splats: 812_345,
+            width: 1008,
+            height: 567,
+            device: "NVIDIA H100 (Vulkan)".into(),
+            reason: panic_message(panic.as_ref()),
+            checkpoint: Some(PathBuf::from("/out/checkpoint.bin")),
+        };
+        let text = err.to_string();
+        for part in [
+            "step 4200",
+            "812345 splats",
+            "1008×567",
+            "could not allocate 1073741824 bytes",
+            "/out/checkpoint.bin",
+            "--resume",
+        ] {
+            assert!(text.contains(part), "{part:?} missing from {text:?}");
         }
     }
 

@@ -3,12 +3,17 @@
 //!
 //! The kernels are plain Rust over flat `f32` slices with rayon across tiles and splats
 //! (`raster`); `op` makes them a burn custom operation with autodiff on the flex backend, which
-//! is how training calls them. On this project's CPU-only machines that is faster than
-//! burn-wgpu on lavapipe (see DESIGN.md and `op`'s header).
+//! is how training calls them. Built with `--features gpu`, the same op renders on burn's Cube
+//! (wgpu) backend instead: the projection as burn tensor code (`project_gpu`) and the tile
+//! lists, forward and backward as CubeCL kernels (`raster_gpu`).
 
 pub mod op;
 pub mod ply;
+#[cfg(feature = "gpu")]
+pub mod project_gpu;
 pub mod raster;
+#[cfg(feature = "gpu")]
+pub mod raster_gpu;
 pub mod sh;
 pub mod splats;
 

@@ -5,13 +5,12 @@
 //! one graph node whose backward is the rasteriser's own (`raster::backward`), so a loss
 //! written in ordinary burn tensor operations differentiates through it like any other op.
 //!
-//! The kernels are the CPU ones in `raster.rs` on burn's `flex` backend. That is a measured
-//! choice for the machines this project runs on (no GPU; burn's CubeCL `cpu` backend does not
-//! build offline; on Mesa's lavapipe, burn-wgpu ran a small MLP step 10× slower than the CPU
-//! backends and a 64×64 matmul at 0.37 GFLOP/s against 12.4, see DESIGN.md), so the extension
-//! is registered for `Flex` and `Autodiff` only. A CubeCL version would be one more `impl` of
-//! this trait for `Cube`; calling the op on a backend without one panics (burn's rule for
-//! extensions), which is why `SplatTensors::from_splats` checks the device and returns an error instead.
+//! On `Flex` the kernels are the CPU ones in `raster.rs`. Built with `--features gpu`, a splat
+//! set on burn's `Cube` (wgpu) device renders through `project_gpu.rs` instead: the projection
+//! as burn tensor code and the per-pixel work as a second custom op over CubeCL kernels, whose
+//! backward fills the same probe, so the trainer's code is one for both devices. Calling the op
+//! on a backend without kernels panics (burn's rule for extensions), which is why
+//! `SplatTensors::from_splats` checks the device and returns an error instead.
 //!
 //! Densification needs the per-splat norm of the screen-space mean gradient, which is not a
 //! gradient of any input. It leaves the backward through a *probe*: a `[N, 2]` zero tensor
@@ -239,8 +238,8 @@ pub struct SplatTensors {
 /// The op was called on a device it has no kernels for.
 #[derive(Debug, thiserror::Error)]
 #[error(
-    "the splat rasteriser runs on burn's flex (CPU) backend only; device {device} has no kernels \
-     for it"
+    "the splat rasteriser runs on burn's flex (CPU) backend and, built with `--features gpu`, on \
+     its Cube (wgpu) one; device {device} has no kernels for it"
 )]
 pub struct UnsupportedDevice {
     pub device: String,
@@ -313,6 +312,10 @@ impl SplatTensors {
     /// Renders through the custom op: `[H, W, 3]`, differentiable when the inputs track
     /// gradients.
     pub fn render(&self, settings: &RasterSettings) -> Tensor<3> {
+        #[cfg(feature = "gpu")]
+        if is_cube(&self.means.device()) {
+            return super::project_gpu::render(self, settings);
+        }
         let out = <burn::backend::Dispatch as SplatRasterOps>::rasterize_splats(
             self.means.clone().into_dispatch(),
             self.log_scales.clone().into_dispatch(),
@@ -327,8 +330,23 @@ impl SplatTensors {
     }
 }
 
+/// Whether `device` (with or without autodiff) is burn's Cube (wgpu) backend.
+#[cfg(feature = "gpu")]
+pub(crate) fn is_cube(device: &Device) -> bool {
+    matches!(
+        device.clone().inner().as_dispatch(),
+        DispatchDevice::Cube(_)
+    )
+}
+
 fn check_device(device: &Device) -> Result<(), UnsupportedDevice> {
-    if matches!(device.as_dispatch(), DispatchDevice::Flex(_)) {
+    let supported = match device.as_dispatch() {
+        DispatchDevice::Flex(_) => true,
+        #[cfg(feature = "gpu")]
+        DispatchDevice::Cube(_) => true,
+        _ => false,
+    };
+    if supported {
         Ok(())
     } else {
         Err(UnsupportedDevice {

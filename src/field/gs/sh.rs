@@ -6,15 +6,15 @@ pub const MAX_COEFFS: usize = 16;
 pub const MAX_DEGREE: u32 = 3;
 
 pub const C0: f32 = 0.282_094_8;
-const C1: f32 = 0.488_602_5;
-const C2: [f32; 5] = [
+pub(crate) const C1: f32 = 0.488_602_5;
+pub(crate) const C2: [f32; 5] = [
     1.092_548_4,
     -1.092_548_4,
     0.315_391_57,
     -1.092_548_4,
     0.546_274_2,
 ];
-const C3: [f32; 7] = [
+pub(crate) const C3: [f32; 7] = [
     -0.590_043_6,
     2.890_611_4,
     -0.457_045_8,

@@ -149,7 +149,7 @@ fn encode_kernel(
 
 /// How the backward adds a float atomically.
 #[cube]
-trait AtomicAddF32: Send + Sync + 'static {
+pub(crate) trait AtomicAddF32: Send + Sync + 'static {
     type Proxy: Numeric;
 
     fn add(target: &mut Atomic<Self::Proxy>, value: f32);
@@ -158,11 +158,11 @@ trait AtomicAddF32: Send + Sync + 'static {
 /// A compare-and-swap loop on the value's bits: for adapters without atomic float adds (WGSL
 /// without wgpu's `SHADER_FLOAT32_ATOMIC`).
 #[derive(CubeType)]
-struct CasAdd;
+pub(crate) struct CasAdd;
 
 /// The adapter's own atomic float add.
 #[derive(CubeType)]
-struct NativeAdd;
+pub(crate) struct NativeAdd;
 
 #[cube]
 impl AtomicAddF32 for CasAdd {

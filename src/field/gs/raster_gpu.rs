@@ -1,0 +1,873 @@
+//! The tile rasteriser's GPU kernels (CubeCL, burn's `Cube` backend; built with `--features gpu`).
+//!
+//! These take splats already projected to the screen (`project_gpu.rs` does that with burn
+//! tensor operations, differentiated by burn) and do the per-pixel work, which is where a
+//! training step spends its time:
+//!
+//! 1. **Tile lists.** One thread per splat counts the 16×16 tiles its footprint covers (the
+//!    same `tile_range` as the CPU rasteriser), a scan turns the counts into offsets, and one
+//!    thread per splat writes a (tile, depth, splat) key per covered tile. A bitonic sort of the
+//!    keys (padded to a power of two) orders them by tile, then depth, then splat index, which
+//!    is exactly the CPU's order (a global depth sort, ties by index, then binning), so both
+//!    composite the same splats in the same order. A last pass marks where each tile's run
+//!    starts and ends. Bitonic rather than radix: one short kernel launched log²(n)/2 times,
+//!    with no per-digit ranking to get right; its cost is measured by `scripts/gpu_bench.sh`.
+//! 2. **Forward.** One 16×16 cube per tile, one thread per pixel: front-to-back alpha
+//!    compositing with the CPU's rules (skip α < 1/255, α ≤ 0.99, stop before the transmittance
+//!    falls below 1e−4), writing the image, the final transmittance and how many list entries
+//!    each pixel walked.
+//! 3. **Backward.** The same threads walk their lists back to front, recover the
+//!    transmittance by division, and add each splat's screen-space gradient (mean, conic,
+//!    colour, opacity) with atomic float adds (the adapter's own, or the compare-and-swap loop
+//!    of `hash_gpu.rs`), so the per-splat sums need no second pass.
+//!
+//! The scan is two-level and sequential within chunks (one thread per chunk of
+//! `SCAN_CHUNK` counts, then one thread over the chunk sums): simple, and linear in work.
+
+use burn::backend::Cube;
+use burn::backend::tensor::FloatTensor;
+use burn::tensor::{DType, Shape};
+use burn_cubecl::cubecl::prelude::*;
+use burn_cubecl::cubecl::{self, CubeCount, CubeDim, calculate_cube_count_elemwise};
+use burn_cubecl::kernel::into_contiguous;
+use burn_cubecl::ops::numeric::{empty_device_dtype, zeros_client};
+use burn_cubecl::tensor::CubeTensor;
+
+use crate::field::nerf::hash_gpu::{AtomicAddF32, CasAdd, NativeAdd, native_float_atomics};
+
+const TILE: u32 = 16;
+const ALPHA_MAX: f32 = 0.99;
+const ALPHA_MIN: f32 = 1.0 / 255.0;
+const T_MIN: f32 = 1e-4;
+/// Counts one scan thread adds up in sequence.
+const SCAN_CHUNK: usize = 256;
+/// Screen-space gradient entries per splat: mean (2), conic (3), colour (3), opacity (1).
+pub const GRAD2D: usize = 9;
+
+/// The inclusive tile rectangle of splat `i`'s footprint, as `tile_range` in `raster.rs`.
+#[cube]
+fn tile_rect(
+    mean2d: &Tensor<f32>,
+    radius: f32,
+    i: usize,
+    tiles_x: u32,
+    tiles_y: u32,
+) -> (u32, u32, u32, u32) {
+    let mx = mean2d[i * 2];
+    let my = mean2d[i * 2 + 1];
+    let x0 = u32::cast_from(max((mx - radius).floor(), 0.0f32)) / TILE;
+    let y0 = u32::cast_from(max((my - radius).floor(), 0.0f32)) / TILE;
+    let x1 = min(
+        u32::cast_from(max((mx + radius).ceil(), 0.0f32)) / TILE,
+        tiles_x - 1,
+    );
+    let y1 = min(
+        u32::cast_from(max((my + radius).ceil(), 0.0f32)) / TILE,
+        tiles_y - 1,
+    );
+    (x0, y0, x1, y1)
+}
+
+/// `aux [N, 3]` holds (depth, radius, min_power) per splat; radius 0 = culled.
+#[cube(launch_unchecked)]
+fn tile_count_kernel(
+    mean2d: &Tensor<f32>,
+    aux: &Tensor<f32>,
+    counts: &mut Tensor<u32>,
+    n: u32,
+    tiles_x: u32,
+    tiles_y: u32,
+) {
+    let i = ABSOLUTE_POS;
+    if i >= n as usize {
+        terminate!();
+    }
+    let radius = aux[i * 3 + 1];
+    let mut count = 0u32;
+    if radius > 0.0f32 {
+        let (x0, y0, x1, y1) = tile_rect(mean2d, radius, i, tiles_x, tiles_y);
+        if x1 >= x0 && y1 >= y0 {
+            count = (x1 - x0 + 1) * (y1 - y0 + 1);
+        }
+    }
+    counts[i] = count;
+}
+
+/// Sum of each chunk of `SCAN_CHUNK` counts.
+#[cube(launch_unchecked)]
+fn chunk_sum_kernel(counts: &Tensor<u32>, sums: &mut Tensor<u32>, n: u32, #[comptime] chunk: u32) {
+    let c = ABSOLUTE_POS;
+    let start = c * chunk as usize;
+    if start >= n as usize {
+        terminate!();
+    }
+    let end = min(start + chunk as usize, n as usize);
+    let mut s = 0u32;
+    for k in start..end {
+        s += counts[k];
+    }
+    sums[c] = s;
+}
+
+/// Exclusive scan of the chunk sums in place, by one thread; `total[0]` gets the grand total.
+#[cube(launch_unchecked)]
+fn chunk_scan_kernel(sums: &mut Tensor<u32>, total: &mut Tensor<u32>, chunks: u32) {
+    if ABSOLUTE_POS != 0 {
+        terminate!();
+    }
+    let mut running = 0u32;
+    for c in 0..chunks as usize {
+        let v = sums[c];
+        sums[c] = running;
+        running += v;
+    }
+    total[0] = running;
+}
+
+/// Exclusive offsets of every count, from its chunk's offset.
+#[cube(launch_unchecked)]
+fn offsets_kernel(
+    counts: &Tensor<u32>,
+    chunk_offsets: &Tensor<u32>,
+    offsets: &mut Tensor<u32>,
+    n: u32,
+    #[comptime] chunk: u32,
+) {
+    let c = ABSOLUTE_POS;
+    let start = c * chunk as usize;
+    if start >= n as usize {
+        terminate!();
+    }
+    let end = min(start + chunk as usize, n as usize);
+    let mut running = chunk_offsets[c];
+    for k in start..end {
+        offsets[k] = running;
+        running += counts[k];
+    }
+}
+
+#[cube(launch_unchecked)]
+fn fill_u32_kernel(out: &mut Tensor<u32>, len: u32, value: u32) {
+    if ABSOLUTE_POS >= len as usize {
+        terminate!();
+    }
+    out[ABSOLUTE_POS] = value;
+}
+
+/// One key per (splat, covered tile): tile index, depth bits (positive floats order as their
+/// bits) and the splat index.
+#[cube(launch_unchecked)]
+fn emit_keys_kernel(
+    mean2d: &Tensor<f32>,
+    aux: &Tensor<f32>,
+    offsets: &Tensor<u32>,
+    key_tile: &mut Tensor<u32>,
+    key_depth: &mut Tensor<u32>,
+    key_splat: &mut Tensor<u32>,
+    n: u32,
+    tiles_x: u32,
+    tiles_y: u32,
+) {
+    let i = ABSOLUTE_POS;
+    if i >= n as usize {
+        terminate!();
+    }
+    let radius = aux[i * 3 + 1];
+    if radius <= 0.0f32 {
+        terminate!();
+    }
+    let depth_bits = aux[i * 3].to_bits();
+    let (x0, y0, x1, y1) = tile_rect(mean2d, radius, i, tiles_x, tiles_y);
+    let mut o = offsets[i] as usize;
+    for ty in y0..y1 + 1 {
+        for tx in x0..x1 + 1 {
+            key_tile[o] = ty * tiles_x + tx;
+            key_depth[o] = depth_bits;
+            key_splat[o] = i as u32;
+            o += 1;
+        }
+    }
+}
+
+#[cube]
+fn key_greater(ta: u32, da: u32, sa: u32, tb: u32, db: u32, sb: u32) -> bool {
+    let mut greater = ta > tb;
+    if ta == tb {
+        greater = da > db;
+        if da == db {
+            greater = sa > sb;
+        }
+    }
+    greater
+}
+
+/// One compare-and-exchange stage of a bitonic sort over `len` (a power of two) keys.
+#[cube(launch_unchecked)]
+fn bitonic_step_kernel(
+    key_tile: &mut Tensor<u32>,
+    key_depth: &mut Tensor<u32>,
+    key_splat: &mut Tensor<u32>,
+    len: u32,
+    j: u32,
+    k: u32,
+) {
+    let i = ABSOLUTE_POS as u32;
+    if i >= len {
+        terminate!();
+    }
+    let l = i ^ j;
+    if l <= i {
+        terminate!();
+    }
+    let iu = i as usize;
+    let lu = l as usize;
+    let ta = key_tile[iu];
+    let da = key_depth[iu];
+    let sa = key_splat[iu];
+    let tb = key_tile[lu];
+    let db = key_depth[lu];
+    let sb = key_splat[lu];
+    let ascending = (i & k) == 0;
+    let greater = key_greater(ta, da, sa, tb, db, sb);
+    if greater == ascending {
+        key_tile[iu] = tb;
+        key_depth[iu] = db;
+        key_splat[iu] = sb;
+        key_tile[lu] = ta;
+        key_depth[lu] = da;
+        key_splat[lu] = sa;
+    }
+}
+
+/// `ranges [tiles, 2]`: the first and one-past-last sorted key of each tile (0, 0 if none).
+#[cube(launch_unchecked)]
+fn tile_ranges_kernel(key_tile: &Tensor<u32>, ranges: &mut Tensor<u32>, total: u32) {
+    let i = ABSOLUTE_POS;
+    if i >= total as usize {
+        terminate!();
+    }
+    let t = key_tile[i] as usize;
+    if i == 0 || key_tile[i - 1] as usize != t {
+        ranges[t * 2] = i as u32;
+    }
+    if i + 1 == total as usize || key_tile[i + 1] as usize != t {
+        ranges[t * 2 + 1] = i as u32 + 1;
+    }
+}
+
+/// The splat's Gaussian falloff exponent at a pixel centre, and the offsets from its mean.
+#[cube]
+fn power_at(
+    mean2d: &Tensor<f32>,
+    conic: &Tensor<f32>,
+    g: usize,
+    fx: f32,
+    fy: f32,
+) -> (f32, f32, f32) {
+    let dx = fx - mean2d[g * 2];
+    let dy = fy - mean2d[g * 2 + 1];
+    let a = conic[g * 3];
+    let b = conic[g * 3 + 1];
+    let c = conic[g * 3 + 2];
+    (-0.5f32 * (a * dx * dx + c * dy * dy) - b * dx * dy, dx, dy)
+}
+
+#[cube(launch_unchecked)]
+fn forward_kernel(
+    mean2d: &Tensor<f32>,
+    conic: &Tensor<f32>,
+    color: &Tensor<f32>,
+    opacity: &Tensor<f32>,
+    aux: &Tensor<f32>,
+    sorted_splats: &Tensor<u32>,
+    ranges: &Tensor<u32>,
+    background: &Tensor<f32>,
+    image: &mut Tensor<f32>,
+    final_t: &mut Tensor<f32>,
+    n_walked: &mut Tensor<u32>,
+    width: u32,
+    height: u32,
+    tiles_x: u32,
+) {
+    let px = CUBE_POS_X * TILE + UNIT_POS_X;
+    let py = CUBE_POS_Y * TILE + UNIT_POS_Y;
+    if px >= width || py >= height {
+        terminate!();
+    }
+    let tile = (CUBE_POS_Y * tiles_x + CUBE_POS_X) as usize;
+    let start = ranges[tile * 2] as usize;
+    let end = ranges[tile * 2 + 1] as usize;
+    let fx = f32::cast_from(px) + 0.5f32;
+    let fy = f32::cast_from(py) + 0.5f32;
+    let mut t = 1.0f32;
+    let mut r = 0.0f32;
+    let mut gr = 0.0f32;
+    let mut b = 0.0f32;
+    let mut walked = 0u32;
+    for k in start..end {
+        let g = sorted_splats[k] as usize;
+        let (power, _dx, _dy) = power_at(mean2d, conic, g, fx, fy);
+        walked = (k - start) as u32 + 1;
+        if power <= 0.0f32 && power >= aux[g * 3 + 2] {
+            let alpha = min(opacity[g] * power.exp(), ALPHA_MAX);
+            if alpha >= ALPHA_MIN {
+                let next_t = t * (1.0f32 - alpha);
+                if next_t < T_MIN {
+                    walked = (k - start) as u32;
+                    break;
+                }
+                let w = alpha * t;
+                r += color[g * 3] * w;
+                gr += color[g * 3 + 1] * w;
+                b += color[g * 3 + 2] * w;
+                t = next_t;
+            }
+        }
+    }
+    let pix = (py * width + px) as usize;
+    image[pix * 3] = r + t * background[0];
+    image[pix * 3 + 1] = gr + t * background[1];
+    image[pix * 3 + 2] = b + t * background[2];
+    final_t[pix] = t;
+    n_walked[pix] = walked;
+}
+
+#[cube(launch_unchecked)]
+fn backward_kernel<A: AtomicAddF32>(
+    mean2d: &Tensor<f32>,
+    conic: &Tensor<f32>,
+    color: &Tensor<f32>,
+    opacity: &Tensor<f32>,
+    aux: &Tensor<f32>,
+    sorted_splats: &Tensor<u32>,
+    ranges: &Tensor<u32>,
+    background: &Tensor<f32>,
+    final_t: &Tensor<f32>,
+    n_walked: &Tensor<u32>,
+    d_image: &Tensor<f32>,
+    grad2d: &mut Tensor<Atomic<A::Proxy>>,
+    width: u32,
+    height: u32,
+    tiles_x: u32,
+) {
+    let px = CUBE_POS_X * TILE + UNIT_POS_X;
+    let py = CUBE_POS_Y * TILE + UNIT_POS_Y;
+    if px >= width || py >= height {
+        terminate!();
+    }
+    let pix = (py * width + px) as usize;
+    let dr = d_image[pix * 3];
+    let dg = d_image[pix * 3 + 1];
+    let db = d_image[pix * 3 + 2];
+    if dr == 0.0f32 && dg == 0.0f32 && db == 0.0f32 {
+        terminate!();
+    }
+    let tile = (CUBE_POS_Y * tiles_x + CUBE_POS_X) as usize;
+    let start = ranges[tile * 2] as usize;
+    let fx = f32::cast_from(px) + 0.5f32;
+    let fy = f32::cast_from(py) + 0.5f32;
+    let mut t_after = final_t[pix];
+    // Colour of everything behind the current splat, normalised by the transmittance in
+    // front of it; starts as the background.
+    let mut behind_r = background[0];
+    let mut behind_g = background[1];
+    let mut behind_b = background[2];
+    let mut k = start + n_walked[pix] as usize;
+    loop {
+        if k <= start {
+            break;
+        }
+        k -= 1;
+        let g = sorted_splats[k] as usize;
+        let (power, dx, dy) = power_at(mean2d, conic, g, fx, fy);
+        if power <= 0.0f32 && power >= aux[g * 3 + 2] {
+            let gauss = power.exp();
+            let raw_alpha = opacity[g] * gauss;
+            let alpha = min(raw_alpha, ALPHA_MAX);
+            if alpha >= ALPHA_MIN {
+                let t_before = t_after / (1.0f32 - alpha);
+                let weight = alpha * t_before;
+                let cr = color[g * 3];
+                let cg = color[g * 3 + 1];
+                let cb = color[g * 3 + 2];
+                let o = g * 9;
+                A::add(&mut grad2d[o + 5], weight * dr);
+                A::add(&mut grad2d[o + 6], weight * dg);
+                A::add(&mut grad2d[o + 7], weight * db);
+                let d_alpha =
+                    ((cr - behind_r) * dr + (cg - behind_g) * dg + (cb - behind_b) * db) * t_before;
+                behind_r = alpha * cr + (1.0f32 - alpha) * behind_r;
+                behind_g = alpha * cg + (1.0f32 - alpha) * behind_g;
+                behind_b = alpha * cb + (1.0f32 - alpha) * behind_b;
+                t_after = t_before;
+                // A clamped α passes no gradient to opacity or shape.
+                if raw_alpha < ALPHA_MAX {
+                    A::add(&mut grad2d[o + 8], gauss * d_alpha);
+                    let d_power = alpha * d_alpha;
+                    let a = conic[g * 3];
+                    let b = conic[g * 3 + 1];
+                    let c = conic[g * 3 + 2];
+                    A::add(&mut grad2d[o], d_power * (a * dx + b * dy));
+                    A::add(&mut grad2d[o + 1], d_power * (b * dx + c * dy));
+                    A::add(&mut grad2d[o + 2], d_power * (-0.5f32 * dx * dx));
+                    A::add(&mut grad2d[o + 3], d_power * (-dx * dy));
+                    A::add(&mut grad2d[o + 4], d_power * (-0.5f32 * dy * dy));
+                }
+            }
+        }
+    }
+}
+
+/// Splits `grad2d [N, 9]` into the four parameter gradients and the densification probe's
+/// (‖∂L/∂μ₂‖ in NDC units, radius / larger image side), as `raster::backward` reports them.
+#[cube(launch_unchecked)]
+fn split_gradients_kernel(
+    grad2d: &Tensor<f32>,
+    aux: &Tensor<f32>,
+    d_mean2d: &mut Tensor<f32>,
+    d_conic: &mut Tensor<f32>,
+    d_color: &mut Tensor<f32>,
+    d_opacity: &mut Tensor<f32>,
+    probe: &mut Tensor<f32>,
+    n: u32,
+    half_width: f32,
+    half_height: f32,
+    side: f32,
+) {
+    let i = ABSOLUTE_POS;
+    if i >= n as usize {
+        terminate!();
+    }
+    let o = i * 9;
+    d_mean2d[i * 2] = grad2d[o];
+    d_mean2d[i * 2 + 1] = grad2d[o + 1];
+    d_conic[i * 3] = grad2d[o + 2];
+    d_conic[i * 3 + 1] = grad2d[o + 3];
+    d_conic[i * 3 + 2] = grad2d[o + 4];
+    d_color[i * 3] = grad2d[o + 5];
+    d_color[i * 3 + 1] = grad2d[o + 6];
+    d_color[i * 3 + 2] = grad2d[o + 7];
+    d_opacity[i] = grad2d[o + 8];
+    let gx = grad2d[o] * half_width;
+    let gy = grad2d[o + 1] * half_height;
+    probe[i * 2] = (gx * gx + gy * gy).sqrt();
+    probe[i * 2 + 1] = max(aux[i * 3 + 1], 0.0f32) / side;
+}
+
+/// The image size and tile grid of a render.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Frame {
+    pub width: usize,
+    pub height: usize,
+}
+
+impl Frame {
+    fn tiles_x(&self) -> usize {
+        self.width.div_ceil(TILE as usize)
+    }
+    fn tiles_y(&self) -> usize {
+        self.height.div_ceil(TILE as usize)
+    }
+    fn tiles(&self) -> usize {
+        self.tiles_x() * self.tiles_y()
+    }
+}
+
+/// The splats on the screen, as the forward and backward kernels read them. All contiguous.
+#[derive(Clone, Debug)]
+pub struct ScreenSplats {
+    /// `[N, 2]` pixel coordinates of the means.
+    pub mean2d: CubeTensor,
+    /// `[N, 3]` inverse 2D covariance (a, b, c).
+    pub conic: CubeTensor,
+    /// `[N, 3]` colour after the clamp at zero.
+    pub color: CubeTensor,
+    /// `[N]` opacity after the sigmoid.
+    pub opacity: CubeTensor,
+    /// `[N, 3]` depth, footprint radius in pixels (0 = culled) and `ln(1/(255·opacity))`.
+    pub aux: CubeTensor,
+}
+
+impl ScreenSplats {
+    pub fn new(
+        mean2d: CubeTensor,
+        conic: CubeTensor,
+        color: CubeTensor,
+        opacity: CubeTensor,
+        aux: CubeTensor,
+    ) -> Self {
+        Self {
+            mean2d: into_contiguous(mean2d),
+            conic: into_contiguous(conic),
+            color: into_contiguous(color),
+            opacity: into_contiguous(opacity),
+            aux: into_contiguous(aux),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.opacity.meta.shape()[0]
+    }
+}
+
+/// What the backward needs from a forward: the sorted lists and each pixel's walk.
+#[derive(Clone, Debug)]
+pub struct ForwardState {
+    pub frame: Frame,
+    sorted_splats: CubeTensor,
+    ranges: CubeTensor,
+    background: CubeTensor,
+    final_t: CubeTensor,
+    n_walked: CubeTensor,
+    /// Tile-list entries over all tiles (the sort's length before padding).
+    pub intersections: usize,
+}
+
+fn u32_tensor(like: &CubeTensor, shape: Vec<usize>, zeroed: bool) -> CubeTensor {
+    let shape = Shape::from(shape);
+    if zeroed {
+        zeros_client(like.client.clone(), like.device.clone(), shape, DType::U32)
+    } else {
+        empty_device_dtype(like.client.clone(), like.device.clone(), shape, DType::U32)
+    }
+}
+
+fn f32_tensor(like: &CubeTensor, shape: Vec<usize>) -> CubeTensor {
+    empty_device_dtype(
+        like.client.clone(),
+        like.device.clone(),
+        Shape::from(shape),
+        DType::F32,
+    )
+}
+
+fn upload_f32(like: &CubeTensor, values: &[f32]) -> CubeTensor {
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_ne_bytes()).collect();
+    CubeTensor::new_contiguous(
+        like.client.clone(),
+        like.device.clone(),
+        Shape::new([values.len()]),
+        like.client.create_from_slice(&bytes),
+        DType::F32,
+    )
+}
+
+fn read_u32(t: CubeTensor) -> Vec<u32> {
+    burn_cubecl::ops::into_data_sync(t)
+        .convert::<u32>()
+        .try_to_vec()
+        .expect("u32 tensor")
+}
+
+/// A 1D launch over `threads` units.
+fn linear(client: &cubecl::client::Client, threads: usize) -> (CubeCount, CubeDim) {
+    let cube_dim = CubeDim::new(client, threads.max(1));
+    let cube_count = calculate_cube_count_elemwise(client, threads.max(1), cube_dim);
+    (cube_count, cube_dim)
+}
+
+/// Exclusive prefix sums of `counts [n]` and their total (read back: it sizes the key buffers).
+fn exclusive_scan(counts: &CubeTensor, n: usize) -> (CubeTensor, usize) {
+    let client = &counts.client;
+    let chunks = n.div_ceil(SCAN_CHUNK).max(1);
+    let sums = u32_tensor(counts, vec![chunks], true);
+    let total = u32_tensor(counts, vec![1], true);
+    let offsets = u32_tensor(counts, vec![n.max(1)], true);
+    let (count, dim) = linear(client, chunks);
+    // SAFETY: chunk c reads counts [c·CHUNK, min((c+1)·CHUNK, n)) and writes sums[c], c < chunks.
+    unsafe {
+        chunk_sum_kernel::launch_unchecked(
+            client,
+            count.clone(),
+            dim,
+            counts.clone().into_tensor_arg(),
+            sums.clone().into_tensor_arg(),
+            n as u32,
+            SCAN_CHUNK as u32,
+        );
+        let (one, one_dim) = linear(client, 1);
+        chunk_scan_kernel::launch_unchecked(
+            client,
+            one,
+            one_dim,
+            sums.clone().into_tensor_arg(),
+            total.clone().into_tensor_arg(),
+            chunks as u32,
+        );
+        offsets_kernel::launch_unchecked(
+            client,
+            count,
+            dim,
+            counts.clone().into_tensor_arg(),
+            sums.clone().into_tensor_arg(),
+            offsets.clone().into_tensor_arg(),
+            n as u32,
+            SCAN_CHUNK as u32,
+        );
+    }
+    let total = read_u32(total)[0] as usize;
+    (offsets, total)
+}
+
+/// Sorts the keys (length a power of two) by (tile, depth, splat).
+fn bitonic_sort(keys: [&CubeTensor; 3], len: usize) {
+    let client = &keys[0].client;
+    let (count, dim) = linear(client, len);
+    let mut k = 2;
+    while k <= len {
+        let mut j = k / 2;
+        while j > 0 {
+            // SAFETY: threads i < len touch i and i ^ j < len (len is a power of two, j < len).
+            unsafe {
+                bitonic_step_kernel::launch_unchecked(
+                    client,
+                    count.clone(),
+                    dim,
+                    keys[0].clone().into_tensor_arg(),
+                    keys[1].clone().into_tensor_arg(),
+                    keys[2].clone().into_tensor_arg(),
+                    len as u32,
+                    j as u32,
+                    k as u32,
+                );
+            }
+            j /= 2;
+        }
+        k *= 2;
+    }
+}
+
+/// The tile lists of `splats` for `frame`: sorted splat indices and `[tiles, 2]` ranges.
+fn tile_lists(splats: &ScreenSplats, frame: Frame) -> (CubeTensor, CubeTensor, usize) {
+    let n = splats.len();
+    let like = &splats.aux;
+    let client = &like.client;
+    let (tx, ty) = (frame.tiles_x() as u32, frame.tiles_y() as u32);
+    let counts = u32_tensor(like, vec![n.max(1)], true);
+    let (count, dim) = linear(client, n);
+    // SAFETY: thread i < n reads row i of mean2d and aux and writes counts[i].
+    unsafe {
+        tile_count_kernel::launch_unchecked(
+            client,
+            count.clone(),
+            dim,
+            splats.mean2d.clone().into_tensor_arg(),
+            splats.aux.clone().into_tensor_arg(),
+            counts.clone().into_tensor_arg(),
+            n as u32,
+            tx,
+            ty,
+        );
+    }
+    let (offsets, total) = exclusive_scan(&counts, n);
+    let padded = total.max(1).next_power_of_two();
+    let keys = [
+        u32_tensor(like, vec![padded], false),
+        u32_tensor(like, vec![padded], false),
+        u32_tensor(like, vec![padded], false),
+    ];
+    let (fill_count, fill_dim) = linear(client, padded);
+    for key in &keys {
+        // SAFETY: threads below `padded` write their own entry.
+        unsafe {
+            fill_u32_kernel::launch_unchecked(
+                client,
+                fill_count.clone(),
+                fill_dim,
+                key.clone().into_tensor_arg(),
+                padded as u32,
+                u32::MAX,
+            );
+        }
+    }
+    // SAFETY: splat i writes entries [offsets[i], offsets[i] + counts[i]), inside `total`.
+    unsafe {
+        emit_keys_kernel::launch_unchecked(
+            client,
+            count,
+            dim,
+            splats.mean2d.clone().into_tensor_arg(),
+            splats.aux.clone().into_tensor_arg(),
+            offsets.into_tensor_arg(),
+            keys[0].clone().into_tensor_arg(),
+            keys[1].clone().into_tensor_arg(),
+            keys[2].clone().into_tensor_arg(),
+            n as u32,
+            tx,
+            ty,
+        );
+    }
+    bitonic_sort([&keys[0], &keys[1], &keys[2]], padded);
+    let ranges = u32_tensor(like, vec![frame.tiles() * 2], true);
+    if total > 0 {
+        let (count, dim) = linear(client, total);
+        // SAFETY: entries below `total` hold real tiles (< tiles); padding sorts after them.
+        unsafe {
+            tile_ranges_kernel::launch_unchecked(
+                client,
+                count,
+                dim,
+                keys[0].clone().into_tensor_arg(),
+                ranges.clone().into_tensor_arg(),
+                total as u32,
+            );
+        }
+    }
+    let [_, _, sorted_splats] = keys;
+    (sorted_splats, ranges, total)
+}
+
+fn pixel_launch(frame: Frame) -> (CubeCount, CubeDim) {
+    (
+        CubeCount::Static(frame.tiles_x() as u32, frame.tiles_y() as u32, 1),
+        CubeDim::new_2d(TILE, TILE),
+    )
+}
+
+/// Renders `[H, W, 3]` over `background`, and what the backward needs.
+pub fn forward(
+    splats: &ScreenSplats,
+    frame: Frame,
+    background: [f32; 3],
+) -> (FloatTensor<Cube>, ForwardState) {
+    let like = &splats.aux;
+    let client = &like.client;
+    let (sorted_splats, ranges, intersections) = tile_lists(splats, frame);
+    let (w, h) = (frame.width, frame.height);
+    let image = f32_tensor(like, vec![h, w, 3]);
+    let final_t = f32_tensor(like, vec![h * w]);
+    let n_walked = u32_tensor(like, vec![h * w], false);
+    let background = upload_f32(like, &background);
+    let (count, dim) = pixel_launch(frame);
+    // SAFETY: pixel threads inside the image read their tile's range of `sorted_splats`, whose
+    // entries are splat indices < N, and write their own pixel.
+    unsafe {
+        forward_kernel::launch_unchecked(
+            client,
+            count,
+            dim,
+            splats.mean2d.clone().into_tensor_arg(),
+            splats.conic.clone().into_tensor_arg(),
+            splats.color.clone().into_tensor_arg(),
+            splats.opacity.clone().into_tensor_arg(),
+            splats.aux.clone().into_tensor_arg(),
+            sorted_splats.clone().into_tensor_arg(),
+            ranges.clone().into_tensor_arg(),
+            background.clone().into_tensor_arg(),
+            image.clone().into_tensor_arg(),
+            final_t.clone().into_tensor_arg(),
+            n_walked.clone().into_tensor_arg(),
+            w as u32,
+            h as u32,
+            frame.tiles_x() as u32,
+        );
+    }
+    (
+        image,
+        ForwardState {
+            frame,
+            sorted_splats,
+            ranges,
+            background,
+            final_t,
+            n_walked,
+            intersections,
+        },
+    )
+}
+
+/// The screen-space gradients of a render.
+#[derive(Clone, Debug)]
+pub struct ScreenGradients {
+    pub mean2d: CubeTensor,
+    pub conic: CubeTensor,
+    pub color: CubeTensor,
+    pub opacity: CubeTensor,
+    /// `[N, 2]`: (‖∂L/∂μ₂‖ in NDC units, radius as a fraction of the larger image side).
+    pub probe: CubeTensor,
+}
+
+/// Gradients of the loss for `d_image = ∂L/∂image`, with the adapter's atomic float add
+/// where it has one.
+pub fn backward(splats: &ScreenSplats, fwd: &ForwardState, d_image: CubeTensor) -> ScreenGradients {
+    let native = native_float_atomics(&splats.aux.client);
+    backward_with(splats, fwd, d_image, native)
+}
+
+pub(crate) fn backward_with(
+    splats: &ScreenSplats,
+    fwd: &ForwardState,
+    d_image: CubeTensor,
+    native: bool,
+) -> ScreenGradients {
+    let d_image = into_contiguous(d_image);
+    let like = &splats.aux;
+    let client = &like.client;
+    let n = splats.len();
+    let grad2d = zeros_client(
+        client.clone(),
+        like.device.clone(),
+        Shape::new([n.max(1) * GRAD2D]),
+        DType::F32,
+    );
+    let frame = fwd.frame;
+    let (count, dim) = pixel_launch(frame);
+    let launch = if native {
+        backward_kernel::launch_unchecked::<NativeAdd>
+    } else {
+        backward_kernel::launch_unchecked::<CasAdd>
+    };
+    // SAFETY: as in `forward`; the gradient rows are splat indices < N, 9 entries each.
+    unsafe {
+        launch(
+            client,
+            count,
+            dim,
+            splats.mean2d.clone().into_tensor_arg(),
+            splats.conic.clone().into_tensor_arg(),
+            splats.color.clone().into_tensor_arg(),
+            splats.opacity.clone().into_tensor_arg(),
+            splats.aux.clone().into_tensor_arg(),
+            fwd.sorted_splats.clone().into_tensor_arg(),
+            fwd.ranges.clone().into_tensor_arg(),
+            fwd.background.clone().into_tensor_arg(),
+            fwd.final_t.clone().into_tensor_arg(),
+            fwd.n_walked.clone().into_tensor_arg(),
+            d_image.into_tensor_arg(),
+            grad2d.clone().into_tensor_arg(),
+            frame.width as u32,
+            frame.height as u32,
+            frame.tiles_x() as u32,
+        );
+    }
+    let out = ScreenGradients {
+        mean2d: f32_tensor(like, vec![n, 2]),
+        conic: f32_tensor(like, vec![n, 3]),
+        color: f32_tensor(like, vec![n, 3]),
+        opacity: f32_tensor(like, vec![n]),
+        probe: f32_tensor(like, vec![n, 2]),
+    };
+    if n > 0 {
+        let (count, dim) = linear(client, n);
+        // SAFETY: thread i < n reads row i of grad2d and aux and writes row i of each output.
+        unsafe {
+            split_gradients_kernel::launch_unchecked(
+                client,
+                count,
+                dim,
+                grad2d.into_tensor_arg(),
+                splats.aux.clone().into_tensor_arg(),
+                out.mean2d.clone().into_tensor_arg(),
+                out.conic.clone().into_tensor_arg(),
+                out.color.clone().into_tensor_arg(),
+                out.opacity.clone().into_tensor_arg(),
+                out.probe.clone().into_tensor_arg(),
+                n as u32,
+                0.5 * frame.width as f32,
+                0.5 * frame.height as f32,
+                frame.width.max(frame.height).max(1) as f32,
+            );
+        }
+    }
+    out
+}
