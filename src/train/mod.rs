@@ -31,6 +31,7 @@ use crate::field::gs::op::UnsupportedDevice;
 use crate::field::gs::raster::{self, RasterError, RenderCamera};
 use crate::field::gs::sh;
 use crate::field::gs::splats::{self, Group, Splats};
+use crate::field::nerf::resident::ResidentParams;
 use crate::image::{Mask, RgbImage};
 use crate::scene::{Camera, Pose};
 use adam::Adam;
@@ -279,7 +280,7 @@ pub enum TrainError {
     #[error(
         "step {step} failed on {device} with {splats} splats at {width}×{height}: {reason}; lower \
          gs.max_splats or the image size, or train with --device cpu{}",
-        resume_hint(checkpoint, *step)
+        resume_hint(checkpoint)
     )]
     DeviceStep {
         step: u64,
@@ -288,7 +289,8 @@ pub enum TrainError {
         height: usize,
         device: String,
         reason: String,
-        checkpoint: Option<PathBuf>,
+        /// Where the host copy was saved, and its step.
+        checkpoint: Option<(PathBuf, u64)>,
     },
     #[error("--resume: no checkpoint at {0}")]
     NoCheckpoint(PathBuf),
@@ -298,14 +300,54 @@ pub enum TrainError {
     Device(#[from] UnsupportedDevice),
 }
 
-fn resume_hint(checkpoint: &Option<PathBuf>, step: u64) -> String {
+fn resume_hint(checkpoint: &Option<(PathBuf, u64)>) -> String {
     match checkpoint {
-        Some(path) => format!(
+        Some((path, step)) => format!(
             " (step {step} is saved in {}; --resume goes on from there)",
             path.display()
         ),
         None => String::new(),
     }
+}
+
+/// One step's results: host gradients (CPU) or device-resident ones (GPU).
+enum StepResult {
+    Host(StepOutput),
+    Resident(step::ResidentStep),
+}
+
+/// Each group's learning rate for the `step`-th update (the means' decays over the run).
+fn group_learning_rates(cfg: &GsConfig, scale: f32, step: u64) -> [f32; 6] {
+    let mut lrs = [0.0f32; 6];
+    lrs[Group::Means.index()] =
+        adam::exponential_lr(cfg.lr_means * scale, cfg.lr_means_final, step, cfg.steps);
+    lrs[Group::LogScales.index()] = cfg.lr_scales;
+    lrs[Group::Quats.index()] = cfg.lr_quats;
+    lrs[Group::OpacityLogits.index()] = cfg.lr_opacities;
+    lrs[Group::ShDc.index()] = cfg.lr_sh0;
+    lrs[Group::ShRest.index()] = cfg.lr_shn;
+    lrs
+}
+
+/// The splat Adam in the per-tensor form `ResidentParams` keeps (one tensor per group, all
+/// updated together, so one step count).
+fn nerf_adam(adam: &Adam) -> crate::field::nerf::model::AdamState {
+    crate::field::nerf::model::AdamState {
+        m: adam.m.to_vec(),
+        v: adam.v.to_vec(),
+        t: vec![adam.t; Group::ALL.len()],
+    }
+}
+
+/// Refreshes the host copy of a device-resident splat set and its moments.
+fn download_resident(params: &ResidentParams, splats: &mut Splats, adam: &mut Adam) {
+    let mut state = nerf_adam(adam);
+    params.download(&mut splats.data, &mut state);
+    for (i, (m, v)) in state.m.into_iter().zip(state.v).enumerate() {
+        adam.m[i] = m;
+        adam.v[i] = v;
+    }
+    adam.t = state.t[0];
 }
 
 /// The text of a caught panic (wgpu reports device errors, out-of-memory included, by panicking).
@@ -697,6 +739,13 @@ pub fn train_gs(
         }
         Ok(())
     };
+    // On a GPU the splat groups and their Adam moments live on the device between steps; the
+    // host copy (`splats`, `adam`) is current as of step `host_step`.
+    let mut resident = opts
+        .device
+        .is_gpu()
+        .then(|| ResidentParams::upload(&splats.data, &nerf_adam(&adam), &device));
+    let mut host_step = step;
     while step < cfg.steps {
         if cfg.time_limit_s > 0.0 && started.elapsed().as_secs_f64() > cfg.time_limit_s {
             tracing::warn!(
@@ -717,38 +766,55 @@ pub fn train_gs(
         } else {
             cfg.background
         };
-        let run_step = || {
-            step::loss_and_gradients(&splats, view, degree, background, cfg.ssim_lambda, &device)
-        };
+        let lrs = group_learning_rates(cfg, scale, step + 1);
         // A GPU step that fails (out of device memory, a lost device) panics inside wgpu; the
-        // host state is still the last step's, so it is saved for `--resume` and the error
-        // says what did not fit.
-        let outcome = if opts.device.is_gpu() {
-            std::panic::catch_unwind(std::panic::AssertUnwindSafe(run_step))
-        } else {
-            Ok(run_step())
-        };
-        let StepOutput {
-            loss: loss_value,
-            psnr,
-            grads,
-        } = match outcome {
+        // host copy is saved for `--resume` and the error says what did not fit.
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match &resident {
+            Some(params) => Ok(StepResult::Resident(step::resident_loss_and_gradients(
+                params,
+                splats.len(),
+                view,
+                degree,
+                background,
+                cfg.ssim_lambda,
+                &device,
+            ))),
+            None => step::loss_and_gradients(
+                &splats,
+                view,
+                degree,
+                background,
+                cfg.ssim_lambda,
+                &device,
+            )
+            .map(StepResult::Host),
+        }));
+        let result = match outcome {
             Ok(result) => result?,
-            Err(panic) => {
-                save_checkpoint(step, &splats, &adam, &densify)?;
+            Err(panic) if opts.device.is_gpu() => {
+                save_checkpoint(host_step, &splats, &adam, &densify)?;
                 return Err(TrainError::DeviceStep {
-                    step,
+                    step: step + 1,
                     splats: splats.len(),
                     width: view.camera.width,
                     height: view.camera.height,
                     device: opts.device.description.clone(),
                     reason: panic_message(panic.as_ref()),
-                    checkpoint: opts.checkpoint.clone(),
+                    checkpoint: opts.checkpoint.clone().map(|path| (path, host_step)),
                 });
             }
+            Err(panic) => std::panic::resume_unwind(panic),
+        };
+        let (loss_value, psnr, finite) = match &result {
+            StepResult::Host(out) => (
+                out.loss,
+                out.psnr,
+                out.loss.is_finite() && out.grads.all_finite(),
+            ),
+            StepResult::Resident(out) => (out.loss, out.psnr, out.finite),
         };
         step += 1;
-        if !loss_value.is_finite() || !grads.all_finite() {
+        if !finite {
             skipped += 1;
             bad_run += 1;
             tracing::warn!(
@@ -765,17 +831,29 @@ pub fn train_gs(
             continue;
         }
         bad_run = 0;
-        densify.accumulate(&grads.mean2d_norm, &grads.visible, &grads.radius2d);
-        let mut lrs = [0.0f32; 6];
-        lrs[Group::Means.index()] =
-            adam::exponential_lr(cfg.lr_means * scale, cfg.lr_means_final, step, cfg.steps);
-        lrs[Group::LogScales.index()] = cfg.lr_scales;
-        lrs[Group::Quats.index()] = cfg.lr_quats;
-        lrs[Group::OpacityLogits.index()] = cfg.lr_opacities;
-        lrs[Group::ShDc.index()] = cfg.lr_sh0;
-        lrs[Group::ShRest.index()] = cfg.lr_shn;
-        adam.step(&mut splats.data, &grads.data, &lrs);
-        if let Some(r) = densify::refine(
+        match result {
+            StepResult::Host(out) => {
+                let grads = out.grads;
+                densify.accumulate(&grads.mean2d_norm, &grads.visible, &grads.radius2d);
+                adam.step(&mut splats.data, &grads.data, &lrs);
+            }
+            StepResult::Resident(out) => {
+                densify.accumulate(&out.mean2d_norm, &out.visible, &out.radius2d);
+                let params = resident
+                    .as_mut()
+                    .expect("a resident step has resident parameters");
+                for (i, grad) in out.grads.into_iter().enumerate() {
+                    let grad = grad.unwrap_or_else(|| params.zeros_like(i));
+                    params.step(i, grad, lrs[i], adam.eps);
+                }
+            }
+        }
+        let edits_splats = schedule.refines_after(step - 1) || schedule.resets_after(step - 1);
+        if let (Some(params), true) = (&resident, edits_splats) {
+            download_resident(params, &mut splats, &mut adam);
+            host_step = step;
+        }
+        let refined = densify::refine(
             step - 1,
             &schedule,
             cfg,
@@ -784,7 +862,11 @@ pub fn train_gs(
             &mut adam,
             &mut densify,
             &mut rng,
-        ) {
+        );
+        if let (Some(params), true) = (resident.as_mut(), edits_splats) {
+            *params = ResidentParams::upload(&splats.data, &nerf_adam(&adam), &device);
+        }
+        if let Some(r) = refined {
             tracing::debug!(
                 step,
                 cloned = r.cloned,
@@ -830,8 +912,15 @@ pub fn train_gs(
             });
         }
         if cfg.checkpoint_every > 0 && step.is_multiple_of(cfg.checkpoint_every) {
+            if let Some(params) = &resident {
+                download_resident(params, &mut splats, &mut adam);
+                host_step = step;
+            }
             save_checkpoint(step, &splats, &adam, &densify)?;
         }
+    }
+    if let Some(params) = &resident {
+        download_resident(params, &mut splats, &mut adam);
     }
     save_checkpoint(step, &splats, &adam, &densify)?;
     if let Some(b) = &bar {
@@ -883,11 +972,12 @@ mod tests {
             height: 567,
             device: "NVIDIA H100 (Vulkan)".into(),
             reason: panic_message(panic.as_ref()),
-            checkpoint: Some(PathBuf::from("/out/checkpoint.bin")),
+            checkpoint: Some((PathBuf::from("/out/checkpoint.bin"), 4000)),
         };
         let text = err.to_string();
         for part in [
-            "step 4200",
+            "step 4200 failed",
+            "step 4000 is saved",
             "812345 splats",
             "1008×567",
             "could not allocate 1073741824 bytes",

@@ -5,14 +5,20 @@
 //! runs burn's autodiff through both hand-written backwards. The gradients then go
 //! back to flat host buffers for the optimiser and densification, which edit the splat set
 //! in place (adding and removing splats between steps is simplest there).
+//!
+//! On a GPU the splat groups stay on the device instead (`resident_loss_and_gradients`, with
+//! the NeRF's `ResidentParams` and its device Adam): a step reads back only scalars and the
+//! densification statistics, and the host copy is refreshed when densification edits the set
+//! or a checkpoint is written.
 
 use burn::tensor::{Device, Tensor, TensorData};
 
-use super::loss::psnr_from_mse;
+use super::loss::{photometric_loss_tensor, psnr_from_mse};
 use super::loss_op::{IgnoreMask, photometric_loss_fast};
 use crate::field::gs::op::{RasterSettings, SplatTensors, UnsupportedDevice, tensor_values};
 use crate::field::gs::raster::{Gradients, RenderCamera};
-use crate::field::gs::splats::Splats;
+use crate::field::gs::splats::{Group, Splats};
+use crate::field::nerf::resident::ResidentParams;
 
 /// A training view's target and mask as tensors, built once per run.
 #[derive(Clone, Debug)]
@@ -21,6 +27,8 @@ pub struct StepTarget {
     /// `[H, W, 3]`.
     pub image: Tensor<3>,
     pub ignore: IgnoreMask,
+    /// `[H, W, 1]` 1 where a pixel counts (the mask as a tensor, for steps on the device).
+    pub valid: Option<Tensor<3>>,
     target_values: Vec<f32>,
 }
 
@@ -34,10 +42,15 @@ impl StepTarget {
     ) -> Self {
         let (h, w) = (camera.height, camera.width);
         let image = Tensor::<3>::from_data(TensorData::new(target.clone(), [h, w, 3]), device);
+        let valid = ignore.as_ref().map(|ignore| {
+            let flags: Vec<f32> = ignore.iter().map(|&i| if i { 0.0 } else { 1.0 }).collect();
+            Tensor::<3>::from_data(TensorData::new(flags, [h, w, 1]), device)
+        });
         Self {
             camera,
             image,
             ignore: ignore.map(Into::into),
+            valid,
             target_values: target,
         }
     }
@@ -82,6 +95,86 @@ pub fn loss_and_gradients(
         psnr: masked_psnr(&rendered, target),
         grads,
     })
+}
+
+/// A step on parameters that stay on the device (`ResidentParams`, GPU runs): what comes back
+/// to the host is the loss, the PSNR, one finiteness flag and the `[N, 2]` densification
+/// statistics; the gradients stay on the device for its Adam.
+pub struct ResidentStep {
+    pub loss: f32,
+    pub psnr: f32,
+    /// Whether the loss and every gradient are finite.
+    pub finite: bool,
+    /// Per group, as the flat `[N · stride]` parameter tensors.
+    pub grads: Vec<Option<Tensor<1>>>,
+    pub mean2d_norm: Vec<f32>,
+    pub visible: Vec<bool>,
+    pub radius2d: Vec<f32>,
+}
+
+/// [`loss_and_gradients`] on the device-resident splat groups of `params` (`n` splats, group
+/// order as `Group::ALL`), with the loss as burn tensor code (the same loss as the op's).
+pub fn resident_loss_and_gradients(
+    params: &ResidentParams,
+    n: usize,
+    target: &StepTarget,
+    sh_degree: u32,
+    background: [f32; 3],
+    ssim_lambda: f32,
+    device: &Device,
+) -> ResidentStep {
+    let leaves = params.leaves(|_| true);
+    let ad = device.clone().autodiff();
+    let shaped = |i: usize| {
+        let stride = Group::ALL[i].stride();
+        leaves[i].clone().reshape([n, stride])
+    };
+    let tensors = SplatTensors {
+        means: shaped(0),
+        log_scales: shaped(1),
+        quats: shaped(2),
+        opacity_logits: leaves[3].clone(),
+        sh_dc: shaped(4),
+        sh_rest: shaped(5),
+        probe: Tensor::<2>::zeros([n, 2], &ad).require_grad(),
+    };
+    let settings = RasterSettings {
+        camera: target.camera.clone(),
+        sh_degree,
+        background,
+    };
+    let render = tensors.render(&settings);
+    let squared = (render.clone().detach() - target.image.clone()).powi_scalar(2);
+    let mse = match &target.valid {
+        Some(v) => (squared * v.clone()).sum() / (v.clone().sum() * 3.0).clamp_min(1.0),
+        None => squared.mean(),
+    };
+    let loss = photometric_loss_tensor(
+        render,
+        target.image.clone(),
+        target.valid.clone(),
+        ssim_lambda,
+    );
+    let loss_value = loss.clone().detach().inner();
+    let grads = loss.backward();
+    let group_grads: Vec<Option<Tensor<1>>> = leaves.iter().map(|l| l.grad(&grads)).collect();
+    let flag = ResidentParams::non_finite_probe(&group_grads, device);
+    let scalars = tensor_values(Tensor::cat(vec![loss_value, mse.inner(), flag], 0));
+    let stats = tensors
+        .probe
+        .grad(&grads)
+        .map(tensor_values)
+        .unwrap_or_else(|| vec![0.0; n * 2]);
+    let radius2d: Vec<f32> = stats.iter().skip(1).step_by(2).copied().collect();
+    ResidentStep {
+        loss: scalars[0],
+        psnr: psnr_from_mse(scalars[1] as f64) as f32,
+        finite: scalars[0].is_finite() && scalars[2].is_finite(),
+        grads: group_grads,
+        mean2d_norm: stats.iter().step_by(2).copied().collect(),
+        visible: radius2d.iter().map(|&r| r > 0.0).collect(),
+        radius2d,
+    }
 }
 
 fn masked_psnr(rendered: &[f32], target: &StepTarget) -> f32 {
@@ -151,5 +244,85 @@ mod tests {
             }
         }
         assert_eq!(out.grads.visible, want.visible);
+    }
+
+    /// The device-resident step (here on flex, where every build can run it; on lavapipe in the
+    /// GPU training test) gives the host step's loss, PSNR, gradients and densification
+    /// statistics, and its device Adam the host Adam's update.
+    #[test]
+    fn resident_step_matches_the_host_step() {
+        let splats = smooth_scene(3);
+        let (cam, pose) = test_camera(24, 20, 20.0);
+        let camera = RenderCamera::new(&cam, &pose).unwrap();
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let target: Vec<f32> = (0..24 * 20 * 3)
+            .map(|_| rng.random_range(0.1..0.9))
+            .collect();
+        let ignore: Vec<bool> = (0..24 * 20).map(|p| p % 7 == 3).collect();
+        let device = Device::flex();
+        let st = StepTarget::new(camera, target, Some(ignore), &device.clone().autodiff());
+        let bg = [0.1, 0.2, 0.3];
+        let host = loss_and_gradients(&splats, &st, 3, bg, 0.2, &device).unwrap();
+        let adam = crate::train::adam::Adam::new(splats.len(), 1e-15);
+        let state = crate::field::nerf::model::AdamState {
+            m: adam.m.to_vec(),
+            v: adam.v.to_vec(),
+            t: vec![0; 6],
+        };
+        let mut params = ResidentParams::upload(&splats.data, &state, &device);
+        let out = resident_loss_and_gradients(&params, splats.len(), &st, 3, bg, 0.2, &device);
+        assert!(out.finite);
+        assert!(
+            (out.loss - host.loss).abs() < 1e-5,
+            "{} vs {}",
+            out.loss,
+            host.loss
+        );
+        assert!(
+            (out.psnr - host.psnr).abs() < 1e-3,
+            "{} vs {}",
+            out.psnr,
+            host.psnr
+        );
+        assert_eq!(out.visible, host.grads.visible);
+        for (a, b) in out.mean2d_norm.iter().zip(&host.grads.mean2d_norm) {
+            assert!((a - b).abs() <= 1e-4 * b.abs() + 1e-7, "{a} vs {b}");
+        }
+        assert_eq!(out.radius2d, host.grads.radius2d);
+        let lrs = [0.01, 0.005, 0.001, 0.05, 0.0025, 0.000125];
+        // Adam's first step is ±lr wherever a gradient is not ~0, so the host update is fed the
+        // device's gradients: a sign flip of a rounding-sized gradient would be no error.
+        let mut device_grads: crate::field::gs::splats::GroupData = Default::default();
+        for (i, g) in out.grads.iter().enumerate() {
+            let g = g.clone().expect("every group gets a gradient");
+            let want = host.grads.group(Group::ALL[i]);
+            let got = tensor_values(g.clone());
+            let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            assert!(scale > 0.0, "{}", Group::ALL[i].name());
+            for (x, y) in got.iter().zip(want) {
+                assert!(
+                    (x - y).abs() <= 1e-4 * scale + 1e-7,
+                    "{}: {x} vs {y}",
+                    Group::ALL[i].name()
+                );
+            }
+            device_grads[i] = got;
+            params.step(i, g, lrs[i], 1e-15);
+        }
+        let mut host_splats = splats.clone();
+        let mut host_adam = adam.clone();
+        host_adam.step(&mut host_splats.data, &device_grads, &lrs);
+        let mut moved = splats.clone();
+        let mut moved_state = state.clone();
+        params.download(&mut moved.data, &mut moved_state);
+        assert_eq!(moved_state.t, vec![1; 6]);
+        for (a, b) in moved
+            .data
+            .iter()
+            .flatten()
+            .zip(host_splats.data.iter().flatten())
+        {
+            assert!((a - b).abs() < 1e-5, "parameter {a} vs {b}");
+        }
     }
 }

@@ -1,4 +1,5 @@
-//! The NeRF's parameters and Adam moments kept on the training device between steps (GPU runs).
+//! The NeRF's parameters and Adam moments kept on the training device between steps (GPU runs);
+//! the splat trainer keeps its six parameter groups in it the same way.
 //!
 //! On the CPU the trainer keeps them in host vectors: uploading them to flex is a copy, and the
 //! host Adam loop (`train::adam::update`, fused and parallel) is cheaper than a dozen burn tensor
@@ -75,6 +76,11 @@ impl ResidentParams {
         self.params[i] = self.params[i].clone() - update;
         self.m[i] = m;
         self.v[i] = v;
+    }
+
+    /// Zeros shaped as tensor `i` (the gradient of a tensor the loss did not reach).
+    pub fn zeros_like(&self, i: usize) -> Tensor<1> {
+        self.params[i].zeros_like()
     }
 
     /// Copies the parameters and moments back to the host.
