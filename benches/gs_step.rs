@@ -69,11 +69,6 @@ fn main() {
     };
     let reps = if quick { 3 } else { 5 };
     let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
-    println!("threads: {}", rayon::current_num_threads());
-    println!(
-        "| image | splats | forward ms | loss ms | backward ms | step ms | raster backward alone ms |"
-    );
-    println!("| --- | --- | --- | --- | --- | --- | --- |");
     let request = match std::env::var("GS_BENCH_DEVICE").as_deref() {
         Ok("gpu") => DeviceRequest::Gpu,
         Ok("auto") => DeviceRequest::Auto,
@@ -81,6 +76,11 @@ fn main() {
     };
     let compute = select(request, true, "splat trainer").expect("the requested device");
     println!("device: {}", compute.description);
+    println!("threads: {}", rayon::current_num_threads());
+    println!(
+        "| image | splats | forward ms | loss ms | backward ms | step ms | raster backward alone ms |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
     let device = compute.device;
     let ad = device.clone().autodiff();
     for &(w, h) in sizes {

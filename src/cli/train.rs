@@ -51,7 +51,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub prompts: Option<PathBuf>,
     /// Where to train: `auto` takes a hardware GPU when homer is built with `--features gpu`
-    /// and the trainer has GPU kernels (the NeRF does; the splat trainer not yet).
+    /// (both trainers have GPU kernels), else the CPU; `gpu` insists (lavapipe included).
     #[arg(long, value_enum, default_value = "auto")]
     pub device: homer::device::DeviceRequest,
 }
@@ -134,7 +134,7 @@ pub(super) fn train_with_config(
         "scene loaded"
     );
     homer::fsutil::ensure_dir(&args.out)?;
-    let opts = training_options(args, cfg!(feature = "gpu"), "splat trainer", &mut report)?;
+    let opts = training_options(args, true, "splat trainer", &mut report)?;
     let trained = report
         .stage("train", || train::train_gs(&input, cfg, &opts))
         .context("training")?;
