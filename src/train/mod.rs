@@ -8,6 +8,11 @@
 //! densification, checkpoints. Non-finite losses or gradients skip the step with a warning;
 //! too many in a row stop the run with an error rather than produce a garbage model.
 //!
+//! On a GPU (`--features gpu`, `TrainOptions::device`) the same loop keeps the parameter groups
+//! and Adam's moments on the device (`step::resident_loss_and_gradients`) and brings them to the
+//! host only for densification, checkpoints and the result; a step that fails there saves the
+//! last host copy and says what did not fit.
+//!
 //! Defaults are gsplat's except the step count (7000 rather than 30 000: a CPU budget); the
 //! refinement schedule is in absolute steps, and `configs/fast.toml` scales it down for short
 //! runs (refine from step 100 to 60 % of the run every 50 steps, reset opacity never).
@@ -634,8 +639,7 @@ pub fn train_gs(
     if input.views.is_empty() {
         return Err(TrainError::NoViews);
     }
-    // Each step renders and differentiates on this device (flex, or Cube with `--features gpu`);
-    // the splat set, Adam and densification stay on the host between steps.
+    // Each step renders and differentiates on this device (flex, or Cube with `--features gpu`).
     let device = opts.device.device.clone();
     let views: Vec<StepTarget> = input
         .views
