@@ -65,6 +65,17 @@ fn held_out_psnr(model: &Splats, test: &[TrainView]) -> f64 {
     psnr_from_mse(mse / n)
 }
 
+/// 12 training views of a seeded ground truth, and 4 held-out views between them.
+fn scene() -> (TrainInput, Vec<TrainView>) {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+    let gt = ground_truth(&mut rng);
+    let input = TrainInput {
+        views: views(&gt, 12, 0.0),
+        points: Vec::new(),
+    };
+    (input, views(&gt, 4, 0.4))
+}
+
 fn config(steps: u64) -> GsConfig {
     GsConfig {
         steps,
@@ -141,13 +152,7 @@ fn a_run_one_reset_interval_long_ends_on_an_optimised_model() {
 
 #[test]
 fn training_improves_held_out_psnr_and_resumes_from_a_checkpoint() {
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
-    let gt = ground_truth(&mut rng);
-    let input = TrainInput {
-        views: views(&gt, 12, 0.0),
-        points: Vec::new(),
-    };
-    let test = views(&gt, 4, 0.4);
+    let (input, test) = scene();
     let opts = TrainOptions::default();
     let initial = train_gs(&input, &config(0), &opts).unwrap();
     let psnr0 = held_out_psnr(&initial.splats, &test);
@@ -202,13 +207,7 @@ fn training_improves_held_out_psnr_and_resumes_from_a_checkpoint() {
 #[test]
 fn splat_training_on_the_gpu_matches_the_cpu() {
     use homer::device::{ComputeDevice, DeviceRequest, select};
-    let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
-    let gt = ground_truth(&mut rng);
-    let input = TrainInput {
-        views: views(&gt, 12, 0.0),
-        points: Vec::new(),
-    };
-    let test = views(&gt, 4, 0.4);
+    let (input, test) = scene();
     let gpu = select(DeviceRequest::Gpu, true, "splat trainer").expect("a wgpu adapter");
     let steps = 300;
     let run = |device: ComputeDevice| {

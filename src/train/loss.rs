@@ -179,6 +179,18 @@ pub fn photometric_loss(
     }
 }
 
+/// `[H, W, 1]`: 1 where a pixel counts, 0 where `ignore` drops it (the mask
+/// `photometric_loss_tensor` takes).
+pub fn valid_mask_tensor(
+    ignore: &[bool],
+    width: usize,
+    height: usize,
+    device: &Device,
+) -> Tensor<3> {
+    let flags: Vec<f32> = ignore.iter().map(|&i| if i { 0.0 } else { 1.0 }).collect();
+    Tensor::<3>::from_data(TensorData::new(flags, [height, width, 1]), device)
+}
+
 /// The same loss in burn tensor operations, for training through burn's autodiff: `render`
 /// and `target` are `[H, W, 3]`, `valid` is `[H, W, 1]` with 1 where a pixel counts (`None`:
 /// all count). Returns the scalar loss; its gradient is burn's, checked in the tests against

@@ -133,10 +133,9 @@ pub fn photometric_loss_fast(
     #[cfg(feature = "gpu")]
     if crate::field::gs::op::is_cube(&render.device()) {
         let [h, w, _] = render.dims();
-        let valid = ignore.as_deref().map(|ignore| {
-            let flags: Vec<f32> = ignore.iter().map(|&i| if i { 0.0 } else { 1.0 }).collect();
-            Tensor::<3>::from_data(TensorData::new(flags, [h, w, 1]), &render.device())
-        });
+        let valid = ignore
+            .as_deref()
+            .map(|ignore| super::loss::valid_mask_tensor(ignore, w, h, &render.device()));
         return super::loss::photometric_loss_tensor(render, target, valid, ssim_lambda);
     }
     Tensor::<1>::from_dispatch(

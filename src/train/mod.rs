@@ -346,7 +346,12 @@ fn nerf_adam(adam: &Adam) -> crate::field::nerf::model::AdamState {
 
 /// Refreshes the host copy of a device-resident splat set and its moments.
 fn download_resident(params: &ResidentParams, splats: &mut Splats, adam: &mut Adam) {
-    let mut state = nerf_adam(adam);
+    // The host moments are about to be overwritten: move them out rather than copy them.
+    let mut state = crate::field::nerf::model::AdamState {
+        m: adam.m.iter_mut().map(std::mem::take).collect(),
+        v: adam.v.iter_mut().map(std::mem::take).collect(),
+        t: vec![adam.t; Group::ALL.len()],
+    };
     params.download(&mut splats.data, &mut state);
     for (i, (m, v)) in state.m.into_iter().zip(state.v).enumerate() {
         adam.m[i] = m;

@@ -13,7 +13,7 @@
 
 use burn::tensor::{Device, Tensor, TensorData};
 
-use super::loss::{photometric_loss_tensor, psnr_from_mse};
+use super::loss::{photometric_loss_tensor, psnr_from_mse, valid_mask_tensor};
 use super::loss_op::{IgnoreMask, photometric_loss_fast};
 use crate::field::gs::op::{RasterSettings, SplatTensors, UnsupportedDevice, tensor_values};
 use crate::field::gs::raster::{Gradients, RenderCamera};
@@ -42,10 +42,9 @@ impl StepTarget {
     ) -> Self {
         let (h, w) = (camera.height, camera.width);
         let image = Tensor::<3>::from_data(TensorData::new(target.clone(), [h, w, 3]), device);
-        let valid = ignore.as_ref().map(|ignore| {
-            let flags: Vec<f32> = ignore.iter().map(|&i| if i { 0.0 } else { 1.0 }).collect();
-            Tensor::<3>::from_data(TensorData::new(flags, [h, w, 1]), device)
-        });
+        let valid = ignore
+            .as_ref()
+            .map(|ignore| valid_mask_tensor(ignore, w, h, device));
         Self {
             camera,
             image,

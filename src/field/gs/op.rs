@@ -339,7 +339,8 @@ pub(crate) fn is_cube(device: &Device) -> bool {
     )
 }
 
-fn check_device(device: &Device) -> Result<(), UnsupportedDevice> {
+/// Whether the custom ops have kernels for `device`: flex and, built with `gpu`, Cube.
+pub fn check_device(device: &Device) -> Result<(), UnsupportedDevice> {
     let supported = match device.as_dispatch() {
         DispatchDevice::Flex(_) => true,
         #[cfg(feature = "gpu")]

@@ -17,11 +17,11 @@ use burn::backend::autodiff::grads::Gradients as AutodiffGradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
-use burn::backend::{Backend, DispatchDevice, Flex, backend_extension};
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::backend::{Backend, Flex, backend_extension};
+use burn::tensor::{Tensor, TensorData};
 
 use super::hash::{self, GridLayout};
-use crate::field::gs::op::{UnsupportedDevice, flex_values};
+use crate::field::gs::op::flex_values;
 
 /// The hash encoding as a burn backend extension (see the module header).
 #[backend_extension(Flex, Cube: cfg(feature = "gpu"), Autodiff)]
@@ -174,28 +174,16 @@ pub fn encode(table: Tensor<1>, positions: Tensor<2>, layout: &Arc<GridLayout>) 
     Tensor::<2>::from_dispatch(out)
 }
 
-/// The op has kernels for burn's flex backend and, built with `gpu`, for its CubeCL one.
-pub fn check_device(device: &Device) -> Result<(), UnsupportedDevice> {
-    let supported = match device.as_dispatch() {
-        DispatchDevice::Flex(_) => true,
-        #[cfg(feature = "gpu")]
-        DispatchDevice::Cube(_) => true,
-        _ => false,
-    };
-    if supported {
-        Ok(())
-    } else {
-        Err(UnsupportedDevice {
-            device: format!("{device:?}"),
-        })
-    }
-}
+/// The op has kernels on the same devices as the splat rasteriser: flex and, built with `gpu`,
+/// Cube.
+pub use crate::field::gs::op::check_device;
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::field::gs::op::tensor_values;
     use crate::field::nerf::hash::GridSpec;
+    use burn::tensor::Device;
     use rand::{Rng, SeedableRng};
 
     #[test]
