@@ -33,7 +33,7 @@ use burn_cubecl::kernel::into_contiguous;
 use burn_cubecl::ops::numeric::{empty_device_dtype, zeros_client};
 use burn_cubecl::tensor::CubeTensor;
 
-use crate::field::nerf::hash_gpu::{AtomicAddF32, CasAdd, NativeAdd, native_float_atomics};
+use crate::field::cube::{AtomicAddF32, CasAdd, NativeAdd, native_float_atomics, upload};
 
 const TILE: u32 = 16;
 const ALPHA_MAX: f32 = 0.99;
@@ -541,17 +541,6 @@ fn f32_tensor(like: &CubeTensor, shape: Vec<usize>) -> CubeTensor {
     )
 }
 
-fn upload_f32(like: &CubeTensor, values: &[f32]) -> CubeTensor {
-    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_ne_bytes()).collect();
-    CubeTensor::new_contiguous(
-        like.client.clone(),
-        like.device.clone(),
-        Shape::new([values.len()]),
-        like.client.create_from_slice(&bytes),
-        DType::F32,
-    )
-}
-
 fn read_u32(t: CubeTensor) -> Vec<u32> {
     burn_cubecl::ops::into_data_sync(t)
         .convert::<u32>()
@@ -737,7 +726,7 @@ pub fn forward(
     let image = f32_tensor(like, vec![h, w, 3]);
     let final_t = f32_tensor(like, vec![h * w]);
     let n_walked = u32_tensor(like, vec![h * w], false);
-    let background = upload_f32(like, &background);
+    let background = upload(&like.client, &like.device, [3], &background);
     let (count, dim) = pixel_launch(frame);
     // SAFETY: pixel threads inside the image read their tile's range of `sorted_splats`, whose
     // entries are splat indices < N, and write their own pixel.

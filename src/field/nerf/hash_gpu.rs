@@ -27,6 +27,7 @@ use burn_cubecl::ops::numeric::{empty_device_dtype, zeros_client};
 use burn_cubecl::tensor::CubeTensor;
 
 use super::hash::{GridLayout, PRIMES};
+use crate::field::cube::{AtomicAddF32, CasAdd, NativeAdd, native_float_atomics, upload};
 
 /// Points whose `(point, level)` threads one launch covers at most; larger batches launch
 /// again, so the grid's cube count stays within every adapter's dispatch limit.
@@ -147,49 +148,6 @@ fn encode_kernel(
     }
 }
 
-/// How the backward adds a float atomically.
-#[cube]
-pub(crate) trait AtomicAddF32: Send + Sync + 'static {
-    type Proxy: Numeric;
-
-    fn add(target: &mut Atomic<Self::Proxy>, value: f32);
-}
-
-/// A compare-and-swap loop on the value's bits: for adapters without atomic float adds (WGSL
-/// without wgpu's `SHADER_FLOAT32_ATOMIC`).
-#[derive(CubeType)]
-pub(crate) struct CasAdd;
-
-/// The adapter's own atomic float add.
-#[derive(CubeType)]
-pub(crate) struct NativeAdd;
-
-#[cube]
-impl AtomicAddF32 for CasAdd {
-    type Proxy = u32;
-
-    fn add(target: &mut Atomic<u32>, value: f32) {
-        let mut current = target.load();
-        loop {
-            let expected = current;
-            let updated = (f32::from_bits(expected) + value).to_bits();
-            current = target.compare_exchange_weak(expected, updated);
-            if current == expected {
-                break;
-            }
-        }
-    }
-}
-
-#[cube]
-impl AtomicAddF32 for NativeAdd {
-    type Proxy = f32;
-
-    fn add(target: &mut Atomic<f32>, value: f32) {
-        target.fetch_add(value);
-    }
-}
-
 #[cube(launch_unchecked)]
 fn encode_backward_kernel<A: AtomicAddF32>(
     positions: &Tensor<f32>,
@@ -230,17 +188,6 @@ fn encode_backward_kernel<A: AtomicAddF32>(
     }
 }
 
-/// Whether the adapter adds `f32` atomically (Vulkan, Metal and DX12 GPUs mostly do, through
-/// wgpu's `SHADER_FLOAT32_ATOMIC`); the compare-and-swap loop is the fallback.
-pub fn native_float_atomics(client: &cubecl::client::Client) -> bool {
-    client
-        .properties()
-        .atomic_type_usage(cubecl::ir::Type::atomic(cubecl::ir::ElemType::Float(
-            cubecl::ir::FloatKind::F32,
-        )))
-        .contains(cubecl::features::AtomicUsage::Add)
-}
-
 /// The level layout on the device: scales `[L]` and (res, offset, hash mask or 0) `[L, 3]`.
 fn level_arrays(layout: &GridLayout, like: &CubeTensor) -> (CubeTensor, CubeTensor) {
     let scales: Vec<f32> = layout.levels.iter().map(|l| l.scale).collect();
@@ -252,21 +199,9 @@ fn level_arrays(layout: &GridLayout, like: &CubeTensor) -> (CubeTensor, CubeTens
             [l.res, l.offset as u32, mask]
         })
         .collect();
-    let upload = |bytes: Vec<u8>, len: usize, dtype: DType| {
-        let handle = like.client.create_from_slice(&bytes);
-        CubeTensor::new_contiguous(
-            like.client.clone(),
-            like.device.clone(),
-            Shape::new([len]),
-            handle,
-            dtype,
-        )
-    };
-    let scale_bytes: Vec<u8> = scales.iter().flat_map(|v| v.to_ne_bytes()).collect();
-    let info_bytes: Vec<u8> = info.iter().flat_map(|v| v.to_ne_bytes()).collect();
     (
-        upload(scale_bytes, scales.len(), DType::F32),
-        upload(info_bytes, info.len(), DType::U32),
+        upload(&like.client, &like.device, [scales.len()], &scales),
+        upload(&like.client, &like.device, [info.len()], &info),
     )
 }
 
@@ -516,16 +451,7 @@ mod tests {
             panic!("not a cube device: {device:?}");
         };
         let client = cube.client();
-        let upload = |v: &[f32], shape: [usize; 2]| {
-            let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_ne_bytes()).collect();
-            super::CubeTensor::new_contiguous(
-                client.clone(),
-                cube.clone(),
-                super::Shape::new(shape),
-                client.create_from_slice(&bytes),
-                super::DType::F32,
-            )
-        };
+        let upload = |v: &[f32], shape: [usize; 2]| super::upload(&client, cube, shape, v);
         let native_available = super::native_float_atomics(&client);
         eprintln!("adapter adds f32 atomically: {native_available}");
         for native in [false, true] {

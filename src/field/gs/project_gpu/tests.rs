@@ -160,14 +160,7 @@ fn both_atomic_adds_give_the_same_screen_gradients() {
     };
     let client = cube.client();
     let upload = |values: Vec<f32>, shape: Vec<usize>| {
-        let bytes: Vec<u8> = values.iter().flat_map(|x| x.to_ne_bytes()).collect();
-        burn_cubecl::tensor::CubeTensor::new_contiguous(
-            client.clone(),
-            cube.clone(),
-            burn::tensor::Shape::from(shape),
-            client.create_from_slice(&bytes),
-            burn::tensor::DType::F32,
-        )
+        crate::field::cube::upload(&client, cube, shape, &values)
     };
     let n = splats.len();
     let on_screen = raster_gpu::ScreenSplats::new(
@@ -184,8 +177,7 @@ fn both_atomic_adds_give_the_same_screen_gradients() {
         .map(|_| rng.random_range(-1.0..1.0))
         .collect();
     let d_image = upload(weights, vec![frame.height, frame.width, 3]);
-    let native_available =
-        crate::field::nerf::hash_gpu::native_float_atomics(&on_screen.aux.client);
+    let native_available = crate::field::cube::native_float_atomics(&on_screen.aux.client);
     eprintln!("adapter adds f32 atomically: {native_available}");
     let run = |native: bool| {
         let g = raster_gpu::backward_with(&on_screen, &fwd, d_image.clone(), native);
