@@ -118,6 +118,10 @@ fn points_are_triangulated_on_the_surfaces_and_training_uses_them() {
                 .map(|(p, _)| nearest([p[0] as f64, p[1] as f64, p[2] as f64], &truth))
                 .collect(),
         );
+        eprintln!(
+            "{setting}: {} points, median {off:.3} from the surfaces, spacing {spacing:.3}",
+            points.len()
+        );
         // On the surfaces: about as far from the nearest reference point as reference points
         // are from each other (random points in the scene's box would be several units away).
         assert!(

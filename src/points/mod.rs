@@ -9,7 +9,10 @@
 //! matches closest to their epipolar lines first and refusing a join that would put two
 //! keypoints of one view in a track: on repetitive texture a learned matcher's chains of
 //! matches otherwise merge into a few huge inconsistent tracks, and dropping those would drop
-//! most of the matches), and each track is triangulated and
+//! most of the matches). Each track's observations are then refined to sub-pixel positions on
+//! the epipolar lines of its middle view's keypoint (`refine`: a detector's half-pixel
+//! repeatability is several percent of the depth at a forward-facing capture's baselines), and
+//! each track is triangulated and
 //! checked (`geometry::triangulate`: cheirality, reprojection error, parallax). Each point is
 //! coloured by the mean of its observed pixels. The matcher is XFeat when its weights were
 //! fetched (`points.matcher = "auto"`, chosen in `models::select`), else the built-in one.
@@ -17,6 +20,7 @@
 //! of the difference between a sharp model and a blurred one full of floaters.
 
 pub mod ply;
+pub mod refine;
 pub mod resolve;
 
 pub use resolve::{InitMode, PointsOrigin, ResolveError, resolve_points, triangulates};
@@ -33,6 +37,7 @@ use crate::image::RgbImage;
 use crate::models::matcher::{Match, Matcher, MatcherError};
 use crate::models::xfeat::XFeatParams;
 use crate::scene::{Camera, Pose};
+use refine::{GrayView, RefineSettings, Refinement, epipolar_line, refine_on_line};
 
 /// A point and its colour: world position, RGB in [0, 1] (the trainer's `TrainInput::points`).
 pub type ColouredPoint = ([f32; 3], [f32; 3]);
@@ -85,6 +90,17 @@ pub struct PointsConfig {
     /// epipolar line makes a two-view point no check can reject; three views cannot be fooled
     /// that way.
     pub min_track_views: usize,
+    /// Each track's observations are slid along their epipolar lines through the middle view's
+    /// keypoint to where their 11 × 11 patch matches it best, at most this far (pixels) from
+    /// where the matcher put them (`points::refine`); 0 keeps the matcher's keypoints.
+    pub refine_search_px: f64,
+    /// The refined position's normalised cross-correlation with the reference patch must reach
+    /// this, else the observation is unconfirmed (see `refine_drop_unconfirmed`).
+    pub refine_min_ncc: f64,
+    /// Observations whose patch the refinement compared and found no match for (no confident
+    /// peak in the window) leave their track instead of staying at the matcher's keypoint: on
+    /// fern this halves the 90th percentile of the depth error against COLMAP's points.
+    pub refine_drop_unconfirmed: bool,
     /// Keep at most this many points (longest tracks, then smallest error, first).
     pub max_points: usize,
     /// Fewer points than this after triangulation: fall back to random initialisation.
@@ -101,6 +117,9 @@ impl Default for PointsConfig {
             max_reprojection_px: 2.0,
             min_parallax_deg: 1.0,
             min_track_views: 2,
+            refine_search_px: 3.0,
+            refine_min_ncc: 0.8,
+            refine_drop_unconfirmed: true,
             max_points: 200_000,
             min_points: 100,
         }
@@ -117,6 +136,7 @@ pub struct PosedImage<'a> {
 
 /// What the triangulation did (written to run records and next to the cached points).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct TriangulationStats {
     pub views: usize,
     pub pairs: usize,
@@ -129,6 +149,15 @@ pub struct TriangulationStats {
     pub conflicting_matches: usize,
     /// Tracks that failed the reprojection check and passed it without one observation.
     pub dropped_observations: usize,
+    /// Observations moved by the sub-pixel refinement; those it compared and could not confirm
+    /// (dropped with `refine_drop_unconfirmed`, else left at their keypoint); those it could
+    /// not compare (flat or cut-off patches; left at their keypoint). The reference
+    /// observations are in none of them.
+    pub refined_observations: usize,
+    pub unconfirmed_observations: usize,
+    pub untestable_observations: usize,
+    /// Mean distance the refined observations moved, pixels.
+    pub mean_refine_shift_px: f64,
     pub points: usize,
     pub rejected_degenerate: usize,
     pub rejected_cheirality: usize,
@@ -381,15 +410,45 @@ pub fn triangulate_views(
     tracks.iter_mut().for_each(|t| t.sort_unstable());
     tracks.sort_unstable();
     stats.tracks = tracks.len();
+    let grays: Option<Vec<GrayView>> = (cfg.refine_search_px > 0.0)
+        .then(|| views.par_iter().map(|v| GrayView::new(v.image)).collect());
+    let refine_settings = RefineSettings {
+        search_px: cfg.refine_search_px,
+        min_ncc: cfg.refine_min_ncc,
+    };
+    // Each track as (keypoint, pixel) observations after the refinement.
+    let refined: Vec<(Vec<Observed>, RefineCounts)> = tracks
+        .par_iter()
+        .map(|track| match &grays {
+            Some(grays) => refine_track(track, &pixels, views, grays, &refine_settings, cfg),
+            None => (
+                track.iter().map(|&i| (i, pixels[i].1)).collect(),
+                RefineCounts::default(),
+            ),
+        })
+        .collect();
+    let counts = refined
+        .iter()
+        .fold(RefineCounts::default(), |acc, (_, c)| acc.add(c));
+    stats.refined_observations = counts.moved;
+    stats.unconfirmed_observations = counts.unconfirmed;
+    stats.untestable_observations = counts.untestable;
+    stats.mean_refine_shift_px = counts.shift_px / counts.moved.max(1) as f64;
+    let tracks: Vec<Vec<Observed>> = refined
+        .into_iter()
+        .map(|(t, _)| t)
+        .filter(|t| t.len() >= min_views)
+        .collect();
     let stats_dropped = std::sync::atomic::AtomicUsize::new(0);
     let results: Vec<Result<(Vec<usize>, crate::geometry::triangulate::Triangulated), Rejection>> =
         tracks
             .par_iter()
-            .map(|track| {
-                let obs: Vec<Observation> = track
+            .map(|observed| {
+                let track: Vec<usize> = observed.iter().map(|o| o.0).collect();
+                let obs: Vec<Observation> = observed
                     .iter()
-                    .map(|&i| {
-                        let (view, pixel) = pixels[i];
+                    .map(|&(i, pixel)| {
+                        let view = pixels[i].0;
                         Observation {
                             camera: views[view].camera,
                             pose: views[view].pose,
@@ -414,7 +473,7 @@ pub fn triangulate_views(
                             })
                             .ok_or(Rejection::Reprojection)
                     }
-                    r => r.map(|t| (track.clone(), t)),
+                    r => r.map(|t| (track, t)),
                 }
             })
             .collect();
@@ -471,8 +530,87 @@ pub fn triangulate_views(
     Ok(TriangulatedPoints { points, stats })
 }
 
+/// One observation of a track: the keypoint and its (refined) pixel.
+type Observed = (usize, [f64; 2]);
+
+/// How many of a track's observations the refinement moved or left, and how far it moved them.
+#[derive(Clone, Copy, Debug, Default)]
+struct RefineCounts {
+    moved: usize,
+    unconfirmed: usize,
+    untestable: usize,
+    shift_px: f64,
+}
+
+impl RefineCounts {
+    fn add(self, o: &Self) -> Self {
+        Self {
+            moved: self.moved + o.moved,
+            unconfirmed: self.unconfirmed + o.unconfirmed,
+            untestable: self.untestable + o.untestable,
+            shift_px: self.shift_px + o.shift_px,
+        }
+    }
+}
+
+/// The track's observations (keypoint, pixel), in `track`'s order, with every one but the
+/// reference refined onto the reference keypoint's epipolar line; those the patches contradict
+/// keep their keypoint or, with `points.refine_drop_unconfirmed`, leave the track; those with
+/// nothing to compare keep their keypoint. The
+/// reference is the middle view of the track, so patches are compared across at most half the
+/// track's span.
+fn refine_track(
+    track: &[usize],
+    pixels: &[(usize, [f64; 2])],
+    views: &[PosedImage<'_>],
+    grays: &[GrayView],
+    settings: &RefineSettings,
+    cfg: &PointsConfig,
+) -> (Vec<Observed>, RefineCounts) {
+    let mut by_view: Vec<usize> = (0..track.len()).collect();
+    by_view.sort_by_key(|&k| pixels[track[k]].0);
+    let (ref_view, ref_px) = pixels[track[by_view[track.len() / 2]]];
+    let mut counts = RefineCounts::default();
+    let out = track
+        .iter()
+        .filter_map(|&i| {
+            let (view, px) = pixels[i];
+            if view == ref_view {
+                return Some((i, px));
+            }
+            let refined = match fundamental(&views[ref_view], &views[view]) {
+                Some(f) => refine_on_line(
+                    &grays[ref_view],
+                    ref_px,
+                    &grays[view],
+                    px,
+                    &epipolar_line(&f, ref_px),
+                    settings,
+                ),
+                None => Refinement::Untestable,
+            };
+            match refined {
+                Refinement::Moved(p) => {
+                    counts.moved += 1;
+                    counts.shift_px += ((p[0] - px[0]).powi(2) + (p[1] - px[1]).powi(2)).sqrt();
+                    Some((i, p))
+                }
+                Refinement::Unconfirmed => {
+                    counts.unconfirmed += 1;
+                    (!cfg.refine_drop_unconfirmed).then_some((i, px))
+                }
+                Refinement::Untestable => {
+                    counts.untestable += 1;
+                    Some((i, px))
+                }
+            }
+        })
+        .collect();
+    (out, counts)
+}
+
 /// Bumped when the same matches would make different points, so older caches are not reused.
-const TRIANGULATION_VERSION: u64 = 3;
+const TRIANGULATION_VERSION: u64 = 4;
 
 /// The track without the observation whose removal leaves the smallest mean reprojection
 /// error, among those that pass every check; the index left out.
@@ -778,6 +916,150 @@ mod tests {
             wrong * 20 < s.points,
             "{wrong} stray points of {}",
             s.points
+        );
+    }
+
+    /// A textured plane z = 0 seen by five cameras, and a matcher that reports every point's true
+    /// projections moved by up to `noise_px` (the same keypoint of a view in every pair, as a
+    /// detector's): the refinement has real texture to align.
+    struct NoisyPlane {
+        cameras: Vec<(Camera, Pose)>,
+        images: Vec<RgbImage>,
+        points: Vec<Point3<f64>>,
+        noise_px: f32,
+    }
+
+    fn plane_texture(x: f64, y: f64) -> f32 {
+        let (x, y) = (30.0 * x, 30.0 * y);
+        (0.5 + 0.15 * (0.71 * x + 0.23 * y).sin()
+            + 0.12 * (0.37 * x - 0.91 * y + 1.0).sin()
+            + 0.10 * (1.13 * x + 0.57 * y + 2.0).sin()
+            + 0.08 * (-0.29 * x + 1.31 * y + 3.0).sin()) as f32
+    }
+
+    fn noisy_plane(noise_px: f32) -> NoisyPlane {
+        let camera = Camera::pinhole(1, 160, 120, 120.0, 120.0, 80.0, 60.0);
+        let cameras: Vec<(Camera, Pose)> = (0..5)
+            .map(|i| {
+                let eye = Point3::new(-0.4 + 0.2 * i as f64, 0.05 * i as f64, -4.0);
+                let target = Point3::new(0.1 * i as f64 - 0.2, 0.0, 0.0);
+                (
+                    camera.clone(),
+                    Pose::look_at(eye, target, Vector3::new(0.0, -1.0, 0.0)),
+                )
+            })
+            .collect();
+        let images = cameras
+            .iter()
+            .map(|(cam, pose)| {
+                let mut img = RgbImage::new(cam.width, cam.height);
+                let centre = pose.center();
+                for (x, y, p) in img.enumerate_pixels_mut() {
+                    let d = pose.rotation * cam.unproject_pinhole(x as f64 + 0.5, y as f64 + 0.5);
+                    let t = -centre.z / d.z;
+                    let v = plane_texture(centre.x + t * d.x, centre.y + t * d.y);
+                    *p = ::image::Rgb([v, v, v]);
+                }
+                img
+            })
+            .collect();
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let points = (0..300)
+            .map(|_| {
+                Point3::new(
+                    rng.random_range(-1.2..1.2),
+                    rng.random_range(-0.9..0.9),
+                    0.0,
+                )
+            })
+            .collect();
+        NoisyPlane {
+            cameras,
+            images,
+            points,
+            noise_px,
+        }
+    }
+
+    impl Matcher for NoisyPlane {
+        fn name(&self) -> &str {
+            "noisy plane"
+        }
+        fn match_pair(&self, a: &RgbImage, b: &RgbImage) -> Result<Vec<Match>, MatcherError> {
+            let view = |img: &RgbImage| self.images.iter().position(|i| std::ptr::eq(i, img));
+            let (va, vb) = (
+                view(a).expect("a plane view"),
+                view(b).expect("a plane view"),
+            );
+            let keypoint = |v: usize, k: usize| -> Option<[f32; 2]> {
+                let (cam, pose) = &self.cameras[v];
+                let (u, w) = cam.project_pinhole(&pose.world_to_camera(&self.points[k]))?;
+                let mut rng = rand_pcg::Pcg64::seed_from_u64((k * 7 + v) as u64);
+                let (du, dw): (f32, f32) = (
+                    rng.random_range(-self.noise_px..=self.noise_px),
+                    rng.random_range(-self.noise_px..=self.noise_px),
+                );
+                let (u, w) = (u as f32 + du, w as f32 + dw);
+                (u > 8.0 && w > 8.0 && u < cam.width as f32 - 8.0 && w < cam.height as f32 - 8.0)
+                    .then_some([u, w])
+            };
+            Ok((0..self.points.len())
+                .filter_map(|k| {
+                    Some(Match {
+                        a: keypoint(va, k)?,
+                        b: keypoint(vb, k)?,
+                        score: 1.0,
+                    })
+                })
+                .collect())
+        }
+    }
+
+    #[test]
+    fn refinement_puts_noisy_keypoints_back_on_the_surface() {
+        let scene = noisy_plane(0.8);
+        let views: Vec<PosedImage> = scene
+            .images
+            .iter()
+            .zip(&scene.cameras)
+            .map(|(image, (camera, pose))| PosedImage {
+                image,
+                camera,
+                pose,
+            })
+            .collect();
+        let mean_off_plane = |cfg: &PointsConfig| {
+            let out = triangulate_views(&views, &scene, cfg, false).unwrap();
+            let off = out
+                .points
+                .iter()
+                .map(|(p, _)| (p[2] as f64).abs())
+                .sum::<f64>()
+                / out.points.len().max(1) as f64;
+            (off, out.stats)
+        };
+        let keypoints = PointsConfig {
+            refine_search_px: 0.0,
+            ..PointsConfig::default()
+        };
+        let (raw, raw_stats) = mean_off_plane(&keypoints);
+        let (refined, stats) = mean_off_plane(&PointsConfig::default());
+        assert!(raw_stats.points > 200, "{raw_stats:?}");
+        assert_eq!(raw_stats.refined_observations, 0);
+        // Most observations confirmed and kept, the points several times closer to the plane.
+        assert!(stats.points * 10 > raw_stats.points * 9, "{stats:?}");
+        assert!(
+            stats.refined_observations
+                > 4 * (stats.unconfirmed_observations + stats.untestable_observations),
+            "{stats:?}"
+        );
+        assert!(
+            refined * 4.0 < raw,
+            "mean distance from the plane {refined} against {raw}"
+        );
+        assert!(
+            stats.mean_reprojection_px < 0.5 * raw_stats.mean_reprojection_px,
+            "{stats:?}"
         );
     }
 
