@@ -231,9 +231,9 @@ mod tests {
 
     #[test]
     fn asking_for_a_gpu_a_trainer_cannot_use_is_an_error() {
-        let e = select(DeviceRequest::Gpu, false, "splat renderer").unwrap_err();
+        let e = select(DeviceRequest::Gpu, false, "some part").unwrap_err();
         assert!(
-            e.to_string().contains("splat renderer has no GPU kernels"),
+            e.to_string().contains("some part has no GPU kernels"),
             "{e}"
         );
     }

@@ -90,6 +90,37 @@ fn train_render_eval_write_their_outputs() {
     assert_eq!(count, 3);
     // ... and an animated preview of them beside the frames.
     assert!(frames.join("preview.gif").is_file());
+    // Built with the GPU kernels, the same frames come from the GPU (lavapipe where no GPU).
+    #[cfg(feature = "gpu")]
+    {
+        let on_gpu = dir.path().join("frames_gpu");
+        ok(&[
+            "render",
+            "--model",
+            &s(&out.join("model.ply")),
+            "--scene",
+            &s(&scene),
+            "--out",
+            &s(&on_gpu),
+            "--path",
+            "3",
+            "--device",
+            "gpu",
+        ]);
+        for i in 0..3 {
+            let name = format!("frame_{i:05}.png");
+            let a = homer::image::load_rgb(&frames.join(&name)).unwrap();
+            let b = homer::image::load_rgb(&on_gpu.join(&name)).unwrap();
+            let largest = a
+                .as_raw()
+                .iter()
+                .zip(b.as_raw())
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
+            // One 8-bit level: the PNGs round what the two rasterisers agree on to 1e-6.
+            assert!(largest <= 1.0 / 255.0 + 1e-6, "{name}: {largest}");
+        }
+    }
     // Scores against the generator's ground truth folder.
     let scores = dir.path().join("scores.json");
     ok(&[

@@ -203,8 +203,13 @@ fn render_path(
     let (splats, degree) = homer::field::gs::ply::load(&gs_dir.join("model.ply"))?;
     let scene = homer::scene::Scene::load(scene_dir, &homer::scene::LoadOptions::default())?;
     let jobs = super::render::path_jobs(&scene, 30)?;
+    let device = homer::device::select(
+        homer::device::DeviceRequest::Auto,
+        cfg!(feature = "gpu"),
+        "splat renderer",
+    )?;
     super::render::render_jobs(
-        &super::render::Model::Splats(splats, degree),
+        &super::render::Model::Splats(splats, degree, device.device),
         &jobs,
         config.gs.background,
         path_dir,

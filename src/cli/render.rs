@@ -29,8 +29,7 @@ pub struct RenderArgs {
     /// Render N frames along a path through all views (in name order) instead of the test views.
     #[arg(long, value_name = "N")]
     pub path: Option<usize>,
-    /// Where to render a NeRF (`auto`: a hardware GPU when built with `--features gpu`); splats
-    /// render on the CPU.
+    /// Where to render (`auto`: a hardware GPU when built with `--features gpu`, else the CPU).
     #[arg(long, value_enum, default_value = "auto")]
     pub device: homer::device::DeviceRequest,
 }
@@ -52,7 +51,8 @@ pub(super) fn path_jobs(scene: &Scene, frames: usize) -> anyhow::Result<Vec<Job>
 
 /// A trained model of either backend.
 pub(super) enum Model {
-    Splats(homer::field::gs::splats::Splats, u32),
+    /// The splats, their SH degree and the device they render on.
+    Splats(homer::field::gs::splats::Splats, u32, burn::tensor::Device),
     /// The model and the device it renders on.
     Nerf(Box<NerfModel>, burn::tensor::Device),
 }
@@ -67,12 +67,19 @@ pub(super) fn render_jobs(
     homer::fsutil::ensure_dir(out)?;
     let bar = homer::progress::bar(jobs.len() as u64, "render");
     let mut frames = Vec::with_capacity(jobs.len());
+    let splat_renderer = match model {
+        Model::Splats(splats, degree, device) => {
+            Some(homer::train::SplatRenderer::new(splats, *degree, device))
+        }
+        Model::Nerf(..) => None,
+    };
     for (name, camera, pose) in jobs {
         let img = match model {
-            Model::Splats(splats, degree) => {
-                homer::train::render_image(splats, *degree, camera, pose, background)
-                    .with_context(|| format!("rendering {name}"))?
-            }
+            Model::Splats(..) => splat_renderer
+                .as_ref()
+                .context("a splat renderer")?
+                .render(camera, pose, background)
+                .with_context(|| format!("rendering {name}"))?,
             Model::Nerf(nerf, device) => {
                 homer::field::nerf::render::render_image(nerf, camera, pose, device)
                     .with_context(|| format!("rendering {name}"))?
@@ -93,10 +100,11 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
         tracing::info!("rendering on {}", device.description);
         Model::Nerf(Box::new(NerfModel::load(&args.model)?), device.device)
     } else {
-        homer::device::select(args.device, false, "splat renderer")?;
+        let device = homer::device::select(args.device, cfg!(feature = "gpu"), "splat renderer")?;
+        tracing::info!("rendering on {}", device.description);
         let (splats, degree) =
             ply::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
-        Model::Splats(splats, degree)
+        Model::Splats(splats, degree, device.device)
     };
     let scene = Scene::load(
         &args.scene,
@@ -129,7 +137,7 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
             .with_context(|| format!("writing {}", gif.display()))?;
     }
     let what = match &model {
-        Model::Splats(splats, _) => format!("{} splats", splats.len()),
+        Model::Splats(splats, ..) => format!("{} splats", splats.len()),
         Model::Nerf(nerf, _) => format!("a NeRF trained {} steps", nerf.steps),
     };
     println!(

@@ -146,15 +146,13 @@ pub(super) fn train_with_config(
     homer::fsutil::ensure_dir(&render_dir)?;
     report.stage("render test views", || -> anyhow::Result<()> {
         let bar = homer::progress::bar(test_views.len() as u64, "render");
+        // On the device that trained the splats.
+        let renderer =
+            train::SplatRenderer::new(&trained.splats, trained.sh_degree, &opts.device.device);
         for v in &test_views {
-            let img = train::render_image(
-                &trained.splats,
-                trained.sh_degree,
-                &v.camera,
-                &v.cam_to_world,
-                cfg.background,
-            )
-            .with_context(|| format!("rendering {}", v.name))?;
+            let img = renderer
+                .render(&v.camera, &v.cam_to_world, cfg.background)
+                .with_context(|| format!("rendering {}", v.name))?;
             homer::image::save_rgb(&img, &render_dir.join(render_name(&v.name)))?;
             bar.inc(1);
         }

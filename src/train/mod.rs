@@ -22,6 +22,7 @@ pub mod checkpoint;
 pub mod densify;
 pub mod loss;
 pub mod loss_op;
+pub mod render;
 pub mod scene_input;
 pub mod schedule;
 pub mod step;
@@ -33,7 +34,7 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::field::gs::op::UnsupportedDevice;
-use crate::field::gs::raster::{self, RasterError, RenderCamera};
+use crate::field::gs::raster::{RasterError, RenderCamera};
 use crate::field::gs::sh;
 use crate::field::gs::splats::{self, Group, Splats};
 use crate::field::nerf::resident::ResidentParams;
@@ -42,6 +43,7 @@ use crate::scene::{Camera, Pose};
 use adam::Adam;
 use checkpoint::{Checkpoint, CheckpointError};
 use densify::DensifyState;
+pub use render::{SplatRenderer, render_image};
 use schedule::Schedule;
 use step::{StepOutput, StepTarget};
 
@@ -433,25 +435,6 @@ pub fn depth_aware_scene_scale(input: &TrainInput) -> f32 {
     depths.sort_by(f64::total_cmp);
     let median = depths[depths.len() / 2];
     cameras.max((1.1 * median) as f32)
-}
-
-/// Renders `splats` as an image for a scene camera.
-pub fn render_image(
-    splats: &Splats,
-    sh_degree: u32,
-    camera: &Camera,
-    cam_to_world: &Pose,
-    background: [f32; 3],
-) -> Result<RgbImage, RasterError> {
-    let rc = RenderCamera::new(camera, cam_to_world)?;
-    let out = raster::render(splats, &rc, sh_degree, background);
-    Ok(to_rgb_image(&out.image, rc.width, rc.height))
-}
-
-fn to_rgb_image(data: &[f32], w: usize, h: usize) -> RgbImage {
-    let clamped: Vec<f32> = data.iter().map(|v| v.clamp(0.0, 1.0)).collect();
-    RgbImage::from_raw(w as u32, h as u32, clamped)
-        .unwrap_or_else(|| RgbImage::new(w as u32, h as u32))
 }
 
 /// Random splats along the rays of random training pixels, coloured by those pixels; used when

@@ -1,0 +1,148 @@
+//! Rendering a trained splat model for a scene camera, on the CPU rasteriser or, built with
+//! `--features gpu`, on the GPU kernels the trainer uses (`homer render`, the test views after
+//! `homer train`, the demo's camera path). [`SplatRenderer`] uploads the splats once and renders
+//! every frame from the device copy, so a path of many frames pays the upload once.
+
+use crate::field::gs::raster::{self, RasterError, RenderCamera};
+use crate::field::gs::splats::Splats;
+use crate::image::RgbImage;
+use crate::scene::{Camera, Pose};
+
+/// Renders `splats` as an image for a scene camera, on the CPU.
+pub fn render_image(
+    splats: &Splats,
+    sh_degree: u32,
+    camera: &Camera,
+    cam_to_world: &Pose,
+    background: [f32; 3],
+) -> Result<RgbImage, RasterError> {
+    let rc = RenderCamera::new(camera, cam_to_world)?;
+    let out = raster::render(splats, &rc, sh_degree, background);
+    Ok(to_rgb_image(&out.image, rc.width, rc.height))
+}
+
+fn to_rgb_image(data: &[f32], w: usize, h: usize) -> RgbImage {
+    let clamped: Vec<f32> = data.iter().map(|v| v.clamp(0.0, 1.0)).collect();
+    RgbImage::from_raw(w as u32, h as u32, clamped)
+        .unwrap_or_else(|| RgbImage::new(w as u32, h as u32))
+}
+
+/// A splat model ready to render many frames on one device.
+pub struct SplatRenderer<'a> {
+    splats: &'a Splats,
+    sh_degree: u32,
+    /// The device copy when `device` was a GPU.
+    #[cfg(feature = "gpu")]
+    on_gpu: Option<crate::field::gs::op::SplatTensors>,
+}
+
+impl<'a> SplatRenderer<'a> {
+    /// Renders on `device`: the GPU kernels when it is burn's Cube (wgpu) device, else the CPU
+    /// rasteriser.
+    pub fn new(splats: &'a Splats, sh_degree: u32, device: &burn::tensor::Device) -> Self {
+        #[cfg(feature = "gpu")]
+        let on_gpu = crate::field::gs::op::is_cube(device)
+            .then(|| crate::field::gs::op::SplatTensors::from_splats(splats, device, false).ok())
+            .flatten();
+        #[cfg(not(feature = "gpu"))]
+        let _ = device;
+        Self {
+            splats,
+            sh_degree,
+            #[cfg(feature = "gpu")]
+            on_gpu,
+        }
+    }
+
+    /// Whether frames render on the GPU.
+    pub fn on_gpu(&self) -> bool {
+        #[cfg(feature = "gpu")]
+        return self.on_gpu.is_some();
+        #[cfg(not(feature = "gpu"))]
+        false
+    }
+
+    pub fn render(
+        &self,
+        camera: &Camera,
+        cam_to_world: &Pose,
+        background: [f32; 3],
+    ) -> Result<RgbImage, RasterError> {
+        #[cfg(feature = "gpu")]
+        if let Some(tensors) = &self.on_gpu {
+            let rc = RenderCamera::new(camera, cam_to_world)?;
+            let (w, h) = (rc.width, rc.height);
+            let image = tensors.render(&crate::field::gs::op::RasterSettings {
+                camera: rc,
+                sh_degree: self.sh_degree,
+                background,
+            });
+            return Ok(to_rgb_image(
+                &crate::field::gs::op::tensor_values(image),
+                w,
+                h,
+            ));
+        }
+        render_image(
+            self.splats,
+            self.sh_degree,
+            camera,
+            cam_to_world,
+            background,
+        )
+    }
+}
+
+#[cfg(all(test, feature = "gpu"))]
+mod tests {
+    use super::*;
+    use crate::field::gs::splats;
+    use nalgebra::{Point3, Vector3};
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn the_gpu_renders_what_the_cpu_renders() {
+        let Ok(gpu) = crate::device::select(crate::device::DeviceRequest::Gpu, true, "test") else {
+            eprintln!("no Vulkan adapter (not even lavapipe): skipped");
+            return;
+        };
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        let points: Vec<[f32; 3]> = (0..1500)
+            .map(|_| {
+                [
+                    rng.random_range(-1.2..1.2),
+                    rng.random_range(-0.8..0.8),
+                    rng.random_range(-0.5..0.5),
+                ]
+            })
+            .collect();
+        let colors: Vec<[f32; 3]> = (0..1500)
+            .map(|i| [(i % 7) as f32 / 7.0, 0.5, (i % 3) as f32 / 3.0])
+            .collect();
+        let model = splats::from_points(&points, &colors, 0.6, &mut rng);
+        let camera = Camera::pinhole(1, 70, 45, 60.0, 60.0, 35.0, 22.5);
+        let pose = Pose::look_at(
+            Point3::new(0.3, -0.2, -3.0),
+            Point3::origin(),
+            Vector3::new(0.0, -1.0, 0.0),
+        );
+        let cpu = SplatRenderer::new(&model, 0, &crate::device::ComputeDevice::cpu().device);
+        let on_gpu = SplatRenderer::new(&model, 0, &gpu.device);
+        assert!(!cpu.on_gpu() && on_gpu.on_gpu());
+        let a = cpu.render(&camera, &pose, [0.1, 0.2, 0.3]).unwrap();
+        let b = on_gpu.render(&camera, &pose, [0.1, 0.2, 0.3]).unwrap();
+        let largest = a
+            .as_raw()
+            .iter()
+            .zip(b.as_raw())
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
+        let covered = a
+            .as_raw()
+            .chunks(3)
+            .filter(|p| p != &[0.1, 0.2, 0.3])
+            .count();
+        assert!(covered > 2000, "{covered} pixels show splats");
+        assert!(largest < 1e-5, "largest difference {largest}");
+    }
+}
