@@ -55,17 +55,9 @@ fn main() -> anyhow::Result<()> {
         library: config.homm.onnx_library.clone(),
         threads: 0,
     };
-    let views: Vec<PosedImage> = input
-        .views
-        .iter()
-        .map(|v| PosedImage {
-            image: &v.image,
-            camera: &v.camera,
-            pose: &v.cam_to_world,
-        })
-        .collect();
+    let views: Vec<PosedImage> = input.views.iter().map(PosedImage::from).collect();
     let probe_views: Vec<usize> = (0..4).map(|k| k * (views.len() - 1) / 3).collect();
-    // The COLMAP points' pixels and depths in each probe view, in a 2-px grid.
+    // The COLMAP points' pixels and depths in each probe view.
     let reference: Vec<Vec<([f64; 2], f64)>> = probe_views
         .iter()
         .map(|&v| {

@@ -70,18 +70,16 @@ fn train_render_eval_write_their_outputs() {
         .collect();
     assert_eq!(renders.len(), 2);
     // The model reloads and renders a camera path.
+    let render_path = |frames: &Path, extra: &[&str]| {
+        let (model, scene, frames) = (s(&out.join("model.ply")), s(&scene), s(frames));
+        let mut args = vec![
+            "render", "--model", &model, "--scene", &scene, "--out", &frames, "--path", "3",
+        ];
+        args.extend(extra);
+        ok(&args);
+    };
     let frames = dir.path().join("frames");
-    ok(&[
-        "render",
-        "--model",
-        &s(&out.join("model.ply")),
-        "--scene",
-        &s(&scene),
-        "--out",
-        &s(&frames),
-        "--path",
-        "3",
-    ]);
+    render_path(&frames, &[]);
     let count = std::fs::read_dir(&frames)
         .unwrap()
         .flatten()
@@ -94,19 +92,7 @@ fn train_render_eval_write_their_outputs() {
     #[cfg(feature = "gpu")]
     {
         let on_gpu = dir.path().join("frames_gpu");
-        ok(&[
-            "render",
-            "--model",
-            &s(&out.join("model.ply")),
-            "--scene",
-            &s(&scene),
-            "--out",
-            &s(&on_gpu),
-            "--path",
-            "3",
-            "--device",
-            "gpu",
-        ]);
+        render_path(&on_gpu, &["--device", "gpu"]);
         for i in 0..3 {
             let name = format!("frame_{i:05}.png");
             let a = homer::image::load_rgb(&frames.join(&name)).unwrap();
@@ -120,6 +106,42 @@ fn train_render_eval_write_their_outputs() {
             // One 8-bit level: the PNGs round what the two rasterisers agree on to 1e-6.
             assert!(largest <= 1.0 / 255.0 + 1e-6, "{name}: {largest}");
         }
+        // Training on the GPU renders and scores its test views there too.
+        let trained_on_gpu = dir.path().join("out_gpu");
+        ok(&[
+            "--config",
+            fast,
+            "--set",
+            "gs.init_random_count=500",
+            "train",
+            "--backend",
+            "gs",
+            "--scene",
+            &s(&scene),
+            "--out",
+            &s(&trained_on_gpu),
+            "--steps",
+            "10",
+            "--device",
+            "gpu",
+        ]);
+        let run: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(trained_on_gpu.join("run.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(
+            run["metrics"]["device"]["kind"], "gpu",
+            "{}",
+            run["metrics"]["device"]
+        );
+        assert_eq!(run["metrics"]["test_views"], 2);
+        assert!(run["metrics"]["psnr"].as_f64().unwrap() > 5.0);
+        assert_eq!(
+            std::fs::read_dir(trained_on_gpu.join("renders/test"))
+                .unwrap()
+                .count(),
+            2
+        );
     }
     // Scores against the generator's ground truth folder.
     let scores = dir.path().join("scores.json");

@@ -66,15 +66,7 @@ pub(super) fn choose_points(
     };
     let scene_points = std::mem::take(&mut input.points);
     let needs_matcher = triangulates(config.gs.init, !scene_points.is_empty());
-    let views: Vec<PosedImage> = input
-        .views
-        .iter()
-        .map(|v| PosedImage {
-            image: &v.image,
-            camera: &v.camera,
-            pose: &v.cam_to_world,
-        })
-        .collect();
+    let views: Vec<PosedImage> = input.views.iter().map(PosedImage::from).collect();
     let mut matcher_choice = None;
     let (points, origin) = report.stage("points", || -> anyhow::Result<_> {
         // The matcher is only built when triangulation runs (XFeat loads weights); otherwise

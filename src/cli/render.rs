@@ -57,6 +57,12 @@ pub(super) enum Model {
     Nerf(Box<NerfModel>, burn::tensor::Device),
 }
 
+/// One frame of a model for a camera and pose.
+type RenderFrame<'a> = Box<
+    dyn Fn(&homer::scene::Camera, &homer::scene::Pose) -> anyhow::Result<homer::image::RgbImage>
+        + 'a,
+>;
+
 /// Renders every job into `out` (with a progress bar) and returns the frames.
 pub(super) fn render_jobs(
     model: &Model,
@@ -67,24 +73,21 @@ pub(super) fn render_jobs(
     homer::fsutil::ensure_dir(out)?;
     let bar = homer::progress::bar(jobs.len() as u64, "render");
     let mut frames = Vec::with_capacity(jobs.len());
-    let splat_renderer = match model {
+    // Splats are uploaded to their device once, for every frame.
+    let splat_renderer;
+    let render: RenderFrame = match model {
         Model::Splats(splats, degree, device) => {
-            Some(homer::train::SplatRenderer::new(splats, *degree, device))
+            splat_renderer = homer::train::SplatRenderer::new(splats, *degree, device);
+            Box::new(|camera, pose| Ok(splat_renderer.render(camera, pose, background)?))
         }
-        Model::Nerf(..) => None,
+        Model::Nerf(nerf, device) => Box::new(move |camera, pose| {
+            Ok(homer::field::nerf::render::render_image(
+                nerf, camera, pose, device,
+            )?)
+        }),
     };
     for (name, camera, pose) in jobs {
-        let img = match model {
-            Model::Splats(..) => splat_renderer
-                .as_ref()
-                .context("a splat renderer")?
-                .render(camera, pose, background)
-                .with_context(|| format!("rendering {name}"))?,
-            Model::Nerf(nerf, device) => {
-                homer::field::nerf::render::render_image(nerf, camera, pose, device)
-                    .with_context(|| format!("rendering {name}"))?
-            }
-        };
+        let img = render(camera, pose).with_context(|| format!("rendering {name}"))?;
         homer::image::save_rgb(&img, &out.join(name))?;
         frames.push(img);
         bar.inc(1);

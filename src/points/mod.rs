@@ -10,8 +10,8 @@
 //! keypoints of one view in a track: on repetitive texture a learned matcher's chains of
 //! matches otherwise merge into a few huge inconsistent tracks, and dropping those would drop
 //! most of the matches). Each track's observations are then refined to sub-pixel positions on
-//! the epipolar lines of its middle view's keypoint (`refine`: a detector's half-pixel
-//! repeatability is several percent of the depth at a forward-facing capture's baselines), and
+//! the epipolar lines of its middle view's keypoint (`refine`: a detector's repeatability, about
+//! a pixel, is several percent of the depth at a forward-facing capture's baselines), and
 //! each track is triangulated and
 //! checked (`geometry::triangulate`: cheirality, reprojection error, parallax). Each point is
 //! coloured by the mean of its observed pixels. The matcher is XFeat when its weights were
@@ -132,6 +132,16 @@ pub struct PosedImage<'a> {
     pub image: &'a RgbImage,
     pub camera: &'a Camera,
     pub pose: &'a Pose,
+}
+
+impl<'a> From<&'a crate::train::TrainView> for PosedImage<'a> {
+    fn from(view: &'a crate::train::TrainView) -> Self {
+        Self {
+            image: &view.image,
+            camera: &view.camera,
+            pose: &view.cam_to_world,
+        }
+    }
 }
 
 /// What the triangulation did (written to run records and next to the cached points).
@@ -420,7 +430,14 @@ pub fn triangulate_views(
     let refined: Vec<(Vec<Observed>, RefineCounts)> = tracks
         .par_iter()
         .map(|track| match &grays {
-            Some(grays) => refine_track(track, &pixels, views, grays, &refine_settings, cfg),
+            Some(grays) => refine_track(
+                track,
+                &pixels,
+                views,
+                grays,
+                &refine_settings,
+                cfg.refine_drop_unconfirmed,
+            ),
             None => (
                 track.iter().map(|&i| (i, pixels[i].1)).collect(),
                 RefineCounts::default(),
@@ -565,7 +582,7 @@ fn refine_track(
     views: &[PosedImage<'_>],
     grays: &[GrayView],
     settings: &RefineSettings,
-    cfg: &PointsConfig,
+    drop_unconfirmed: bool,
 ) -> (Vec<Observed>, RefineCounts) {
     let mut by_view: Vec<usize> = (0..track.len()).collect();
     by_view.sort_by_key(|&k| pixels[track[k]].0);
@@ -597,7 +614,7 @@ fn refine_track(
                 }
                 Refinement::Unconfirmed => {
                     counts.unconfirmed += 1;
-                    (!cfg.refine_drop_unconfirmed).then_some((i, px))
+                    (!drop_unconfirmed).then_some((i, px))
                 }
                 Refinement::Untestable => {
                     counts.untestable += 1;
@@ -757,9 +774,16 @@ mod tests {
     }
 
     fn posed(o: &OracleMatcher) -> Vec<PosedImage<'_>> {
-        o.images
+        posed_views(&o.images, &o.cameras)
+    }
+
+    fn posed_views<'a>(
+        images: &'a [RgbImage],
+        cameras: &'a [(Camera, Pose)],
+    ) -> Vec<PosedImage<'a>> {
+        images
             .iter()
-            .zip(&o.cameras)
+            .zip(cameras)
             .map(|(image, (camera, pose))| PosedImage {
                 image,
                 camera,
@@ -1018,16 +1042,7 @@ mod tests {
     #[test]
     fn refinement_puts_noisy_keypoints_back_on_the_surface() {
         let scene = noisy_plane(0.8);
-        let views: Vec<PosedImage> = scene
-            .images
-            .iter()
-            .zip(&scene.cameras)
-            .map(|(image, (camera, pose))| PosedImage {
-                image,
-                camera,
-                pose,
-            })
-            .collect();
+        let views = posed_views(&scene.images, &scene.cameras);
         let mean_off_plane = |cfg: &PointsConfig| {
             let out = triangulate_views(&views, &scene, cfg, false).unwrap();
             let off = out

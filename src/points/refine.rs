@@ -100,7 +100,8 @@ impl GrayView {
 pub struct RefineSettings {
     /// How far along the line from the keypoint's foot the search goes, each way, pixels.
     pub search_px: f64,
-    /// The best normalised cross-correlation must reach this, else the keypoint stays.
+    /// The best normalised cross-correlation must reach this, else the observation is
+    /// [`Refinement::Unconfirmed`].
     pub min_ncc: f64,
 }
 
