@@ -9,6 +9,8 @@
 //! `GS_BENCH_DEVICE=gpu` with `--features gpu`: the step on a wgpu adapter, where the GPU runs
 //! asynchronously, so only the step column, which ends on reading the gradients back, is a
 //! wall time; the last column stays the CPU rasteriser's).
+//! `GS_BENCH_RENDER=1` times rendering instead, at sizes where the tile lists' sort counts: a
+//! whole frame through `SplatRenderer` (what `homer render` does), read back, on the device.
 
 use std::time::Instant;
 
@@ -19,6 +21,7 @@ use homer::field::gs::raster::{RenderCamera, backward, render};
 use homer::field::gs::sh;
 use homer::field::gs::splats::{SplatInit, Splats, logit};
 use homer::scene::{Camera, Pose};
+use homer::train::SplatRenderer;
 use homer::train::loss::photometric_loss;
 use homer::train::loss_op::photometric_loss_fast;
 use nalgebra::{Point3, Vector3};
@@ -77,27 +80,18 @@ fn main() {
     let compute = select(request, true, "splat trainer").expect("the requested device");
     println!("device: {}", compute.description);
     println!("threads: {}", rayon::current_num_threads());
+    let device = compute.device;
+    if std::env::var("GS_BENCH_RENDER").is_ok() {
+        render_table(&device, reps, &mut rng);
+        return;
+    }
     println!(
         "| image | splats | forward ms | loss ms | backward ms | step ms | raster backward alone ms |"
     );
     println!("| --- | --- | --- | --- | --- | --- | --- |");
-    let device = compute.device;
     let ad = device.clone().autodiff();
     for &(w, h) in sizes {
-        let camera = Camera::pinhole(
-            1,
-            w,
-            h,
-            0.9 * w as f64,
-            0.9 * w as f64,
-            w as f64 / 2.0,
-            h as f64 / 2.0,
-        );
-        let pose = Pose::look_at(
-            Point3::new(0.0, 0.0, -3.5),
-            Point3::origin(),
-            Vector3::new(0.0, -1.0, 0.0),
-        );
+        let (camera, pose) = bench_camera(w, h);
         let rc = RenderCamera::new(&camera, &pose).expect("pinhole camera");
         let target: Vec<f32> = (0..(w * h * 3) as usize)
             .map(|_| rng.random::<f32>())
@@ -144,5 +138,50 @@ fn main() {
                 f + l + b
             );
         }
+    }
+}
+
+/// A pinhole camera 3.5 units in front of the splats' unit cube, looking at it.
+fn bench_camera(w: u32, h: u32) -> (Camera, Pose) {
+    let camera = Camera::pinhole(
+        1,
+        w,
+        h,
+        0.9 * w as f64,
+        0.9 * w as f64,
+        w as f64 / 2.0,
+        h as f64 / 2.0,
+    );
+    let pose = Pose::look_at(
+        Point3::new(0.0, 0.0, -3.5),
+        Point3::origin(),
+        Vector3::new(0.0, -1.0, 0.0),
+    );
+    (camera, pose)
+}
+
+/// Whole-frame render times (median of `reps`, the first render not counted: it uploads the
+/// splats and, on a GPU, compiles the kernels).
+fn render_table(device: &burn::tensor::Device, reps: usize, rng: &mut impl Rng) {
+    println!("| image | splats | render ms |");
+    println!("| --- | --- | --- |");
+    for (w, h, n) in [
+        (504, 378, 30_000),
+        (1008, 567, 30_000),
+        (1008, 567, 200_000),
+    ] {
+        let model = splats(n, rng);
+        let (camera, pose) = bench_camera(w, h);
+        let renderer = SplatRenderer::new(&model, 3, device);
+        let mut times = Vec::new();
+        for rep in 0..=reps {
+            let t0 = Instant::now();
+            let image = renderer.render(&camera, &pose, [0.0; 3]).expect("a render");
+            std::hint::black_box(image);
+            if rep > 0 {
+                times.push(t0.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        println!("| {w}×{h} | {n} | {:.1} |", median(times));
     }
 }

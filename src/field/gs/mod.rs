@@ -5,7 +5,7 @@
 //! (`raster`); `op` makes them a burn custom operation with autodiff on the flex backend, which
 //! is how training calls them. Built with `--features gpu`, the same op renders on burn's Cube
 //! (wgpu) backend instead: the projection as burn tensor code (`project_gpu`) and the tile
-//! lists, forward and backward as CubeCL kernels (`raster_gpu`).
+//! lists, forward and backward as CubeCL kernels (`raster_gpu`, sorting with `sort_gpu`).
 
 pub mod op;
 pub mod ply;
@@ -15,6 +15,8 @@ pub mod raster;
 #[cfg(feature = "gpu")]
 pub mod raster_gpu;
 pub mod sh;
+#[cfg(feature = "gpu")]
+pub(crate) mod sort_gpu;
 pub mod splats;
 
 pub use raster::{Gradients, RasterError, RenderCamera, Rendered, backward, render};

@@ -5,42 +5,42 @@
 //! training step spends its time:
 //!
 //! 1. **Tile lists.** One thread per splat counts the 16×16 tiles its footprint covers (the
-//!    same `tile_range` as the CPU rasteriser), a scan turns the counts into offsets, and one
-//!    thread per splat writes a (tile, depth, splat) key per covered tile. A bitonic sort of the
-//!    keys (padded to a power of two) orders them by tile, then depth, then splat index, which
-//!    is exactly the CPU's order (a global depth sort, ties by index, then binning), so both
-//!    composite the same splats in the same order. A last pass marks where each tile's run
-//!    starts and ends. Bitonic rather than radix: one short kernel launched log²(n)/2 times,
-//!    with no per-digit ranking to get right; its cost is measured by `scripts/gpu_bench.sh`.
+//!    same `tile_range` as the CPU rasteriser). The splats are radix-sorted by depth (`sort_gpu`,
+//!    stable, so equal depths keep index order), their counts are scanned in that order into
+//!    offsets, and one thread per splat writes a (tile, splat) pair per covered tile. A second
+//!    stable radix sort over the tile index's bits only then gives the CPU's order exactly (a
+//!    global depth sort, ties by index, then binning), so both composite the same splats in the
+//!    same order. A last pass marks where each tile's run starts and ends.
 //! 2. **Forward.** One 16×16 cube per tile, one thread per pixel: front-to-back alpha
 //!    compositing with the CPU's rules (skip α < 1/255, α ≤ 0.99, stop before the transmittance
 //!    falls below 1e−4), writing the image, the final transmittance and how many list entries
-//!    each pixel walked.
+//!    each pixel walked. The tile's threads load the list into shared memory 256 splats at a
+//!    time, together, and the tile stops when all its pixels have.
 //! 3. **Backward.** The same threads walk their lists back to front, recover the
 //!    transmittance by division, and add each splat's screen-space gradient (mean, conic,
 //!    colour, opacity) with atomic float adds (the adapter's own, or the compare-and-swap loop
 //!    of `hash_gpu.rs`), so the per-splat sums need no second pass.
-//!
-//! The scan is two-level and sequential within chunks (one thread per chunk of
-//! `SCAN_CHUNK` counts, then one thread over the chunk sums): simple, and linear in work.
 
 use burn::backend::Cube;
 use burn::backend::tensor::FloatTensor;
 use burn::tensor::{DType, Shape};
 use burn_cubecl::cubecl::prelude::*;
-use burn_cubecl::cubecl::{self, CubeCount, CubeDim, calculate_cube_count_elemwise};
+use burn_cubecl::cubecl::{self, CubeCount, CubeDim};
 use burn_cubecl::kernel::into_contiguous;
 use burn_cubecl::ops::numeric::{empty_device_dtype, zeros_client};
 use burn_cubecl::tensor::CubeTensor;
 
 use crate::field::cube::{AtomicAddF32, CasAdd, NativeAdd, native_float_atomics, upload};
+use crate::field::gs::sort_gpu::{
+    bits_below, exclusive_scan, linear, radix_sort_pairs, u32_tensor,
+};
 
 const TILE: u32 = 16;
 const ALPHA_MAX: f32 = 0.99;
 const ALPHA_MIN: f32 = 1.0 / 255.0;
 const T_MIN: f32 = 1e-4;
-/// Counts one scan thread adds up in sequence.
-const SCAN_CHUNK: usize = 256;
+/// Splats a forward tile loads into shared memory at a time: one per thread.
+const BATCH: usize = (TILE * TILE) as usize;
 /// Screen-space gradient entries per splat: mean (2), conic (3), colour (3), opacity (1).
 pub const GRAD2D: usize = 9;
 
@@ -93,149 +93,60 @@ fn tile_count_kernel(
     counts[i] = count;
 }
 
-/// Sum of each chunk of `SCAN_CHUNK` counts.
+/// Depth keys for the depth sort: positive floats order as their bits. Culled splats (radius 0,
+/// depth possibly negative) cover no tile, so where they sort does not matter.
 #[cube(launch_unchecked)]
-fn chunk_sum_kernel(counts: &Tensor<u32>, sums: &mut Tensor<u32>, n: u32, #[comptime] chunk: u32) {
-    let c = ABSOLUTE_POS;
-    let start = c * chunk as usize;
-    if start >= n as usize {
+fn depth_keys_kernel(aux: &Tensor<f32>, keys: &mut Tensor<u32>, index: &mut Tensor<u32>, n: u32) {
+    let i = ABSOLUTE_POS;
+    if i >= n as usize {
         terminate!();
     }
-    let end = min(start + chunk as usize, n as usize);
-    let mut s = 0u32;
-    for k in start..end {
-        s += counts[k];
-    }
-    sums[c] = s;
+    keys[i] = aux[i * 3].to_bits();
+    index[i] = i as u32;
 }
 
-/// Exclusive scan of the chunk sums in place, by one thread; `total[0]` gets the grand total.
+/// `out[r] = values[order[r]]`.
 #[cube(launch_unchecked)]
-fn chunk_scan_kernel(sums: &mut Tensor<u32>, total: &mut Tensor<u32>, chunks: u32) {
-    if ABSOLUTE_POS != 0 {
+fn gather_u32_kernel(values: &Tensor<u32>, order: &Tensor<u32>, out: &mut Tensor<u32>, n: u32) {
+    let r = ABSOLUTE_POS;
+    if r >= n as usize {
         terminate!();
     }
-    let mut running = 0u32;
-    for c in 0..chunks as usize {
-        let v = sums[c];
-        sums[c] = running;
-        running += v;
-    }
-    total[0] = running;
+    out[r] = values[order[r] as usize];
 }
 
-/// Exclusive offsets of every count, from its chunk's offset.
+/// One (tile, splat) pair per covered tile, the splats taken in depth order (`order`), each at
+/// its offset in that order.
 #[cube(launch_unchecked)]
-fn offsets_kernel(
-    counts: &Tensor<u32>,
-    chunk_offsets: &Tensor<u32>,
-    offsets: &mut Tensor<u32>,
-    n: u32,
-    #[comptime] chunk: u32,
-) {
-    let c = ABSOLUTE_POS;
-    let start = c * chunk as usize;
-    if start >= n as usize {
-        terminate!();
-    }
-    let end = min(start + chunk as usize, n as usize);
-    let mut running = chunk_offsets[c];
-    for k in start..end {
-        offsets[k] = running;
-        running += counts[k];
-    }
-}
-
-#[cube(launch_unchecked)]
-fn fill_u32_kernel(out: &mut Tensor<u32>, len: u32, value: u32) {
-    if ABSOLUTE_POS >= len as usize {
-        terminate!();
-    }
-    out[ABSOLUTE_POS] = value;
-}
-
-/// One key per (splat, covered tile): tile index, depth bits (positive floats order as their
-/// bits) and the splat index.
-#[cube(launch_unchecked)]
+#[allow(clippy::too_many_arguments)]
 fn emit_keys_kernel(
     mean2d: &Tensor<f32>,
     aux: &Tensor<f32>,
+    order: &Tensor<u32>,
     offsets: &Tensor<u32>,
     key_tile: &mut Tensor<u32>,
-    key_depth: &mut Tensor<u32>,
     key_splat: &mut Tensor<u32>,
     n: u32,
     tiles_x: u32,
     tiles_y: u32,
 ) {
-    let i = ABSOLUTE_POS;
-    if i >= n as usize {
+    let r = ABSOLUTE_POS;
+    if r >= n as usize {
         terminate!();
     }
+    let i = order[r] as usize;
     let radius = aux[i * 3 + 1];
     if radius <= 0.0f32 {
         terminate!();
     }
-    let depth_bits = aux[i * 3].to_bits();
     let (x0, y0, x1, y1) = tile_rect(mean2d, radius, i, tiles_x, tiles_y);
-    let mut o = offsets[i] as usize;
+    let mut o = offsets[r] as usize;
     for ty in y0..y1 + 1 {
         for tx in x0..x1 + 1 {
             key_tile[o] = ty * tiles_x + tx;
-            key_depth[o] = depth_bits;
             key_splat[o] = i as u32;
             o += 1;
         }
-    }
-}
-
-#[cube]
-fn key_greater(ta: u32, da: u32, sa: u32, tb: u32, db: u32, sb: u32) -> bool {
-    let mut greater = ta > tb;
-    if ta == tb {
-        greater = da > db;
-        if da == db {
-            greater = sa > sb;
-        }
-    }
-    greater
-}
-
-/// One compare-and-exchange stage of a bitonic sort over `len` (a power of two) keys.
-#[cube(launch_unchecked)]
-fn bitonic_step_kernel(
-    key_tile: &mut Tensor<u32>,
-    key_depth: &mut Tensor<u32>,
-    key_splat: &mut Tensor<u32>,
-    len: u32,
-    j: u32,
-    k: u32,
-) {
-    let i = ABSOLUTE_POS as u32;
-    if i >= len {
-        terminate!();
-    }
-    let l = i ^ j;
-    if l <= i {
-        terminate!();
-    }
-    let iu = i as usize;
-    let lu = l as usize;
-    let ta = key_tile[iu];
-    let da = key_depth[iu];
-    let sa = key_splat[iu];
-    let tb = key_tile[lu];
-    let db = key_depth[lu];
-    let sb = key_splat[lu];
-    let ascending = (i & k) == 0;
-    let greater = key_greater(ta, da, sa, tb, db, sb);
-    if greater == ascending {
-        key_tile[iu] = tb;
-        key_depth[iu] = db;
-        key_splat[iu] = sb;
-        key_tile[lu] = ta;
-        key_depth[lu] = da;
-        key_splat[lu] = sa;
     }
 }
 
@@ -272,6 +183,9 @@ fn power_at(
     (-0.5f32 * (a * dx * dx + c * dy * dy) - b * dx * dy, dx, dy)
 }
 
+/// One thread per pixel of a 16×16 tile. The tile's threads load its list in batches of 256
+/// splats into shared memory together, so each splat is read from device memory once per tile
+/// instead of once per pixel, and stop when every pixel's transmittance has run out.
 #[cube(launch_unchecked)]
 fn forward_kernel(
     mean2d: &Tensor<f32>,
@@ -289,14 +203,32 @@ fn forward_kernel(
     height: u32,
     tiles_x: u32,
 ) {
+    let mut batch_mean = Shared::<[f32]>::new_slice(BATCH * 2);
+    let mut batch_conic = Shared::<[f32]>::new_slice(BATCH * 3);
+    let mut batch_color = Shared::<[f32]>::new_slice(BATCH * 3);
+    let mut batch_opacity = Shared::<[f32]>::new_slice(BATCH);
+    let mut batch_min_power = Shared::<[f32]>::new_slice(BATCH);
+    let mut bounds = Shared::<[u32]>::new_slice(2usize);
+    let finished = Shared::<[Atomic<u32>]>::new_slice(1usize);
     let px = CUBE_POS_X * TILE + UNIT_POS_X;
     let py = CUBE_POS_Y * TILE + UNIT_POS_Y;
-    if px >= width || py >= height {
-        terminate!();
+    let local = (UNIT_POS_Y * TILE + UNIT_POS_X) as usize;
+    if local == 0 {
+        let tile = (CUBE_POS_Y * tiles_x + CUBE_POS_X) as usize;
+        bounds[0] = ranges[tile * 2];
+        bounds[1] = ranges[tile * 2 + 1];
+        finished[0].store(0u32);
     }
-    let tile = (CUBE_POS_Y * tiles_x + CUBE_POS_X) as usize;
-    let start = ranges[tile * 2] as usize;
-    let end = ranges[tile * 2 + 1] as usize;
+    sync_cube();
+    // Read through the uniform load, so the batch loop's barriers sit in uniform control flow
+    // (WGSL requires it; every thread sees the same bounds anyway).
+    let start = workgroup_uniform_load(&bounds[0]) as usize;
+    let end = workgroup_uniform_load(&bounds[1]) as usize;
+    // Pixels past the image's edge help load the batches but composite nothing.
+    let mut done = px >= width || py >= height;
+    if done {
+        finished[0].fetch_add(1u32);
+    }
     let fx = f32::cast_from(px) + 0.5f32;
     let fy = f32::cast_from(py) + 0.5f32;
     let mut t = 1.0f32;
@@ -304,32 +236,70 @@ fn forward_kernel(
     let mut gr = 0.0f32;
     let mut b = 0.0f32;
     let mut walked = 0u32;
-    for k in start..end {
-        let g = sorted_splats[k] as usize;
-        let (power, _dx, _dy) = power_at(mean2d, conic, g, fx, fy);
-        walked = (k - start) as u32 + 1;
-        if power <= 0.0f32 && power >= aux[g * 3 + 2] {
-            let alpha = min(opacity[g] * power.exp(), ALPHA_MAX);
-            if alpha >= ALPHA_MIN {
-                let next_t = t * (1.0f32 - alpha);
-                if next_t < T_MIN {
-                    walked = (k - start) as u32;
-                    break;
+    let mut batch_start = start;
+    loop {
+        if batch_start >= end {
+            break;
+        }
+        let k = batch_start + local;
+        if k < end {
+            let g = sorted_splats[k] as usize;
+            batch_mean[local * 2] = mean2d[g * 2];
+            batch_mean[local * 2 + 1] = mean2d[g * 2 + 1];
+            batch_conic[local * 3] = conic[g * 3];
+            batch_conic[local * 3 + 1] = conic[g * 3 + 1];
+            batch_conic[local * 3 + 2] = conic[g * 3 + 2];
+            batch_color[local * 3] = color[g * 3];
+            batch_color[local * 3 + 1] = color[g * 3 + 1];
+            batch_color[local * 3 + 2] = color[g * 3 + 2];
+            batch_opacity[local] = opacity[g];
+            batch_min_power[local] = aux[g * 3 + 2];
+        }
+        sync_cube();
+        if !done {
+            let count = min(end - batch_start, BATCH);
+            for j in 0..count {
+                let dx = fx - batch_mean[j * 2];
+                let dy = fy - batch_mean[j * 2 + 1];
+                let power = -0.5f32
+                    * (batch_conic[j * 3] * dx * dx + batch_conic[j * 3 + 2] * dy * dy)
+                    - batch_conic[j * 3 + 1] * dx * dy;
+                walked = (batch_start + j - start) as u32 + 1;
+                if power <= 0.0f32 && power >= batch_min_power[j] {
+                    let alpha = min(batch_opacity[j] * power.exp(), ALPHA_MAX);
+                    if alpha >= ALPHA_MIN {
+                        let next_t = t * (1.0f32 - alpha);
+                        if next_t < T_MIN {
+                            walked -= 1;
+                            done = true;
+                            break;
+                        }
+                        let w = alpha * t;
+                        r += batch_color[j * 3] * w;
+                        gr += batch_color[j * 3 + 1] * w;
+                        b += batch_color[j * 3 + 2] * w;
+                        t = next_t;
+                    }
                 }
-                let w = alpha * t;
-                r += color[g * 3] * w;
-                gr += color[g * 3 + 1] * w;
-                b += color[g * 3 + 2] * w;
-                t = next_t;
+            }
+            if done {
+                finished[0].fetch_add(1u32);
             }
         }
+        batch_start += BATCH;
+        // A barrier too: no thread loads the next batch while another still reads this one.
+        if workgroup_uniform_load_atomic(&finished[0]) == BATCH as u32 {
+            break;
+        }
     }
-    let pix = (py * width + px) as usize;
-    image[pix * 3] = r + t * background[0];
-    image[pix * 3 + 1] = gr + t * background[1];
-    image[pix * 3 + 2] = b + t * background[2];
-    final_t[pix] = t;
-    n_walked[pix] = walked;
+    if px < width && py < height {
+        let pix = (py * width + px) as usize;
+        image[pix * 3] = r + t * background[0];
+        image[pix * 3 + 1] = gr + t * background[1];
+        image[pix * 3 + 2] = b + t * background[2];
+        final_t[pix] = t;
+        n_walked[pix] = walked;
+    }
 }
 
 #[cube(launch_unchecked)]
@@ -519,17 +489,8 @@ pub struct ForwardState {
     background: CubeTensor,
     final_t: CubeTensor,
     n_walked: CubeTensor,
-    /// Tile-list entries over all tiles (the sort's length before padding).
+    /// Tile-list entries over all tiles.
     pub intersections: usize,
-}
-
-fn u32_tensor(like: &CubeTensor, shape: Vec<usize>, zeroed: bool) -> CubeTensor {
-    let shape = Shape::from(shape);
-    if zeroed {
-        zeros_client(like.client.clone(), like.device.clone(), shape, DType::U32)
-    } else {
-        empty_device_dtype(like.client.clone(), like.device.clone(), shape, DType::U32)
-    }
 }
 
 fn f32_tensor(like: &CubeTensor, shape: Vec<usize>) -> CubeTensor {
@@ -541,91 +502,6 @@ fn f32_tensor(like: &CubeTensor, shape: Vec<usize>) -> CubeTensor {
     )
 }
 
-fn read_u32(t: CubeTensor) -> Vec<u32> {
-    burn_cubecl::ops::into_data_sync(t)
-        .convert::<u32>()
-        .try_to_vec()
-        .expect("u32 tensor")
-}
-
-/// A 1D launch over `threads` units.
-fn linear(client: &cubecl::client::Client, threads: usize) -> (CubeCount, CubeDim) {
-    let cube_dim = CubeDim::new(client, threads.max(1));
-    let cube_count = calculate_cube_count_elemwise(client, threads.max(1), cube_dim);
-    (cube_count, cube_dim)
-}
-
-/// Exclusive prefix sums of `counts [n]` and their total (read back: it sizes the key buffers).
-fn exclusive_scan(counts: &CubeTensor, n: usize) -> (CubeTensor, usize) {
-    let client = &counts.client;
-    let chunks = n.div_ceil(SCAN_CHUNK).max(1);
-    let sums = u32_tensor(counts, vec![chunks], true);
-    let total = u32_tensor(counts, vec![1], true);
-    let offsets = u32_tensor(counts, vec![n.max(1)], true);
-    let (count, dim) = linear(client, chunks);
-    // SAFETY: chunk c reads counts [c·CHUNK, min((c+1)·CHUNK, n)) and writes sums[c], c < chunks.
-    unsafe {
-        chunk_sum_kernel::launch_unchecked(
-            client,
-            count.clone(),
-            dim,
-            counts.clone().into_tensor_arg(),
-            sums.clone().into_tensor_arg(),
-            n as u32,
-            SCAN_CHUNK as u32,
-        );
-        let (one, one_dim) = linear(client, 1);
-        chunk_scan_kernel::launch_unchecked(
-            client,
-            one,
-            one_dim,
-            sums.clone().into_tensor_arg(),
-            total.clone().into_tensor_arg(),
-            chunks as u32,
-        );
-        offsets_kernel::launch_unchecked(
-            client,
-            count,
-            dim,
-            counts.clone().into_tensor_arg(),
-            sums.clone().into_tensor_arg(),
-            offsets.clone().into_tensor_arg(),
-            n as u32,
-            SCAN_CHUNK as u32,
-        );
-    }
-    let total = read_u32(total)[0] as usize;
-    (offsets, total)
-}
-
-/// Sorts the keys (length a power of two) by (tile, depth, splat).
-fn bitonic_sort(keys: [&CubeTensor; 3], len: usize) {
-    let client = &keys[0].client;
-    let (count, dim) = linear(client, len);
-    let mut k = 2;
-    while k <= len {
-        let mut j = k / 2;
-        while j > 0 {
-            // SAFETY: threads i < len touch i and i ^ j < len (len is a power of two, j < len).
-            unsafe {
-                bitonic_step_kernel::launch_unchecked(
-                    client,
-                    count.clone(),
-                    dim,
-                    keys[0].clone().into_tensor_arg(),
-                    keys[1].clone().into_tensor_arg(),
-                    keys[2].clone().into_tensor_arg(),
-                    len as u32,
-                    j as u32,
-                    k as u32,
-                );
-            }
-            j /= 2;
-        }
-        k *= 2;
-    }
-}
-
 /// The tile lists of `splats` for `frame`: sorted splat indices and `[tiles, 2]` ranges.
 fn tile_lists(splats: &ScreenSplats, frame: Frame) -> (CubeTensor, CubeTensor, usize) {
     let n = splats.len();
@@ -633,8 +509,10 @@ fn tile_lists(splats: &ScreenSplats, frame: Frame) -> (CubeTensor, CubeTensor, u
     let client = &like.client;
     let (tx, ty) = (frame.tiles_x() as u32, frame.tiles_y() as u32);
     let counts = u32_tensor(like, vec![n.max(1)], true);
+    let depth_keys = u32_tensor(like, vec![n.max(1)], false);
+    let index = u32_tensor(like, vec![n.max(1)], false);
     let (count, dim) = linear(client, n);
-    // SAFETY: thread i < n reads row i of mean2d and aux and writes counts[i].
+    // SAFETY: thread i < n reads row i of mean2d and aux and writes entry i of its outputs.
     unsafe {
         tile_count_kernel::launch_unchecked(
             client,
@@ -647,29 +525,35 @@ fn tile_lists(splats: &ScreenSplats, frame: Frame) -> (CubeTensor, CubeTensor, u
             tx,
             ty,
         );
+        depth_keys_kernel::launch_unchecked(
+            client,
+            count.clone(),
+            dim,
+            splats.aux.clone().into_tensor_arg(),
+            depth_keys.clone().into_tensor_arg(),
+            index.clone().into_tensor_arg(),
+            n as u32,
+        );
     }
-    let (offsets, total) = exclusive_scan(&counts, n);
-    let padded = total.max(1).next_power_of_two();
-    let keys = [
-        u32_tensor(like, vec![padded], false),
-        u32_tensor(like, vec![padded], false),
-        u32_tensor(like, vec![padded], false),
-    ];
-    let (fill_count, fill_dim) = linear(client, padded);
-    for key in &keys {
-        // SAFETY: threads below `padded` write their own entry.
-        unsafe {
-            fill_u32_kernel::launch_unchecked(
-                client,
-                fill_count.clone(),
-                fill_dim,
-                key.clone().into_tensor_arg(),
-                padded as u32,
-                u32::MAX,
-            );
-        }
+    let (_, order) = radix_sort_pairs(depth_keys, index, n, 32);
+    let counts_in_order = u32_tensor(like, vec![n.max(1)], true);
+    // SAFETY: `order` is a permutation of [0, n); thread r < n writes entry r.
+    unsafe {
+        gather_u32_kernel::launch_unchecked(
+            client,
+            count.clone(),
+            dim,
+            counts.into_tensor_arg(),
+            order.clone().into_tensor_arg(),
+            counts_in_order.clone().into_tensor_arg(),
+            n as u32,
+        );
     }
-    // SAFETY: splat i writes entries [offsets[i], offsets[i] + counts[i]), inside `total`.
+    let (offsets, total) = exclusive_scan(&counts_in_order, n);
+    let key_tile = u32_tensor(like, vec![total.max(1)], false);
+    let key_splat = u32_tensor(like, vec![total.max(1)], false);
+    // SAFETY: the splat of rank r writes entries [offsets[r], offsets[r] + its count), inside
+    // `total`.
     unsafe {
         emit_keys_kernel::launch_unchecked(
             client,
@@ -677,32 +561,32 @@ fn tile_lists(splats: &ScreenSplats, frame: Frame) -> (CubeTensor, CubeTensor, u
             dim,
             splats.mean2d.clone().into_tensor_arg(),
             splats.aux.clone().into_tensor_arg(),
+            order.into_tensor_arg(),
             offsets.into_tensor_arg(),
-            keys[0].clone().into_tensor_arg(),
-            keys[1].clone().into_tensor_arg(),
-            keys[2].clone().into_tensor_arg(),
+            key_tile.clone().into_tensor_arg(),
+            key_splat.clone().into_tensor_arg(),
             n as u32,
             tx,
             ty,
         );
     }
-    bitonic_sort([&keys[0], &keys[1], &keys[2]], padded);
+    let (key_tile, sorted_splats) =
+        radix_sort_pairs(key_tile, key_splat, total, bits_below(frame.tiles()));
     let ranges = u32_tensor(like, vec![frame.tiles() * 2], true);
     if total > 0 {
         let (count, dim) = linear(client, total);
-        // SAFETY: entries below `total` hold real tiles (< tiles); padding sorts after them.
+        // SAFETY: entries below `total` hold real tiles (< tiles).
         unsafe {
             tile_ranges_kernel::launch_unchecked(
                 client,
                 count,
                 dim,
-                keys[0].clone().into_tensor_arg(),
+                key_tile.into_tensor_arg(),
                 ranges.clone().into_tensor_arg(),
                 total as u32,
             );
         }
     }
-    let [_, _, sorted_splats] = keys;
     (sorted_splats, ranges, total)
 }
 
