@@ -149,6 +149,14 @@ impl Rendered {
     pub fn visible_count(&self) -> usize {
         self.projected.iter().filter(|p| p.radius > 0.0).count()
     }
+
+    /// The longest tile list and the furthest any pixel walked along its list: the GPU tests
+    /// check with these that their scenes make the kernels cross shared-memory batches.
+    #[cfg(all(test, feature = "gpu"))]
+    pub(crate) fn longest_list_and_walk(&self) -> (usize, u32) {
+        let list = self.tile_lists.iter().map(Vec::len).max().unwrap_or(0);
+        (list, self.n_walked.iter().copied().max().unwrap_or(0))
+    }
 }
 
 /// Gradients of the loss with respect to every parameter group, plus the per-splat norm of

@@ -16,7 +16,8 @@
 //!    falls below 1e−4), writing the image, the final transmittance and how many list entries
 //!    each pixel walked. The tile's threads load the list into shared memory 256 splats at a
 //!    time, together, and the tile stops when all its pixels have.
-//! 3. **Backward.** The same threads walk their lists back to front, recover the
+//! 3. **Backward.** The same threads walk their lists back to front (loaded into shared memory
+//!    the same way, from the furthest entry any pixel of the tile reached), recover the
 //!    transmittance by division, and add each splat's screen-space gradient (mean, conic,
 //!    colour, opacity) with atomic float adds (the adapter's own, or the compare-and-swap loop
 //!    of `hash_gpu.rs`), so the per-splat sums need no second pass.
@@ -166,20 +167,45 @@ fn tile_ranges_kernel(key_tile: &Tensor<u32>, ranges: &mut Tensor<u32>, total: u
     }
 }
 
-/// The splat's Gaussian falloff exponent at a pixel centre, and the offsets from its mean.
+/// Floats per splat in a shared-memory batch: mean (2), conic (3), colour (3), opacity and the
+/// falloff exponent's lower bound.
+const BATCH_STRIDE: usize = 10;
+
+/// Copies splat `g` into entry `local` of a shared-memory batch.
 #[cube]
-fn power_at(
+#[allow(clippy::too_many_arguments)]
+fn load_batch_entry(
     mean2d: &Tensor<f32>,
     conic: &Tensor<f32>,
+    color: &Tensor<f32>,
+    opacity: &Tensor<f32>,
+    aux: &Tensor<f32>,
     g: usize,
-    fx: f32,
-    fy: f32,
-) -> (f32, f32, f32) {
-    let dx = fx - mean2d[g * 2];
-    let dy = fy - mean2d[g * 2 + 1];
-    let a = conic[g * 3];
-    let b = conic[g * 3 + 1];
-    let c = conic[g * 3 + 2];
+    batch: &mut Shared<[f32]>,
+    local: usize,
+) {
+    let o = local * BATCH_STRIDE;
+    batch[o] = mean2d[g * 2];
+    batch[o + 1] = mean2d[g * 2 + 1];
+    batch[o + 2] = conic[g * 3];
+    batch[o + 3] = conic[g * 3 + 1];
+    batch[o + 4] = conic[g * 3 + 2];
+    batch[o + 5] = color[g * 3];
+    batch[o + 6] = color[g * 3 + 1];
+    batch[o + 7] = color[g * 3 + 2];
+    batch[o + 8] = opacity[g];
+    batch[o + 9] = aux[g * 3 + 2];
+}
+
+/// Batch entry `j`'s Gaussian falloff exponent at a pixel centre, and the offsets from its mean.
+#[cube]
+fn batch_power(batch: &Shared<[f32]>, j: usize, fx: f32, fy: f32) -> (f32, f32, f32) {
+    let o = j * BATCH_STRIDE;
+    let dx = fx - batch[o];
+    let dy = fy - batch[o + 1];
+    let a = batch[o + 2];
+    let b = batch[o + 3];
+    let c = batch[o + 4];
     (-0.5f32 * (a * dx * dx + c * dy * dy) - b * dx * dy, dx, dy)
 }
 
@@ -203,11 +229,7 @@ fn forward_kernel(
     height: u32,
     tiles_x: u32,
 ) {
-    let mut batch_mean = Shared::<[f32]>::new_slice(BATCH * 2);
-    let mut batch_conic = Shared::<[f32]>::new_slice(BATCH * 3);
-    let mut batch_color = Shared::<[f32]>::new_slice(BATCH * 3);
-    let mut batch_opacity = Shared::<[f32]>::new_slice(BATCH);
-    let mut batch_min_power = Shared::<[f32]>::new_slice(BATCH);
+    let mut batch = Shared::<[f32]>::new_slice(BATCH * BATCH_STRIDE);
     let mut bounds = Shared::<[u32]>::new_slice(2usize);
     let finished = Shared::<[Atomic<u32>]>::new_slice(1usize);
     let px = CUBE_POS_X * TILE + UNIT_POS_X;
@@ -244,29 +266,16 @@ fn forward_kernel(
         let k = batch_start + local;
         if k < end {
             let g = sorted_splats[k] as usize;
-            batch_mean[local * 2] = mean2d[g * 2];
-            batch_mean[local * 2 + 1] = mean2d[g * 2 + 1];
-            batch_conic[local * 3] = conic[g * 3];
-            batch_conic[local * 3 + 1] = conic[g * 3 + 1];
-            batch_conic[local * 3 + 2] = conic[g * 3 + 2];
-            batch_color[local * 3] = color[g * 3];
-            batch_color[local * 3 + 1] = color[g * 3 + 1];
-            batch_color[local * 3 + 2] = color[g * 3 + 2];
-            batch_opacity[local] = opacity[g];
-            batch_min_power[local] = aux[g * 3 + 2];
+            load_batch_entry(mean2d, conic, color, opacity, aux, g, &mut batch, local);
         }
         sync_cube();
         if !done {
             let count = min(end - batch_start, BATCH);
             for j in 0..count {
-                let dx = fx - batch_mean[j * 2];
-                let dy = fy - batch_mean[j * 2 + 1];
-                let power = -0.5f32
-                    * (batch_conic[j * 3] * dx * dx + batch_conic[j * 3 + 2] * dy * dy)
-                    - batch_conic[j * 3 + 1] * dx * dy;
+                let (power, _dx, _dy) = batch_power(&batch, j, fx, fy);
                 walked = (batch_start + j - start) as u32 + 1;
-                if power <= 0.0f32 && power >= batch_min_power[j] {
-                    let alpha = min(batch_opacity[j] * power.exp(), ALPHA_MAX);
+                if power <= 0.0f32 && power >= batch[j * BATCH_STRIDE + 9] {
+                    let alpha = min(batch[j * BATCH_STRIDE + 8] * power.exp(), ALPHA_MAX);
                     if alpha >= ALPHA_MIN {
                         let next_t = t * (1.0f32 - alpha);
                         if next_t < T_MIN {
@@ -275,9 +284,9 @@ fn forward_kernel(
                             break;
                         }
                         let w = alpha * t;
-                        r += batch_color[j * 3] * w;
-                        gr += batch_color[j * 3 + 1] * w;
-                        b += batch_color[j * 3 + 2] * w;
+                        r += batch[j * BATCH_STRIDE + 5] * w;
+                        gr += batch[j * BATCH_STRIDE + 6] * w;
+                        b += batch[j * BATCH_STRIDE + 7] * w;
                         t = next_t;
                     }
                 }
@@ -302,6 +311,9 @@ fn forward_kernel(
     }
 }
 
+/// The forward's threads again, walking their lists back to front. The tile's threads load the
+/// list into shared memory together, 256 entries at a time from the furthest any of its pixels
+/// walked, and each pixel skips the entries past its own walk.
 #[cube(launch_unchecked)]
 fn backward_kernel<A: AtomicAddF32>(
     mean2d: &Tensor<f32>,
@@ -320,71 +332,109 @@ fn backward_kernel<A: AtomicAddF32>(
     height: u32,
     tiles_x: u32,
 ) {
+    let mut batch_splat = Shared::<[u32]>::new_slice(BATCH);
+    let mut batch = Shared::<[f32]>::new_slice(BATCH * BATCH_STRIDE);
+    let mut bounds = Shared::<[u32]>::new_slice(1usize);
+    let furthest = Shared::<[Atomic<u32>]>::new_slice(1usize);
     let px = CUBE_POS_X * TILE + UNIT_POS_X;
     let py = CUBE_POS_Y * TILE + UNIT_POS_Y;
-    if px >= width || py >= height {
-        terminate!();
+    let local = (UNIT_POS_Y * TILE + UNIT_POS_X) as usize;
+    if local == 0 {
+        bounds[0] = ranges[(CUBE_POS_Y * tiles_x + CUBE_POS_X) as usize * 2];
+        furthest[0].store(0u32);
     }
-    let pix = (py * width + px) as usize;
-    let dr = d_image[pix * 3];
-    let dg = d_image[pix * 3 + 1];
-    let db = d_image[pix * 3 + 2];
-    if dr == 0.0f32 && dg == 0.0f32 && db == 0.0f32 {
-        terminate!();
+    sync_cube();
+    let start = workgroup_uniform_load(&bounds[0]) as usize;
+    // Pixels off the image or without gradient walk nothing but help load the batches.
+    let mut my_end = start;
+    let mut dr = 0.0f32;
+    let mut dg = 0.0f32;
+    let mut db = 0.0f32;
+    let mut t_after = 1.0f32;
+    if px < width && py < height {
+        let pix = (py * width + px) as usize;
+        dr = d_image[pix * 3];
+        dg = d_image[pix * 3 + 1];
+        db = d_image[pix * 3 + 2];
+        if dr != 0.0f32 || dg != 0.0f32 || db != 0.0f32 {
+            my_end = start + n_walked[pix] as usize;
+            t_after = final_t[pix];
+        }
     }
-    let tile = (CUBE_POS_Y * tiles_x + CUBE_POS_X) as usize;
-    let start = ranges[tile * 2] as usize;
+    furthest[0].fetch_max(my_end as u32);
+    let end = workgroup_uniform_load_atomic(&furthest[0]) as usize;
     let fx = f32::cast_from(px) + 0.5f32;
     let fy = f32::cast_from(py) + 0.5f32;
-    let mut t_after = final_t[pix];
     // Colour of everything behind the current splat, normalised by the transmittance in
     // front of it; starts as the background.
     let mut behind_r = background[0];
     let mut behind_g = background[1];
     let mut behind_b = background[2];
-    let mut k = start + n_walked[pix] as usize;
+    let mut batch_end = end;
     loop {
-        if k <= start {
+        if batch_end <= start {
             break;
         }
-        k -= 1;
-        let g = sorted_splats[k] as usize;
-        let (power, dx, dy) = power_at(mean2d, conic, g, fx, fy);
-        if power <= 0.0f32 && power >= aux[g * 3 + 2] {
-            let gauss = power.exp();
-            let raw_alpha = opacity[g] * gauss;
-            let alpha = min(raw_alpha, ALPHA_MAX);
-            if alpha >= ALPHA_MIN {
-                let t_before = t_after / (1.0f32 - alpha);
-                let weight = alpha * t_before;
-                let cr = color[g * 3];
-                let cg = color[g * 3 + 1];
-                let cb = color[g * 3 + 2];
-                let o = g * 9;
-                A::add(&mut grad2d[o + 5], weight * dr);
-                A::add(&mut grad2d[o + 6], weight * dg);
-                A::add(&mut grad2d[o + 7], weight * db);
-                let d_alpha =
-                    ((cr - behind_r) * dr + (cg - behind_g) * dg + (cb - behind_b) * db) * t_before;
-                behind_r = alpha * cr + (1.0f32 - alpha) * behind_r;
-                behind_g = alpha * cg + (1.0f32 - alpha) * behind_g;
-                behind_b = alpha * cb + (1.0f32 - alpha) * behind_b;
-                t_after = t_before;
-                // A clamped α passes no gradient to opacity or shape.
-                if raw_alpha < ALPHA_MAX {
-                    A::add(&mut grad2d[o + 8], gauss * d_alpha);
-                    let d_power = alpha * d_alpha;
-                    let a = conic[g * 3];
-                    let b = conic[g * 3 + 1];
-                    let c = conic[g * 3 + 2];
-                    A::add(&mut grad2d[o], d_power * (a * dx + b * dy));
-                    A::add(&mut grad2d[o + 1], d_power * (b * dx + c * dy));
-                    A::add(&mut grad2d[o + 2], d_power * (-0.5f32 * dx * dx));
-                    A::add(&mut grad2d[o + 3], d_power * (-dx * dy));
-                    A::add(&mut grad2d[o + 4], d_power * (-0.5f32 * dy * dy));
+        let mut batch_start = start;
+        if batch_end - start > BATCH {
+            batch_start = batch_end - BATCH;
+        }
+        let k = batch_start + local;
+        if k < batch_end {
+            let g = sorted_splats[k] as usize;
+            batch_splat[local] = g as u32;
+            load_batch_entry(mean2d, conic, color, opacity, aux, g, &mut batch, local);
+        }
+        sync_cube();
+        let mut j = batch_end - batch_start;
+        loop {
+            if j == 0 {
+                break;
+            }
+            j -= 1;
+            if batch_start + j < my_end {
+                let (power, dx, dy) = batch_power(&batch, j, fx, fy);
+                if power <= 0.0f32 && power >= batch[j * BATCH_STRIDE + 9] {
+                    let gauss = power.exp();
+                    let raw_alpha = batch[j * BATCH_STRIDE + 8] * gauss;
+                    let alpha = min(raw_alpha, ALPHA_MAX);
+                    if alpha >= ALPHA_MIN {
+                        let t_before = t_after / (1.0f32 - alpha);
+                        let weight = alpha * t_before;
+                        let cr = batch[j * BATCH_STRIDE + 5];
+                        let cg = batch[j * BATCH_STRIDE + 6];
+                        let cb = batch[j * BATCH_STRIDE + 7];
+                        let o = batch_splat[j] as usize * 9;
+                        A::add(&mut grad2d[o + 5], weight * dr);
+                        A::add(&mut grad2d[o + 6], weight * dg);
+                        A::add(&mut grad2d[o + 7], weight * db);
+                        let d_alpha =
+                            ((cr - behind_r) * dr + (cg - behind_g) * dg + (cb - behind_b) * db)
+                                * t_before;
+                        behind_r = alpha * cr + (1.0f32 - alpha) * behind_r;
+                        behind_g = alpha * cg + (1.0f32 - alpha) * behind_g;
+                        behind_b = alpha * cb + (1.0f32 - alpha) * behind_b;
+                        t_after = t_before;
+                        // A clamped α passes no gradient to opacity or shape.
+                        if raw_alpha < ALPHA_MAX {
+                            A::add(&mut grad2d[o + 8], gauss * d_alpha);
+                            let d_power = alpha * d_alpha;
+                            let a = batch[j * BATCH_STRIDE + 2];
+                            let b = batch[j * BATCH_STRIDE + 3];
+                            let c = batch[j * BATCH_STRIDE + 4];
+                            A::add(&mut grad2d[o], d_power * (a * dx + b * dy));
+                            A::add(&mut grad2d[o + 1], d_power * (b * dx + c * dy));
+                            A::add(&mut grad2d[o + 2], d_power * (-0.5f32 * dx * dx));
+                            A::add(&mut grad2d[o + 3], d_power * (-dx * dy));
+                            A::add(&mut grad2d[o + 4], d_power * (-0.5f32 * dy * dy));
+                        }
+                    }
                 }
             }
         }
+        batch_end = batch_start;
+        // No thread loads the next batch while another still reads this one.
+        sync_cube();
     }
 }
 

@@ -93,6 +93,14 @@ fn forward_matches_the_cpu_rasteriser() {
         );
         assert!(err < 1e-5, "max |Δ| {err}");
         assert!(mean < 1e-6, "mean |Δ| {mean}");
+        // The larger scene's lists span several of the forward's 256-splat batches, and its
+        // pixels turn opaque before their lists end (the walk stops early).
+        let (longest_list, furthest_walk) = want.longest_list_and_walk();
+        eprintln!("longest tile list {longest_list}, furthest walk {furthest_walk}");
+        if n == 3000 {
+            assert!(longest_list > 2 * 256, "longest list {longest_list}");
+            assert!((furthest_walk as usize) < longest_list);
+        }
     }
 }
 
@@ -108,6 +116,10 @@ fn every_gradient_group_and_the_densify_statistics_match_the_cpu() {
     // Pixels with no gradient take the backward kernel's early exit.
     weights[..w * 3 * 2].fill(0.0);
     let fwd = raster::render(&splats, &s.camera, s.sh_degree, s.background);
+    // The GPU kernels walk the lists 256 entries at a time: some pixel must walk past one batch.
+    let (longest_list, furthest_walk) = fwd.longest_list_and_walk();
+    eprintln!("longest tile list {longest_list}, furthest walk {furthest_walk}");
+    assert!(furthest_walk > 256, "furthest walk {furthest_walk}");
     let want = raster::backward(&splats, &s.camera, &fwd, &weights);
     let device = gpu();
     let tensors = SplatTensors::from_splats(&splats, &device, true).unwrap();
