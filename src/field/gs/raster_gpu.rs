@@ -20,7 +20,7 @@
 //!    the same way, from the furthest entry any pixel of the tile reached), recover the
 //!    transmittance by division, and add each splat's screen-space gradient (mean, conic,
 //!    colour, opacity) with atomic float adds (the adapter's own, or the compare-and-swap loop
-//!    of `hash_gpu.rs`), so the per-splat sums need no second pass.
+//!    of `field/cube.rs`), so the per-splat sums need no second pass.
 
 use burn::backend::Cube;
 use burn::backend::tensor::FloatTensor;
