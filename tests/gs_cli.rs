@@ -42,21 +42,27 @@ fn train_render_eval_write_their_outputs() {
         "0",
     ]);
     let fast = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fast.toml");
-    ok(&[
-        "--config",
-        fast,
-        "--set",
-        "gs.init_random_count=500",
-        "train",
-        "--backend",
-        "gs",
-        "--scene",
-        &s(&scene),
-        "--out",
-        &s(&out),
-        "--steps",
-        "20",
-    ]);
+    let train_gs = |into: &Path, steps: &str, extra: &[&str]| {
+        let (scene, into) = (s(&scene), s(into));
+        let mut args = vec![
+            "--config",
+            fast,
+            "--set",
+            "gs.init_random_count=500",
+            "train",
+            "--backend",
+            "gs",
+            "--scene",
+            &scene,
+            "--out",
+            &into,
+            "--steps",
+            steps,
+        ];
+        args.extend(extra);
+        ok(&args);
+    };
+    train_gs(&out, "20", &[]);
     for f in ["model.ply", "metrics.json", "run.json", "checkpoint.bin"] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
@@ -108,23 +114,7 @@ fn train_render_eval_write_their_outputs() {
         }
         // Training on the GPU renders and scores its test views there too.
         let trained_on_gpu = dir.path().join("out_gpu");
-        ok(&[
-            "--config",
-            fast,
-            "--set",
-            "gs.init_random_count=500",
-            "train",
-            "--backend",
-            "gs",
-            "--scene",
-            &s(&scene),
-            "--out",
-            &s(&trained_on_gpu),
-            "--steps",
-            "10",
-            "--device",
-            "gpu",
-        ]);
+        train_gs(&trained_on_gpu, "10", &["--device", "gpu"]);
         let run: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(trained_on_gpu.join("run.json")).unwrap(),
         )

@@ -40,7 +40,7 @@ pub(crate) fn u32_tensor(like: &CubeTensor, shape: Vec<usize>, zeroed: bool) -> 
     }
 }
 
-pub(crate) fn read_u32(t: CubeTensor) -> Vec<u32> {
+fn read_u32(t: CubeTensor) -> Vec<u32> {
     burn_cubecl::ops::into_data_sync(t)
         .convert::<u32>()
         .try_to_vec()
@@ -228,8 +228,8 @@ fn radix_scatter_kernel(
 }
 
 /// Sorts `len` (key, value) pairs by the low `bits` bits of the keys, stably: pairs with equal
-/// keys keep their order. Returns the sorted keys and values (new tensors; the inputs are left
-/// as they were).
+/// keys keep their order. Takes the two tensors and returns them sorted (each pass writes fresh
+/// ones; with fewer than two pairs they come back untouched).
 pub(crate) fn radix_sort_pairs(
     keys: CubeTensor,
     values: CubeTensor,
