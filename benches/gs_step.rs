@@ -7,10 +7,13 @@
 //!
 //! Run: `cargo bench --bench gs_step` (prints a table; `GS_BENCH_QUICK=1` for one small row;
 //! `GS_BENCH_DEVICE=gpu` with `--features gpu`: the step on a wgpu adapter, where the GPU runs
-//! asynchronously, so only the step column, which ends on reading the gradients back, is a
-//! wall time; the last column stays the CPU rasteriser's).
+//! asynchronously, so only the step column, which ends when the device has finished its work, is
+//! a wall time; the last column stays the CPU rasteriser's).
 //! `GS_BENCH_RENDER=1` times rendering instead, at sizes where the tile lists' sort counts: a
 //! whole frame through `SplatRenderer` (what `homer render` does), read back, on the device.
+//! `GS_BENCH_LOSS=1` times the photometric loss alone, value and gradient read back: the op
+//! training uses (hand-written kernels: the CPU ones on flex, the CubeCL ones on a GPU) against
+//! the same loss as burn tensor code differentiated by burn.
 
 use std::time::Instant;
 
@@ -22,7 +25,7 @@ use homer::field::gs::sh;
 use homer::field::gs::splats::{SplatInit, Splats, logit};
 use homer::scene::{Camera, Pose};
 use homer::train::SplatRenderer;
-use homer::train::loss::photometric_loss;
+use homer::train::loss::{photometric_loss, photometric_loss_tensor, valid_mask_tensor};
 use homer::train::loss_op::photometric_loss_fast;
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -85,6 +88,10 @@ fn main() {
         render_table(&device, reps, &mut rng);
         return;
     }
+    if std::env::var("GS_BENCH_LOSS").is_ok() {
+        loss_table(&device, reps, &mut rng);
+        return;
+    }
     println!(
         "| image | splats | forward ms | loss ms | backward ms | step ms | raster backward alone ms |"
     );
@@ -119,6 +126,8 @@ fn main() {
                 let grads = loss.backward();
                 let means = leaves.means.grad(&grads).map(|g| g.into_data());
                 let sh_rest = leaves.sh_rest.grad(&grads).map(|g| g.into_data());
+                // On a GPU a read-back's bytes can arrive after `into_data` returns.
+                device.sync().expect("the device finishes its work");
                 let t3 = Instant::now();
                 std::hint::black_box((means, sh_rest));
                 let fwd = render(&model, &rc, 3, [0.0; 3]);
@@ -183,5 +192,47 @@ fn render_table(device: &burn::tensor::Device, reps: usize, rng: &mut impl Rng) 
             }
         }
         println!("| {w}×{h} | {n} | {:.1} |", median(times));
+    }
+}
+
+/// Loss value and gradient times, the mean of `reps` calls after one warm-up call, each on a
+/// fresh render, with a mask that drops a tenth of the pixels, as removal runs have. The calls
+/// are timed together, each ending when the device has finished its work.
+fn loss_table(device: &burn::tensor::Device, reps: usize, rng: &mut impl Rng) {
+    println!("| image | op (hand-written kernels) ms | burn tensor code ms |");
+    println!("| --- | --- | --- |");
+    let ad = device.clone().autodiff();
+    for (w, h) in [(504usize, 378usize), (1008, 567)] {
+        let target: Vec<f32> = (0..w * h * 3).map(|_| rng.random::<f32>()).collect();
+        let target = Tensor::<3>::from_data(TensorData::new(target, [h, w, 3]), device);
+        let ignore: Vec<bool> = (0..w * h).map(|p| p % w < w / 10).collect();
+        let valid = valid_mask_tensor(&ignore, w, h, device);
+        let renders: Vec<Tensor<3>> = (0..=reps)
+            .map(|_| {
+                let x: Vec<f32> = (0..w * h * 3).map(|_| rng.random::<f32>()).collect();
+                Tensor::<3>::from_data(TensorData::new(x, [h, w, 3]), &ad).require_grad()
+            })
+            .collect();
+        let call = |render: &Tensor<3>, fast: bool| {
+            let valid = Some(valid.clone());
+            let loss = if fast {
+                photometric_loss_fast(render.clone(), target.clone(), valid, 0.2)
+            } else {
+                photometric_loss_tensor(render.clone(), target.clone(), valid, 0.2)
+            };
+            std::hint::black_box(render.grad(&loss.backward()).map(|g| g.into_data()));
+            // A read-back's bytes can arrive after `into_data` returns; wait for the device.
+            device.sync().expect("the device finishes its work");
+        };
+        let time = |fast: bool| {
+            call(&renders[0], fast);
+            let t0 = Instant::now();
+            for render in &renders[1..] {
+                call(render, fast);
+            }
+            t0.elapsed().as_secs_f64() * 1e3 / reps as f64
+        };
+        let (op, tensor) = (time(true), time(false));
+        println!("| {w}×{h} | {op:.1} | {tensor:.1} |");
     }
 }

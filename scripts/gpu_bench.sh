@@ -29,10 +29,11 @@ BIN=$CARGO_TARGET_DIR/debug/homer
 timed() { if [ -x /usr/bin/time ]; then /usr/bin/time -f "peak host memory %M KiB" "$@"; else "$@"; fi; }
 gpu_peak() { nvidia-smi --query-gpu=memory.used --format=csv,noheader 2>/dev/null || true; }
 if want kernels; then
-  cargo test --features gpu --lib -- hash_gpu project_gpu sort_gpu --nocapture 2>&1 \
-    | grep -E "gpu vs cpu|backward|statistic|native|test result"
+  cargo test --features gpu --lib -- hash_gpu project_gpu sort_gpu loss_gpu --nocapture 2>&1 \
+    | grep -E "gpu vs cpu|backward|statistic|native|relative error|test result"
   GS_BENCH_DEVICE=gpu cargo bench --profile dev --features gpu --bench gs_step
   GS_BENCH_RENDER=1 GS_BENCH_DEVICE=gpu cargo bench --profile dev --features gpu --bench gs_step
+  GS_BENCH_LOSS=1 GS_BENCH_DEVICE=gpu cargo bench --profile dev --features gpu --bench gs_step
   NERF_BENCH_QUICK=1 NERF_BENCH_DEVICE=gpu cargo bench --profile dev --features gpu --bench nerf_step
 fi
 [ -d "$FERN" ] || { echo "gpu_bench: no fern at $FERN" >&2; exit 1; }

@@ -10,6 +10,7 @@
 //! to 2 × the prune threshold. When each of these happens is the run's [`Schedule`]. A cap on
 //! the splat count keeps growth to the highest-gradient candidates.
 
+use burn::tensor::{Device, Tensor, TensorData};
 use rand::Rng;
 use rand_distr_free::standard_normal;
 
@@ -58,6 +59,51 @@ impl DensifyState {
 
     fn reset(&mut self, n: usize) {
         *self = Self::new(n);
+    }
+}
+
+/// [`DensifyState`] on the device, for runs whose splats stay there (GPU runs): each step adds
+/// the rasteriser's probe with a few elementwise operations instead of reading `[N, 2]` back,
+/// and the host copy is refreshed only where it is read (refinement, checkpoints, the end).
+/// The counts are floats, exact below 2²⁴ steps.
+#[derive(Clone, Debug)]
+pub struct DeviceStats {
+    grad_accum: Tensor<1>,
+    count: Tensor<1>,
+    max_radius2d: Tensor<1>,
+}
+
+impl DeviceStats {
+    pub fn upload(state: &DensifyState, device: &Device) -> Self {
+        let tensor = |values: Vec<f32>| {
+            let n = values.len();
+            Tensor::<1>::from_data(TensorData::new(values, [n]), device)
+        };
+        Self {
+            grad_accum: tensor(state.grad_accum.clone()),
+            count: tensor(state.count.iter().map(|&c| c as f32).collect()),
+            max_radius2d: tensor(state.max_radius2d.clone()),
+        }
+    }
+
+    /// The device side of [`DensifyState::accumulate`], from the probe's gradient `[N, 2]` =
+    /// (‖∂L/∂μ₂‖, radius), radius > 0 meaning visible.
+    pub fn accumulate(&mut self, probe: Tensor<2>) {
+        let n = self.count.dims()[0];
+        let norm = probe.clone().narrow(1, 0, 1).reshape([n]);
+        let radius = probe.narrow(1, 1, 1).reshape([n]);
+        let visible = radius.clone().greater_elem(0.0).float();
+        self.grad_accum = self.grad_accum.clone() + norm * visible.clone();
+        self.count = self.count.clone() + visible;
+        self.max_radius2d = self.max_radius2d.clone().max_pair(radius);
+    }
+
+    /// Overwrites `state` with the device's statistics.
+    pub fn download(&self, state: &mut DensifyState) {
+        let values = |t: &Tensor<1>| crate::field::gs::op::tensor_values(t.clone());
+        state.grad_accum = values(&self.grad_accum);
+        state.count = values(&self.count).iter().map(|&c| c as u32).collect();
+        state.max_radius2d = values(&self.max_radius2d);
     }
 }
 
@@ -232,6 +278,58 @@ mod tests {
     use super::*;
     use crate::field::gs::splats::from_points;
     use rand::SeedableRng;
+
+    /// The device statistics follow the host's over steps where splats are culled, seen with a
+    /// zero gradient and seen, from a non-empty starting state (a resumed run's).
+    #[test]
+    fn device_statistics_match_the_host_accumulation() {
+        let n = 7;
+        let mut host = DensifyState::new(n);
+        host.accumulate(&[0.5; 7], &[true; 7], &[0.01; 7]);
+        let device = Device::flex();
+        let mut on_device = DeviceStats::upload(&host, &device);
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
+        for _ in 0..5 {
+            let radius: Vec<f32> = (0..n)
+                .map(|_| {
+                    if rng.random_bool(0.3) {
+                        0.0
+                    } else {
+                        rng.random_range(0.001..0.2)
+                    }
+                })
+                .collect();
+            let norm: Vec<f32> = radius
+                .iter()
+                .map(|&r| {
+                    if r > 0.0 {
+                        rng.random_range(0.0..0.01)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let visible: Vec<bool> = radius.iter().map(|&r| r > 0.0).collect();
+            host.accumulate(&norm, &visible, &radius);
+            let probe: Vec<f32> = norm
+                .iter()
+                .zip(&radius)
+                .flat_map(|(&a, &r)| [a, r])
+                .collect();
+            on_device.accumulate(Tensor::<2>::from_data(
+                TensorData::new(probe, [n, 2]),
+                &device,
+            ));
+        }
+        let mut downloaded = DensifyState::new(0);
+        on_device.download(&mut downloaded);
+        assert_eq!(downloaded.count, host.count);
+        assert_eq!(downloaded.max_radius2d, host.max_radius2d);
+        for (a, b) in downloaded.grad_accum.iter().zip(&host.grad_accum) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
+        assert!(host.count.iter().any(|&c| c < 6) && host.count.iter().any(|&c| c > 1));
+    }
 
     /// The configuration's intervals taken as absolute steps, in a run long enough that the
     /// recovery stretch is far away.

@@ -12,12 +12,12 @@ use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor, TensorData};
 use rayon::prelude::*;
 
-const WINDOW_RADIUS: usize = 5;
+pub(crate) const WINDOW_RADIUS: usize = 5;
 const SIGMA: f32 = 1.5;
-const C1: f32 = 0.01 * 0.01;
-const C2: f32 = 0.03 * 0.03;
+pub(crate) const C1: f32 = 0.01 * 0.01;
+pub(crate) const C2: f32 = 0.03 * 0.03;
 
-fn gaussian_kernel() -> [f32; 2 * WINDOW_RADIUS + 1] {
+pub(crate) fn gaussian_kernel() -> [f32; 2 * WINDOW_RADIUS + 1] {
     let mut k = [0.0f32; 2 * WINDOW_RADIUS + 1];
     for (i, v) in k.iter_mut().enumerate() {
         let d = i as f32 - WINDOW_RADIUS as f32;

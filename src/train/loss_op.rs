@@ -2,10 +2,13 @@
 //! of [`photometric_loss`].
 //!
 //! The loss exists twice on purpose: [`photometric_loss_tensor`] is plain burn tensor code
-//! (backend-agnostic, differentiated by burn), and this op runs the hand-written CPU version.
-//! Training uses the op because on flex burn's depthwise `conv2d` backward made the SSIM
-//! gradient cost ~600 ms per 504×378 step against ~40 ms here (benches/gs_step.rs); the tests
-//! check the two against each other and against finite differences.
+//! (backend-agnostic, differentiated by burn), and this op runs hand-written kernels: on flex
+//! the CPU version of `loss.rs`, and, built with `--features gpu`, on `Cube` (wgpu) the CubeCL
+//! kernels of `loss_gpu.rs`. Training uses the op because on flex burn's depthwise `conv2d`
+//! backward made the SSIM gradient cost ~600 ms per 504×378 step against ~40 ms here
+//! (benches/gs_step.rs), and on the GPU the tensor version is some thirty launches and autodiff
+//! nodes where the kernels are seven and one; the tests check all three against each other and
+//! the CPU one against finite differences.
 //!
 //! [`photometric_loss_tensor`]: super::loss::photometric_loss_tensor
 
@@ -27,14 +30,17 @@ use crate::field::gs::op::flex_values as values;
 /// Per-pixel "ignore" flags (row-major), shared between calls.
 pub type IgnoreMask = Option<Arc<[bool]>>;
 
-#[backend_extension(Flex, Autodiff)]
+#[backend_extension(Flex, Cube: cfg(feature = "gpu"), Autodiff)]
 pub trait PhotometricLossOps: Backend {
     /// `(1 − λ)·L1 + λ·(1 − SSIM)` of `render` against `target` (both `[H, W, 3]`), over the
-    /// pixels `ignore` does not drop. Returns `[1]`; differentiable in `render` only.
+    /// pixels `valid` (`[H, W, 1]`, 1 where a pixel counts) keeps when `masked`, else over all
+    /// (`valid` is then not read: burn's extensions take no optional tensors). Returns `[1]`;
+    /// differentiable in `render` only.
     fn photometric_loss_op(
         render: FloatTensor<Self>,
         target: FloatTensor<Self>,
-        ignore: IgnoreMask,
+        valid: FloatTensor<Self>,
+        masked: bool,
         ssim_lambda: f32,
     ) -> FloatTensor<Self>;
 }
@@ -42,11 +48,12 @@ pub trait PhotometricLossOps: Backend {
 fn evaluate(
     render: FlexTensor,
     target: FlexTensor,
-    ignore: &IgnoreMask,
+    valid: Option<FlexTensor>,
     ssim_lambda: f32,
 ) -> (LossOutput, Vec<usize>) {
     let shape = render.shape().to_vec();
     let (h, w) = (shape[0], shape[1]);
+    let ignore: Option<Vec<bool>> = valid.map(|v| values(v).iter().map(|&f| f < 0.5).collect());
     let out = photometric_loss(
         &values(render),
         &values(target),
@@ -66,10 +73,15 @@ impl PhotometricLossOps for Flex {
     fn photometric_loss_op(
         render: FloatTensor<Self>,
         target: FloatTensor<Self>,
-        ignore: IgnoreMask,
+        valid: FloatTensor<Self>,
+        masked: bool,
         ssim_lambda: f32,
     ) -> FloatTensor<Self> {
-        scalar(evaluate(render, target, &ignore, ssim_lambda).0.loss)
+        scalar(
+            evaluate(render, target, masked.then_some(valid), ssim_lambda)
+                .0
+                .loss,
+        )
     }
 }
 
@@ -103,14 +115,15 @@ impl<C: CheckpointStrategy> PhotometricLossOps for Autodiff<Flex, C> {
     fn photometric_loss_op(
         render: FloatTensor<Self>,
         target: FloatTensor<Self>,
-        ignore: IgnoreMask,
+        valid: FloatTensor<Self>,
+        masked: bool,
         ssim_lambda: f32,
     ) -> FloatTensor<Self> {
         let guards = [render.node(), target.node()];
         let (out, shape) = evaluate(
             render.into_primitive(),
             target.into_primitive(),
-            &ignore,
+            masked.then(|| valid.into_primitive()),
             ssim_lambda,
         );
         let loss = scalar(out.loss);
@@ -121,28 +134,87 @@ impl<C: CheckpointStrategy> PhotometricLossOps for Autodiff<Flex, C> {
     }
 }
 
-/// The loss through the op, as a tensor (see the trait).
+#[cfg(feature = "gpu")]
+mod cube {
+    //! The op on `Cube` and `Autodiff<Cube>`, over the kernels of `loss_gpu.rs`.
+    use super::*;
+    use crate::train::loss_gpu::{self, LossState};
+    use burn::backend::Cube;
+
+    impl PhotometricLossOps for Cube {
+        fn photometric_loss_op(
+            render: FloatTensor<Self>,
+            target: FloatTensor<Self>,
+            valid: FloatTensor<Self>,
+            masked: bool,
+            ssim_lambda: f32,
+        ) -> FloatTensor<Self> {
+            loss_gpu::forward(render, target, masked.then_some(valid), ssim_lambda).0
+        }
+    }
+
+    #[derive(Debug)]
+    struct CubeLossBackward;
+
+    impl Backward<Cube, 2> for CubeLossBackward {
+        type State = Arc<LossState>;
+
+        fn backward(
+            self,
+            ops: Ops<Self::State, 2>,
+            grads: &mut AutodiffGradients,
+            _checkpointer: &mut Checkpointer,
+        ) {
+            let upstream = grads.consume::<Cube>(&ops.node);
+            let [render, _target] = ops.parents;
+            if let Some(node) = render {
+                grads.register::<Cube>(node.id, loss_gpu::backward(&ops.state, upstream));
+            }
+        }
+    }
+
+    impl<C: CheckpointStrategy> PhotometricLossOps for Autodiff<Cube, C> {
+        fn photometric_loss_op(
+            render: FloatTensor<Self>,
+            target: FloatTensor<Self>,
+            valid: FloatTensor<Self>,
+            masked: bool,
+            ssim_lambda: f32,
+        ) -> FloatTensor<Self> {
+            let guards = [render.node(), target.node()];
+            let (loss, state) = loss_gpu::forward(
+                render.into_primitive(),
+                target.into_primitive(),
+                masked.then(|| valid.into_primitive()),
+                ssim_lambda,
+            );
+            match CubeLossBackward
+                .prepare::<C>(guards)
+                .compute_bound()
+                .stateful()
+            {
+                OpsKind::Tracked(prep) => prep.finish(Arc::new(state), loss),
+                OpsKind::UnTracked(prep) => prep.finish(loss),
+            }
+        }
+    }
+}
+
+/// The loss through the op, as a tensor (see the trait); `valid` as there.
 pub fn photometric_loss_fast(
     render: Tensor<3>,
     target: Tensor<3>,
-    ignore: IgnoreMask,
+    valid: Option<Tensor<3>>,
     ssim_lambda: f32,
 ) -> Tensor<1> {
-    // On the GPU the loss is burn tensor code (no fused kernel yet); it is the same loss, and
-    // the tests hold the two to each other.
-    #[cfg(feature = "gpu")]
-    if crate::field::gs::op::is_cube(&render.device()) {
-        let [h, w, _] = render.dims();
-        let valid = ignore
-            .as_deref()
-            .map(|ignore| super::loss::valid_mask_tensor(ignore, w, h, &render.device()));
-        return super::loss::photometric_loss_tensor(render, target, valid, ssim_lambda);
-    }
+    let masked = valid.is_some();
+    let valid = valid.unwrap_or_else(|| target.clone());
     Tensor::<1>::from_dispatch(
         <burn::backend::Dispatch as PhotometricLossOps>::photometric_loss_op(
             render.into_dispatch(),
             target.into_dispatch(),
-            ignore,
+            valid.into_dispatch(),
+            masked,
             ssim_lambda,
         ),
     )
@@ -175,7 +247,7 @@ mod tests {
             Tensor::<3>::from_data(TensorData::new(v.to_vec(), [h, w, c]), &ad)
         };
         let (xa, xb) = (make(&x, 3).require_grad(), make(&x, 3).require_grad());
-        let fast = photometric_loss_fast(xa.clone(), make(&y, 3), Some(ignore.into()), 0.2);
+        let fast = photometric_loss_fast(xa.clone(), make(&y, 3), Some(make(&valid, 1)), 0.2);
         let plain = photometric_loss_tensor(xb.clone(), make(&y, 3), Some(make(&valid, 1)), 0.2);
         let (lf, lp) = (values(fast.clone())[0], values(plain.clone())[0]);
         assert!((lf - lp).abs() < 1e-5, "{lf} vs {lp}");

@@ -8,10 +8,11 @@
 //! densification, checkpoints. Non-finite losses or gradients skip the step with a warning;
 //! too many in a row stop the run with an error rather than produce a garbage model.
 //!
-//! On a GPU (`--features gpu`, `TrainOptions::device`) the same loop keeps the parameter groups
-//! and Adam's moments on the device (`step::resident_loss_and_gradients`) and brings them to the
-//! host only for densification, checkpoints and the result; a step that fails there saves the
-//! last host copy and says what did not fit.
+//! On a GPU (`--features gpu`, `TrainOptions::device`) the same loop keeps the parameter groups,
+//! Adam's moments and the densification statistics on the device
+//! (`step::resident_loss_and_gradients`, `densify::DeviceStats`) and brings them to the host only
+//! for densification, checkpoints and the result; a step that fails there saves the last host
+//! copy and says what did not fit.
 //!
 //! Defaults are gsplat's except the step count (7000 rather than 30 000: a CPU budget); the
 //! refinement schedule is in absolute steps, and `configs/fast.toml` scales it down for short
@@ -21,6 +22,8 @@ pub mod adam;
 pub mod checkpoint;
 pub mod densify;
 pub mod loss;
+#[cfg(feature = "gpu")]
+pub mod loss_gpu;
 pub mod loss_op;
 pub mod render;
 pub mod scene_input;
@@ -42,7 +45,7 @@ use crate::image::{Mask, RgbImage};
 use crate::scene::{Camera, Pose};
 use adam::Adam;
 use checkpoint::{Checkpoint, CheckpointError};
-use densify::DensifyState;
+use densify::{DensifyState, DeviceStats};
 pub use render::{SplatRenderer, render_image};
 use schedule::Schedule;
 use step::{StepOutput, StepTarget};
@@ -318,9 +321,10 @@ fn resume_hint(checkpoint: &Option<(PathBuf, u64)>) -> String {
 }
 
 /// One step's results: host gradients (CPU) or device-resident ones (GPU).
+/// Both are boxed: they differ in size by hundreds of bytes (tensor handles are large).
 enum StepResult {
-    Host(StepOutput),
-    Resident(step::ResidentStep),
+    Host(Box<StepOutput>),
+    Resident(Box<step::ResidentStep>),
 }
 
 /// Each group's learning rate for the `step`-th update (the means' decays over the run).
@@ -360,6 +364,12 @@ fn download_resident(params: &ResidentParams, splats: &mut Splats, adam: &mut Ad
         adam.v[i] = v;
     }
     adam.t = state.t[0];
+}
+
+fn download_stats(stats: &Option<DeviceStats>, densify: &mut DensifyState) {
+    if let Some(stats) = stats {
+        stats.download(densify);
+    }
 }
 
 /// The text of a caught panic (wgpu reports device errors, out-of-memory included, by panicking).
@@ -737,6 +747,10 @@ pub fn train_gs(
         .device
         .is_gpu()
         .then(|| ResidentParams::upload(&splats.data, &nerf_adam(&adam), &device));
+    // With them, the densification statistics; the host's `densify` is current as of `host_step`.
+    let mut device_stats = resident
+        .as_ref()
+        .map(|_| DeviceStats::upload(&densify, &device));
     let mut host_step = step;
     while step < cfg.steps {
         if cfg.time_limit_s > 0.0 && started.elapsed().as_secs_f64() > cfg.time_limit_s {
@@ -762,14 +776,16 @@ pub fn train_gs(
         // A GPU step that fails (out of device memory, a lost device) panics inside wgpu; the
         // host copy is saved for `--resume` and the error says what did not fit.
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match &resident {
-            Some(params) => Ok(StepResult::Resident(step::resident_loss_and_gradients(
-                params,
-                splats.len(),
-                view,
-                degree,
-                background,
-                cfg.ssim_lambda,
-                &device,
+            Some(params) => Ok(StepResult::Resident(Box::new(
+                step::resident_loss_and_gradients(
+                    params,
+                    splats.len(),
+                    view,
+                    degree,
+                    background,
+                    cfg.ssim_lambda,
+                    &device,
+                ),
             ))),
             None => step::loss_and_gradients(
                 &splats,
@@ -779,7 +795,7 @@ pub fn train_gs(
                 cfg.ssim_lambda,
                 &device,
             )
-            .map(StepResult::Host),
+            .map(|out| StepResult::Host(Box::new(out))),
         }));
         let result = match outcome {
             Ok(result) => result?,
@@ -830,7 +846,11 @@ pub fn train_gs(
                 adam.step(&mut splats.data, &grads.data, &lrs);
             }
             StepResult::Resident(out) => {
-                densify.accumulate(&out.mean2d_norm, &out.visible, &out.radius2d);
+                let out = *out;
+                device_stats
+                    .as_mut()
+                    .expect("a resident step has device statistics")
+                    .accumulate(out.densify_probe);
                 let params = resident
                     .as_mut()
                     .expect("a resident step has resident parameters");
@@ -843,6 +863,7 @@ pub fn train_gs(
         let edits_splats = schedule.refines_after(step - 1) || schedule.resets_after(step - 1);
         if let (Some(params), true) = (&resident, edits_splats) {
             download_resident(params, &mut splats, &mut adam);
+            download_stats(&device_stats, &mut densify);
             host_step = step;
         }
         let refined = densify::refine(
@@ -857,6 +878,7 @@ pub fn train_gs(
         );
         if let (Some(params), true) = (resident.as_mut(), edits_splats) {
             *params = ResidentParams::upload(&splats.data, &nerf_adam(&adam), &device);
+            device_stats = Some(DeviceStats::upload(&densify, &device));
         }
         if let Some(r) = refined {
             tracing::debug!(
@@ -906,6 +928,7 @@ pub fn train_gs(
         if cfg.checkpoint_every > 0 && step.is_multiple_of(cfg.checkpoint_every) {
             if let Some(params) = &resident {
                 download_resident(params, &mut splats, &mut adam);
+                download_stats(&device_stats, &mut densify);
                 host_step = step;
             }
             save_checkpoint(step, &splats, &adam, &densify)?;
@@ -913,6 +936,7 @@ pub fn train_gs(
     }
     if let Some(params) = &resident {
         download_resident(params, &mut splats, &mut adam);
+        download_stats(&device_stats, &mut densify);
     }
     save_checkpoint(step, &splats, &adam, &densify)?;
     if let Some(b) = &bar {

@@ -7,13 +7,13 @@
 //! in place (adding and removing splats between steps is simplest there).
 //!
 //! On a GPU the splat groups stay on the device instead (`resident_loss_and_gradients`, with
-//! the NeRF's `ResidentParams` and its device Adam): a step reads back only scalars and the
-//! densification statistics, and the host copy is refreshed when densification edits the set
-//! or a checkpoint is written.
+//! the NeRF's `ResidentParams` and its device Adam, and `densify::DeviceStats`): a step reads
+//! back only scalars, and the host copy is refreshed when densification edits the set or a
+//! checkpoint is written.
 
 use burn::tensor::{Device, Tensor, TensorData};
 
-use super::loss::{photometric_loss_tensor, psnr_from_mse, valid_mask_tensor};
+use super::loss::{psnr_from_mse, valid_mask_tensor};
 use super::loss_op::{IgnoreMask, photometric_loss_fast};
 use crate::field::gs::op::{RasterSettings, SplatTensors, UnsupportedDevice, tensor_values};
 use crate::field::gs::raster::{Gradients, RenderCamera};
@@ -27,7 +27,7 @@ pub struct StepTarget {
     /// `[H, W, 3]`.
     pub image: Tensor<3>,
     pub ignore: IgnoreMask,
-    /// `[H, W, 1]` 1 where a pixel counts (the mask as a tensor, for steps on the device).
+    /// `[H, W, 1]` 1 where a pixel counts: the mask as the loss op takes it.
     pub valid: Option<Tensor<3>>,
     target_values: Vec<f32>,
 }
@@ -84,7 +84,7 @@ pub fn loss_and_gradients(
     let loss = photometric_loss_fast(
         render,
         target.image.clone(),
-        target.ignore.clone(),
+        target.valid.clone(),
         ssim_lambda,
     );
     let loss_value = tensor_values(loss.clone().detach())[0];
@@ -97,8 +97,8 @@ pub fn loss_and_gradients(
 }
 
 /// A step on parameters that stay on the device (`ResidentParams`, GPU runs): what comes back
-/// to the host is the loss, the PSNR, one finiteness flag and the `[N, 2]` densification
-/// statistics; the gradients stay on the device for its Adam.
+/// to the host is the loss, the PSNR and one finiteness flag; the gradients stay on the device
+/// for its Adam and the densification statistics for `densify::DeviceStats`.
 pub struct ResidentStep {
     pub loss: f32,
     pub psnr: f32,
@@ -106,13 +106,12 @@ pub struct ResidentStep {
     pub finite: bool,
     /// Per group, as the flat `[N · stride]` parameter tensors.
     pub grads: Vec<Option<Tensor<1>>>,
-    pub mean2d_norm: Vec<f32>,
-    pub visible: Vec<bool>,
-    pub radius2d: Vec<f32>,
+    /// `[N, 2]`: the probe's (‖∂L/∂μ₂‖, radius) per splat, on the device.
+    pub densify_probe: Tensor<2>,
 }
 
 /// [`loss_and_gradients`] on the device-resident splat groups of `params` (`n` splats, group
-/// order as `Group::ALL`), with the loss as burn tensor code (the same loss as the op's).
+/// order as `Group::ALL`).
 pub fn resident_loss_and_gradients(
     params: &ResidentParams,
     n: usize,
@@ -148,7 +147,7 @@ pub fn resident_loss_and_gradients(
         Some(v) => (squared * v.clone()).sum() / (v.clone().sum() * 3.0).clamp_min(1.0),
         None => squared.mean(),
     };
-    let loss = photometric_loss_tensor(
+    let loss = photometric_loss_fast(
         render,
         target.image.clone(),
         target.valid.clone(),
@@ -159,20 +158,16 @@ pub fn resident_loss_and_gradients(
     let group_grads: Vec<Option<Tensor<1>>> = leaves.iter().map(|l| l.grad(&grads)).collect();
     let flag = ResidentParams::non_finite_probe(&group_grads, device);
     let scalars = tensor_values(Tensor::cat(vec![loss_value, mse.inner(), flag], 0));
-    let stats = tensors
+    let densify_probe = tensors
         .probe
         .grad(&grads)
-        .map(tensor_values)
-        .unwrap_or_else(|| vec![0.0; n * 2]);
-    let radius2d: Vec<f32> = stats.iter().skip(1).step_by(2).copied().collect();
+        .unwrap_or_else(|| Tensor::<2>::zeros([n, 2], device));
     ResidentStep {
         loss: scalars[0],
         psnr: psnr_from_mse(scalars[1] as f64) as f32,
         finite: scalars[0].is_finite() && scalars[2].is_finite(),
         grads: group_grads,
-        mean2d_norm: stats.iter().step_by(2).copied().collect(),
-        visible: radius2d.iter().map(|&r| r > 0.0).collect(),
-        radius2d,
+        densify_probe,
     }
 }
 
@@ -283,11 +278,12 @@ mod tests {
             out.psnr,
             host.psnr
         );
-        assert_eq!(out.visible, host.grads.visible);
-        for (a, b) in out.mean2d_norm.iter().zip(&host.grads.mean2d_norm) {
+        let probe = tensor_values(out.densify_probe.clone());
+        let radius2d: Vec<f32> = probe.iter().skip(1).step_by(2).copied().collect();
+        assert_eq!(radius2d, host.grads.radius2d);
+        for (a, b) in probe.iter().step_by(2).zip(&host.grads.mean2d_norm) {
             assert!((a - b).abs() <= 1e-4 * b.abs() + 1e-7, "{a} vs {b}");
         }
-        assert_eq!(out.radius2d, host.grads.radius2d);
         let lrs = [0.01, 0.005, 0.001, 0.05, 0.0025, 0.000125];
         // Adam's first step is ±lr wherever a gradient is not ~0, so the host update is fed the
         // device's gradients: a sign flip of a rounding-sized gradient would be no error.
