@@ -216,6 +216,15 @@ mod gpu {
     }
 }
 
+/// The wgpu device the GPU kernel tests run on (Mesa's lavapipe where there is no GPU); they
+/// fail, rather than skip, without one.
+#[cfg(all(test, feature = "gpu"))]
+pub(crate) fn test_gpu(what: &str) -> Device {
+    select(DeviceRequest::Gpu, true, what)
+        .expect("the gpu tests need a wgpu adapter (lavapipe: apt-get install mesa-vulkan-drivers)")
+        .device
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

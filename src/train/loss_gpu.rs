@@ -122,15 +122,17 @@ fn moment_rows_kernel(
     }
 }
 
-/// The row blur of `planes` planes of `width × height`, one thread per value.
+/// The blur of `planes` planes of `width × height` along their rows or, with `along_columns`,
+/// their columns: one thread per value.
 #[cube(launch_unchecked)]
-fn blur_rows_kernel(
+fn blur_kernel(
     input: &Tensor<f32>,
     taps: &Tensor<f32>,
     output: &mut Tensor<f32>,
     width: u32,
     height: u32,
     planes: u32,
+    #[comptime] along_columns: bool,
 ) {
     let i = ABSOLUTE_POS;
     let n = (width * height) as usize;
@@ -138,44 +140,24 @@ fn blur_rows_kernel(
         terminate!();
     }
     let w = width as usize;
-    let x = i % w;
-    let row_start = i - x;
-    let mut acc = 0.0f32;
-    for k in 0..TAPS {
-        let shifted = x + k;
-        if shifted >= RADIUS && shifted < w + RADIUS {
-            acc += taps[k] * input[row_start + shifted - RADIUS];
-        }
-    }
-    output[i] = acc;
-}
-
-/// The column blur of `planes` planes of `width × height`, one thread per value.
-#[cube(launch_unchecked)]
-fn blur_columns_kernel(
-    input: &Tensor<f32>,
-    taps: &Tensor<f32>,
-    output: &mut Tensor<f32>,
-    width: u32,
-    height: u32,
-    planes: u32,
-) {
-    let i = ABSOLUTE_POS;
-    let n = (width * height) as usize;
-    if i >= n * planes as usize {
-        terminate!();
-    }
-    let w = width as usize;
-    let h = height as usize;
-    let plane_start = (i / n) * n;
-    let p = i - plane_start;
+    let p = i % n;
     let y = p / w;
-    let column_start = plane_start + (p - y * w);
+    // Where the value sits along the line it is blurred along, the line's length and stride.
+    let mut position = p - y * w;
+    let mut length = w;
+    let mut stride = 1usize;
+    if along_columns {
+        position = y;
+        length = height as usize;
+        stride = w;
+    }
+    let line_start = i - position * stride;
     let mut acc = 0.0f32;
     for k in 0..TAPS {
-        let shifted = y + k;
-        if shifted >= RADIUS && shifted < h + RADIUS {
-            acc += taps[k] * input[column_start + (shifted - RADIUS) * w];
+        // Source position + k − RADIUS, kept unsigned.
+        let shifted = position + k;
+        if shifted >= RADIUS && shifted < length + RADIUS {
+            acc += taps[k] * input[line_start + (shifted - RADIUS) * stride];
         }
     }
     output[i] = acc;
@@ -412,7 +394,7 @@ pub fn forward(
             height as u32,
             masked,
         );
-        blur_columns_kernel::launch_unchecked(
+        blur_kernel::launch_unchecked(
             client,
             plane_count,
             plane_dim,
@@ -422,6 +404,7 @@ pub fn forward(
             width as u32,
             height as u32,
             MOMENT_PLANES as u32,
+            true,
         );
         ssim_terms_kernel::launch_unchecked(
             client,
@@ -479,28 +462,22 @@ pub fn backward(state: &LossState, upstream: FloatTensor<Cube>) -> FloatTensor<C
     let (pixel_count, pixel_dim) = linear(client, n);
     // SAFETY: as in `forward`: every thread reads inside its plane and writes its own entry.
     unsafe {
-        blur_rows_kernel::launch_unchecked(
-            client,
-            plane_count.clone(),
-            plane_dim,
-            state.derivatives.clone().into_tensor_arg(),
-            state.taps.clone().into_tensor_arg(),
-            rows.clone().into_tensor_arg(),
-            width as u32,
-            height as u32,
-            DERIVATIVE_PLANES as u32,
-        );
-        blur_columns_kernel::launch_unchecked(
-            client,
-            plane_count,
-            plane_dim,
-            rows.into_tensor_arg(),
-            state.taps.clone().into_tensor_arg(),
-            blurred.clone().into_tensor_arg(),
-            width as u32,
-            height as u32,
-            DERIVATIVE_PLANES as u32,
-        );
+        for (input, output, along_columns) in
+            [(&state.derivatives, &rows, false), (&rows, &blurred, true)]
+        {
+            blur_kernel::launch_unchecked(
+                client,
+                plane_count.clone(),
+                plane_dim,
+                input.clone().into_tensor_arg(),
+                state.taps.clone().into_tensor_arg(),
+                output.clone().into_tensor_arg(),
+                width as u32,
+                height as u32,
+                DERIVATIVE_PLANES as u32,
+                along_columns,
+            );
+        }
         combine_gradient_kernel::launch_unchecked(
             client,
             pixel_count,
@@ -528,17 +505,12 @@ mod tests {
     use burn::tensor::{Tensor, TensorData};
     use rand::{Rng, SeedableRng};
 
-    use crate::device::{DeviceRequest, select};
     use crate::field::gs::op::tensor_values;
     use crate::train::loss::{photometric_loss, valid_mask_tensor};
     use crate::train::loss_op::photometric_loss_fast;
 
     fn gpu() -> burn::tensor::Device {
-        select(DeviceRequest::Gpu, true, "photometric loss")
-            .expect(
-                "the gpu tests need a wgpu adapter (lavapipe: apt-get install mesa-vulkan-drivers)",
-            )
-            .device
+        crate::device::test_gpu("photometric loss")
     }
 
     fn random(n: usize, seed: u64) -> Vec<f32> {

@@ -24,7 +24,7 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, Flex, TensorMetadata, backend_extension};
 use burn::tensor::{Tensor, TensorData};
 
-use super::loss::{LossOutput, photometric_loss};
+use super::loss::photometric_loss;
 use crate::field::gs::op::flex_values as values;
 
 /// Per-pixel "ignore" flags (row-major), shared between calls.
@@ -45,28 +45,75 @@ pub trait PhotometricLossOps: Backend {
     ) -> FloatTensor<Self>;
 }
 
-fn evaluate(
-    render: FlexTensor,
-    target: FlexTensor,
-    valid: Option<FlexTensor>,
-    ssim_lambda: f32,
-) -> (LossOutput, Vec<usize>) {
-    let shape = render.shape().to_vec();
-    let (h, w) = (shape[0], shape[1]);
-    let ignore: Option<Vec<bool>> = valid.map(|v| values(v).iter().map(|&f| f < 0.5).collect());
-    let out = photometric_loss(
-        &values(render),
-        &values(target),
-        ignore.as_deref(),
-        w,
-        h,
-        ssim_lambda,
-    );
-    (out, shape)
+/// The two kernels of one device: the loss with what its gradient needs, and the gradient. The
+/// autodiff node is written once over this trait, so each device adds only its kernels.
+pub trait LossKernels: Backend {
+    type State: Clone + Send + Sync + std::fmt::Debug + 'static;
+
+    /// The loss `[1]` (see [`PhotometricLossOps::photometric_loss_op`]; `valid` `None`: every
+    /// pixel counts) and the state for [`LossKernels::loss_backward`].
+    fn loss_forward(
+        render: FloatTensor<Self>,
+        target: FloatTensor<Self>,
+        valid: Option<FloatTensor<Self>>,
+        ssim_lambda: f32,
+    ) -> (FloatTensor<Self>, Self::State);
+
+    /// ∂loss/∂render `[H, W, 3]` for the loss's upstream gradient `[1]`.
+    fn loss_backward(state: &Self::State, upstream: FloatTensor<Self>) -> FloatTensor<Self>;
 }
 
-fn scalar(v: f32) -> FlexTensor {
-    FlexTensor::from_data(TensorData::new(vec![v], [1]))
+/// On flex the CPU loss computes the gradient with the value: the state is ∂loss/∂render and
+/// the render's shape.
+impl LossKernels for Flex {
+    type State = Arc<(Vec<f32>, Vec<usize>)>;
+
+    fn loss_forward(
+        render: FlexTensor,
+        target: FlexTensor,
+        valid: Option<FlexTensor>,
+        ssim_lambda: f32,
+    ) -> (FlexTensor, Self::State) {
+        let shape = render.shape().to_vec();
+        let (h, w) = (shape[0], shape[1]);
+        let ignore: Option<Vec<bool>> = valid.map(|v| values(v).iter().map(|&f| f < 0.5).collect());
+        let out = photometric_loss(
+            &values(render),
+            &values(target),
+            ignore.as_deref(),
+            w,
+            h,
+            ssim_lambda,
+        );
+        let loss = FlexTensor::from_data(TensorData::new(vec![out.loss], [1]));
+        (loss, Arc::new((out.d_render, shape)))
+    }
+
+    fn loss_backward(state: &Self::State, upstream: FlexTensor) -> FlexTensor {
+        let upstream = values(upstream)[0];
+        let (d_render, shape) = &**state;
+        let scaled: Vec<f32> = d_render.iter().map(|g| g * upstream).collect();
+        FlexTensor::from_data(TensorData::new(scaled, shape.clone()))
+    }
+}
+
+#[cfg(feature = "gpu")]
+impl LossKernels for burn::backend::Cube {
+    type State = Arc<super::loss_gpu::LossState>;
+
+    fn loss_forward(
+        render: FloatTensor<Self>,
+        target: FloatTensor<Self>,
+        valid: Option<FloatTensor<Self>>,
+        ssim_lambda: f32,
+    ) -> (FloatTensor<Self>, Self::State) {
+        let (loss, state) = super::loss_gpu::forward(render, target, valid, ssim_lambda);
+        (loss, Arc::new(state))
+    }
+
+    fn loss_backward(state: &Self::State, upstream: FloatTensor<Self>) -> FloatTensor<Self> {
+        super::loss_gpu::backward(state, upstream)
+    }
 }
 
 impl PhotometricLossOps for Flex {
@@ -77,20 +124,28 @@ impl PhotometricLossOps for Flex {
         masked: bool,
         ssim_lambda: f32,
     ) -> FloatTensor<Self> {
-        scalar(
-            evaluate(render, target, masked.then_some(valid), ssim_lambda)
-                .0
-                .loss,
-        )
+        Self::loss_forward(render, target, masked.then_some(valid), ssim_lambda).0
+    }
+}
+
+#[cfg(feature = "gpu")]
+impl PhotometricLossOps for burn::backend::Cube {
+    fn photometric_loss_op(
+        render: FloatTensor<Self>,
+        target: FloatTensor<Self>,
+        valid: FloatTensor<Self>,
+        masked: bool,
+        ssim_lambda: f32,
+    ) -> FloatTensor<Self> {
+        Self::loss_forward(render, target, masked.then_some(valid), ssim_lambda).0
     }
 }
 
 #[derive(Debug)]
 struct LossBackward;
 
-impl Backward<Flex, 2> for LossBackward {
-    /// ∂loss/∂render and the render's shape.
-    type State = Arc<(Vec<f32>, Vec<usize>)>;
+impl<B: LossKernels> Backward<B, 2> for LossBackward {
+    type State = B::State;
 
     fn backward(
         self,
@@ -98,20 +153,15 @@ impl Backward<Flex, 2> for LossBackward {
         grads: &mut AutodiffGradients,
         _checkpointer: &mut Checkpointer,
     ) {
-        let upstream = values(grads.consume::<Flex>(&ops.node))[0];
+        let upstream = grads.consume::<B>(&ops.node);
         let [render, _target] = ops.parents;
         if let Some(node) = render {
-            let (d_render, shape) = &*ops.state;
-            let scaled: Vec<f32> = d_render.iter().map(|g| g * upstream).collect();
-            grads.register::<Flex>(
-                node.id,
-                FlexTensor::from_data(TensorData::new(scaled, shape.clone())),
-            );
+            grads.register::<B>(node.id, B::loss_backward(&ops.state, upstream));
         }
     }
 }
 
-impl<C: CheckpointStrategy> PhotometricLossOps for Autodiff<Flex, C> {
+impl<B: LossKernels, C: CheckpointStrategy> PhotometricLossOps for Autodiff<B, C> {
     fn photometric_loss_op(
         render: FloatTensor<Self>,
         target: FloatTensor<Self>,
@@ -120,82 +170,15 @@ impl<C: CheckpointStrategy> PhotometricLossOps for Autodiff<Flex, C> {
         ssim_lambda: f32,
     ) -> FloatTensor<Self> {
         let guards = [render.node(), target.node()];
-        let (out, shape) = evaluate(
+        let (loss, state) = B::loss_forward(
             render.into_primitive(),
             target.into_primitive(),
             masked.then(|| valid.into_primitive()),
             ssim_lambda,
         );
-        let loss = scalar(out.loss);
         match LossBackward.prepare::<C>(guards).compute_bound().stateful() {
-            OpsKind::Tracked(prep) => prep.finish(Arc::new((out.d_render, shape)), loss),
+            OpsKind::Tracked(prep) => prep.finish(state, loss),
             OpsKind::UnTracked(prep) => prep.finish(loss),
-        }
-    }
-}
-
-#[cfg(feature = "gpu")]
-mod cube {
-    //! The op on `Cube` and `Autodiff<Cube>`, over the kernels of `loss_gpu.rs`.
-    use super::*;
-    use crate::train::loss_gpu::{self, LossState};
-    use burn::backend::Cube;
-
-    impl PhotometricLossOps for Cube {
-        fn photometric_loss_op(
-            render: FloatTensor<Self>,
-            target: FloatTensor<Self>,
-            valid: FloatTensor<Self>,
-            masked: bool,
-            ssim_lambda: f32,
-        ) -> FloatTensor<Self> {
-            loss_gpu::forward(render, target, masked.then_some(valid), ssim_lambda).0
-        }
-    }
-
-    #[derive(Debug)]
-    struct CubeLossBackward;
-
-    impl Backward<Cube, 2> for CubeLossBackward {
-        type State = Arc<LossState>;
-
-        fn backward(
-            self,
-            ops: Ops<Self::State, 2>,
-            grads: &mut AutodiffGradients,
-            _checkpointer: &mut Checkpointer,
-        ) {
-            let upstream = grads.consume::<Cube>(&ops.node);
-            let [render, _target] = ops.parents;
-            if let Some(node) = render {
-                grads.register::<Cube>(node.id, loss_gpu::backward(&ops.state, upstream));
-            }
-        }
-    }
-
-    impl<C: CheckpointStrategy> PhotometricLossOps for Autodiff<Cube, C> {
-        fn photometric_loss_op(
-            render: FloatTensor<Self>,
-            target: FloatTensor<Self>,
-            valid: FloatTensor<Self>,
-            masked: bool,
-            ssim_lambda: f32,
-        ) -> FloatTensor<Self> {
-            let guards = [render.node(), target.node()];
-            let (loss, state) = loss_gpu::forward(
-                render.into_primitive(),
-                target.into_primitive(),
-                masked.then(|| valid.into_primitive()),
-                ssim_lambda,
-            );
-            match CubeLossBackward
-                .prepare::<C>(guards)
-                .compute_bound()
-                .stateful()
-            {
-                OpsKind::Tracked(prep) => prep.finish(Arc::new(state), loss),
-                OpsKind::UnTracked(prep) => prep.finish(loss),
-            }
         }
     }
 }

@@ -294,15 +294,10 @@ pub(crate) fn bits_below(bound: usize) -> u32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::device::{DeviceRequest, select};
     use rand::{Rng, SeedableRng};
 
     fn cube_device() -> burn_cubecl::CubeDevice {
-        let device = select(DeviceRequest::Gpu, true, "radix sort")
-            .expect(
-                "the gpu tests need a wgpu adapter (lavapipe: apt-get install mesa-vulkan-drivers)",
-            )
-            .device;
+        let device = crate::device::test_gpu("radix sort");
         let burn::backend::DispatchDevice::Cube(cube) = device.as_dispatch() else {
             panic!("not a cube device: {device:?}");
         };

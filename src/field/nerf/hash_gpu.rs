@@ -340,17 +340,12 @@ mod tests {
     use burn::tensor::{Tensor, TensorData};
     use rand::{Rng, SeedableRng};
 
-    use crate::device::{DeviceRequest, select};
     use crate::field::gs::op::tensor_values;
     use crate::field::nerf::hash::{self, GridLayout, GridSpec};
     use crate::field::nerf::op;
 
     fn gpu() -> burn::tensor::Device {
-        select(DeviceRequest::Gpu, true, "hash encoding")
-            .expect(
-                "the gpu tests need a wgpu adapter (lavapipe: apt-get install mesa-vulkan-drivers)",
-            )
-            .device
+        crate::device::test_gpu("hash encoding")
     }
 
     /// Dense coarse levels and hashed fine ones, 2 features, as the NeRF's grids.

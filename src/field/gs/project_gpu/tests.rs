@@ -5,7 +5,6 @@
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::{Rng, SeedableRng};
 
-use crate::device::{DeviceRequest, select};
 use crate::field::gs::op::{RasterSettings, SplatTensors, tensor_values};
 use crate::field::gs::raster::tests::{random_splats, test_camera};
 use crate::field::gs::raster::{self, RenderCamera};
@@ -13,9 +12,7 @@ use crate::field::gs::sh;
 use crate::field::gs::splats::{Group, SplatInit, Splats, logit};
 
 fn gpu() -> Device {
-    select(DeviceRequest::Gpu, true, "splat rasteriser")
-        .expect("the gpu tests need a wgpu adapter (lavapipe: apt-get install mesa-vulkan-drivers)")
-        .device
+    crate::device::test_gpu("splat rasteriser")
 }
 
 /// A camera whose image is no multiple of the tile size.
