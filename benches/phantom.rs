@@ -9,7 +9,8 @@
 //! there, never the photograph under it. The untouched photograph is then the exact background.
 //!
 //! For each inpainter (PatchMatch; MI-GAN in its `crop` and `whole` modes when its model is
-//! fetched) and each fill mode
+//! fetched, and `whole` behind the fill check of `inpaint::fill_check`, whose foreign shares
+//! it prints) and each fill mode
 //! (per-view, warping propagation, + background from other views) it prints the mean over views
 //! of PSNR inside the mask and SSIM inside the mask's bounding box (our metrics, `eval::metrics`)
 //! and the seconds per view. Pair homographies come from the built-in matcher on the painted
@@ -249,6 +250,19 @@ fn main() {
             Err(e) => println!("MI-GAN not run: {e}"),
         }
     }
+    // MI-GAN whole behind the fill check, as `homer remove` runs it by default.
+    let checked = homer::inpaint::MiganInpainter::load(&base.migan, &session)
+        .ok()
+        .map(|m| {
+            std::sync::Arc::new(homer::inpaint::CheckedInpainter::new(
+                Box::new(m),
+                homer::inpaint::PatchMatchInpainter::new(base.patchmatch.clone()),
+                base.learned_max_foreign,
+            ))
+        });
+    if let Some(c) = &checked {
+        inpainters.push(("migan+check".into(), Box::new(c.clone())));
+    }
     println!(
         "{:<12} {:<38} {:>10} {:>9} {:>8}",
         "inpainter", "mode", "PSNR mask", "SSIM box", "s/view"
@@ -276,5 +290,21 @@ fn main() {
                 seconds
             );
         }
+    }
+    if let Some(c) = &checked {
+        let summary = c.summary();
+        let mut foreign = summary.foreign.clone();
+        foreign.sort_by(f32::total_cmp);
+        println!(
+            "fill check (MI-GAN whole, over {:.2}): {} of {} fills redone by PatchMatch; foreign \
+             shares: median {:.3}, largest {:.3}",
+            summary.max_foreign,
+            summary.fell_back,
+            summary.fills,
+            foreign.get(foreign.len() / 2).copied().unwrap_or(0.0),
+            foreign.last().copied().unwrap_or(0.0)
+        );
+        let shares: Vec<String> = foreign.iter().map(|f| format!("{f:.3}")).collect();
+        println!("foreign shares, sorted: {}", shares.join(" "));
     }
 }

@@ -102,7 +102,7 @@ pub(super) fn remove_and_write(
     let built_inpainter =
         build_inpainter(&config.inpaint, &session).context("setting up the inpainter")?;
     built_inpainter.choice.log();
-    let inpainter = built_inpainter.inpainter;
+    let inpainter = &built_inpainter.inpainter;
     report.metric("segmenter", &built.choice);
     tracing::info!(
         "{} views, matcher {}, segmenter {}, inpainter {}",
@@ -153,6 +153,9 @@ pub(super) fn remove_and_write(
     let invented = reports.iter().map(|r| r.fraction_invented).sum::<f64>() / reports.len() as f64;
     report.metric("views", reports.len());
     report.metric("inpainter", &built_inpainter.choice);
+    if let Some(check) = &built_inpainter.fill_check {
+        report.metric("inpaint_fill_check", check.summary());
+    }
     report.metric("mean_fraction_invented", invented);
     report.metric("view_fill", reports);
     report.metric("mask_status", &removal.masks.view_status);

@@ -504,6 +504,28 @@ mod tests {
         }
     }
 
+    /// `homer remove` runs MI-GAN behind the fill check unless the configuration turns it off.
+    #[test]
+    fn migan_runs_behind_the_fill_check_unless_it_is_turned_off() {
+        if open_fetched(MiganMode::Whole).is_none() {
+            return;
+        }
+        let config = crate::inpaint::InpaintConfig {
+            method: crate::inpaint::InpainterKind::Migan,
+            ..Default::default()
+        };
+        let built = crate::inpaint::build_inpainter(&config, &SessionOptions::default()).unwrap();
+        assert_eq!(built.inpainter.name(), "migan");
+        let check = built.fill_check.expect("checked by default");
+        assert_eq!(check.summary().max_foreign, 0.05);
+        let off = crate::inpaint::InpaintConfig {
+            learned_max_foreign: 1.0,
+            ..config
+        };
+        let built = crate::inpaint::build_inpainter(&off, &SessionOptions::default()).unwrap();
+        assert!(built.fill_check.is_none());
+    }
+
     #[test]
     fn asking_for_migan_without_its_file_names_it_and_auto_falls_back() {
         let config = crate::inpaint::InpaintConfig {

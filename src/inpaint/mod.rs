@@ -12,6 +12,7 @@
 //! Pixels outside the masks are never changed by any of them.
 
 pub mod blend;
+pub mod fill_check;
 pub mod harmonic;
 pub mod lama;
 pub mod migan;
@@ -21,9 +22,12 @@ pub mod remove;
 pub mod testing;
 pub mod views;
 
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 
 use crate::image::{Mask, RgbImage};
+pub use fill_check::{CheckedInpainter, FillCheckSummary};
 pub use lama::LamaInpainter;
 pub use migan::{MiganConfig, MiganInpainter, MiganMode};
 pub use patchmatch::{PatchMatchConfig, PatchMatchInpainter};
@@ -130,6 +134,9 @@ pub struct InpaintConfig {
     pub patchmatch: PatchMatchConfig,
     /// MI-GAN (file from `scripts/fetch_models.sh`).
     pub migan: MiganConfig,
+    /// A learned inpainter's fill (MI-GAN, LaMa) whose share of colours the hole's surroundings
+    /// lack is above this is redone by PatchMatch (`fill_check`); 1 turns the check off.
+    pub learned_max_foreign: f32,
 }
 
 impl Default for InpaintConfig {
@@ -148,14 +155,61 @@ impl Default for InpaintConfig {
             mask_dilation_px: 2,
             patchmatch: PatchMatchConfig::default(),
             migan: MiganConfig::default(),
+            learned_max_foreign: DEFAULT_MAX_FOREIGN,
         }
     }
 }
+
+/// See [`InpaintConfig::learned_max_foreign`] (chosen from the fills measured in the README).
+pub const DEFAULT_MAX_FOREIGN: f32 = 0.05;
 
 /// An inpainter with the record of why it was chosen.
 pub struct BuiltInpainter {
     pub inpainter: Box<dyn Inpainter>,
     pub choice: crate::models::ModelChoice,
+    /// The fill check around a learned inpainter (the same object `inpainter` runs).
+    pub fill_check: Option<Arc<CheckedInpainter>>,
+}
+
+impl BuiltInpainter {
+    fn plain(inpainter: Box<dyn Inpainter>, choice: crate::models::ModelChoice) -> Self {
+        Self {
+            inpainter,
+            choice,
+            fill_check: None,
+        }
+    }
+
+    /// A learned inpainter, checked unless `max_foreign` ≥ 1.
+    fn learned(
+        inpainter: Box<dyn Inpainter>,
+        choice: crate::models::ModelChoice,
+        config: &InpaintConfig,
+    ) -> Self {
+        if config.learned_max_foreign >= 1.0 {
+            return Self::plain(inpainter, choice);
+        }
+        let checked = Arc::new(CheckedInpainter::new(
+            inpainter,
+            PatchMatchInpainter::new(config.patchmatch.clone()),
+            config.learned_max_foreign,
+        ));
+        Self {
+            inpainter: Box::new(checked.clone()),
+            choice,
+            fill_check: Some(checked),
+        }
+    }
+}
+
+impl<T: Inpainter + ?Sized> Inpainter for Arc<T> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+
+    fn inpaint(&self, image: &RgbImage, mask: &Mask) -> Result<RgbImage, InpaintError> {
+        (**self).inpaint(image, mask)
+    }
 }
 
 /// The inpainter the configuration asks for. `auto` takes MI-GAN when its file is present and
@@ -179,17 +233,20 @@ pub fn build_inpainter(
         files,
         reason,
     };
-    let patchmatch = |reason: String| BuiltInpainter {
-        inpainter: Box::new(PatchMatchInpainter::new(config.patchmatch.clone())),
-        choice: choice("patchmatch", Vec::new(), reason),
+    let patchmatch = |reason: String| {
+        BuiltInpainter::plain(
+            Box::new(PatchMatchInpainter::new(config.patchmatch.clone())),
+            choice("patchmatch", Vec::new(), reason),
+        )
     };
     let migan = |reason: String| -> Result<BuiltInpainter, InpaintError> {
         let m = MiganInpainter::load(&config.migan, onnx)?;
         let file = m.path().to_path_buf();
-        Ok(BuiltInpainter {
-            inpainter: Box::new(m),
-            choice: choice("migan", vec![file], reason),
-        })
+        Ok(BuiltInpainter::learned(
+            Box::new(m),
+            choice("migan", vec![file], reason),
+            config,
+        ))
     };
     let migan_file = crate::models::sam::locate(&config.migan.model);
     match config.method {
@@ -221,15 +278,16 @@ pub fn build_inpainter(
                         .to_string(),
                 )
             })?;
-            Ok(BuiltInpainter {
-                inpainter: Box::new(LamaInpainter::load(
+            Ok(BuiltInpainter::learned(
+                Box::new(LamaInpainter::load(
                     path,
                     onnx,
                     config.lama_size,
                     config.ring_px,
                 )?),
-                choice: choice("lama", vec![path.clone()], "asked for".into()),
-            })
+                choice("lama", vec![path.clone()], "asked for".into()),
+                config,
+            ))
         }
     }
 }
