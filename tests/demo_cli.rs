@@ -77,6 +77,20 @@ fn demo_runs_every_stage_and_never_overwrites() {
     let psnr = metric("test_psnr");
     assert!(psnr.is_finite() && psnr > 12.0, "held-out PSNR {psnr}");
     assert!(metric("inpaint_psnr_in_mask").is_finite());
+    // A learned inpainter runs behind the fill check, whose record lists every fill it judged;
+    // PatchMatch (no model fetched) runs unchecked.
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("gs/run.json")).unwrap()).unwrap();
+    let check = &run["metrics"]["inpaint_fill_check"];
+    match run["metrics"]["inpainter"]["used"].as_str() {
+        Some("migan") => {
+            let fills = check["fills"].as_u64().expect("inpaint_fill_check.fills");
+            assert!(fills >= 1, "{check}");
+            assert_eq!(check["foreign"].as_array().unwrap().len() as u64, fills);
+        }
+        Some("patchmatch") => assert!(check.is_null(), "{check}"),
+        other => panic!("inpainter {other:?}"),
+    }
     let stages: Vec<&str> = demo["timings"]
         .as_array()
         .unwrap()

@@ -231,6 +231,12 @@ fn splat_training_on_the_gpu_matches_the_cpu() {
         on_gpu.seconds / steps as f64
     );
     assert!(psnr_gpu > 20.0, "gpu {psnr_gpu:.2} dB");
+    // Growth needs the densification statistics, which the GPU run gathers on the device.
+    let initial = config(steps).init_random_count;
+    assert!(
+        on_gpu.splats.len() > initial,
+        "the gpu run never grew past its {initial} initial splats"
+    );
     assert!(
         (psnr_gpu - psnr_cpu).abs() < 1.0,
         "cpu {psnr_cpu:.2} dB, gpu {psnr_gpu:.2} dB"

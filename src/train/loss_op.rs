@@ -27,9 +27,6 @@ use burn::tensor::{Tensor, TensorData};
 use super::loss::photometric_loss;
 use crate::field::gs::op::flex_values as values;
 
-/// Per-pixel "ignore" flags (row-major), shared between calls.
-pub type IgnoreMask = Option<Arc<[bool]>>;
-
 #[backend_extension(Flex, Cube: cfg(feature = "gpu"), Autodiff)]
 pub trait PhotometricLossOps: Backend {
     /// `(1 − λ)·L1 + λ·(1 − SSIM)` of `render` against `target` (both `[H, W, 3]`), over the

@@ -14,11 +14,14 @@
 use burn::tensor::{Device, Tensor, TensorData};
 
 use super::loss::{psnr_from_mse, valid_mask_tensor};
-use super::loss_op::{IgnoreMask, photometric_loss_fast};
+use super::loss_op::photometric_loss_fast;
 use crate::field::gs::op::{RasterSettings, SplatTensors, UnsupportedDevice, tensor_values};
 use crate::field::gs::raster::{Gradients, RenderCamera};
 use crate::field::gs::splats::{Group, Splats};
 use crate::field::nerf::resident::ResidentParams;
+
+/// Per-pixel "ignore" flags (row-major), shared between calls.
+pub type IgnoreMask = Option<std::sync::Arc<[bool]>>;
 
 /// A training view's target and mask as tensors, built once per run.
 #[derive(Clone, Debug)]
