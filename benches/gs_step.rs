@@ -18,8 +18,8 @@
 use std::time::Instant;
 
 use burn::tensor::{Tensor, TensorData};
-use homer::device::{DeviceRequest, select};
-use homer::field::gs::op::{RasterSettings, SplatTensors};
+use homer::compute::{DeviceRequest, select};
+use homer::field::gs::tensors::{RasterSettings, SplatTensors};
 use homer::field::gs::raster::{RenderCamera, backward, render};
 use homer::field::gs::sh;
 use homer::field::gs::splats::{SplatInit, Splats, logit};
@@ -80,7 +80,7 @@ fn main() {
         Ok("auto") => DeviceRequest::Auto,
         _ => DeviceRequest::Cpu,
     };
-    let compute = select(request, true, "splat trainer").expect("the requested device");
+    let compute = select(request).expect("the requested device");
     println!("device: {}", compute.description);
     println!("threads: {}", rayon::current_num_threads());
     let device = compute.device;

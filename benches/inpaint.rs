@@ -8,7 +8,8 @@
 use std::time::Instant;
 
 use homer::image::{Mask, RgbImage};
-use homer::inpaint::testing::{PlanarParams, format_scores, planar_scene, score_modes};
+use homer::inpaint::modes::{format_scores, score_modes};
+use homer::synth::planar::{PlanarParams, planar_scene};
 use homer::inpaint::{InpaintConfig, Inpainter, PatchMatchInpainter, ViewSet};
 
 fn textured(w: u32, h: u32) -> RgbImage {

@@ -11,7 +11,7 @@
 
 use std::time::Instant;
 
-use homer::device::{DeviceRequest, select};
+use homer::compute::{DeviceRequest, select};
 use homer::field::nerf::hash::{self, GridLayout, GridSpec};
 use homer::field::nerf::{NerfConfig, train::train_nerf};
 use homer::image::RgbImage;
@@ -73,7 +73,7 @@ fn main() {
         Ok("auto") => DeviceRequest::Auto,
         _ => DeviceRequest::Cpu,
     };
-    let device = select(request, true, "NeRF trainer").expect("the requested device");
+    let device = select(request).expect("the requested device");
     println!("device: {}", device.description);
     let opts = TrainOptions {
         device,

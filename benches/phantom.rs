@@ -27,7 +27,7 @@ use homer::geometry::{Homography, estimate_homography};
 use homer::homm::HommConfig;
 use homer::homm::prompts::rasterize_polygon;
 use homer::image::Mask;
-use homer::inpaint::testing::Mode;
+use homer::inpaint::modes::Mode;
 use homer::inpaint::{InpaintConfig, Inpainter, MiganMode, ViewSet, fill_views};
 use homer::models::matcher::Matcher;
 use homer::models::matcher_builtin::BuiltinMatcher;

@@ -5,8 +5,8 @@
 //! parses arguments and calls into this library.
 
 pub mod cnn;
+pub mod compute;
 pub mod config;
-pub mod device;
 pub mod eval;
 pub mod field;
 pub mod fsutil;

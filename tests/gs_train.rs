@@ -206,9 +206,9 @@ fn training_improves_held_out_psnr_and_resumes_from_a_checkpoint() {
 #[cfg(feature = "gpu")]
 #[test]
 fn splat_training_on_the_gpu_matches_the_cpu() {
-    use homer::device::{ComputeDevice, DeviceRequest, select};
+    use homer::compute::{ComputeDevice, DeviceRequest, select};
     let (input, test) = scene();
-    let gpu = select(DeviceRequest::Gpu, true, "splat trainer").expect("a wgpu adapter");
+    let gpu = select(DeviceRequest::Gpu).expect("a wgpu adapter");
     let steps = 300;
     let run = |device: ComputeDevice| {
         let opts = TrainOptions {

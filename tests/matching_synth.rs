@@ -4,7 +4,7 @@
 
 use homer::geometry::{Homography, RansacParams, estimate_homography};
 use homer::image::RgbImage;
-use homer::image::warp::warp_rgb;
+use homer::geometry::warp::warp_rgb;
 use homer::models::matcher::Matcher;
 use homer::models::matcher_builtin::BuiltinMatcher;
 use homer::models::xfeat::XFeatMatcher;

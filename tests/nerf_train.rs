@@ -156,9 +156,9 @@ fn nerf_training_fits_held_out_views_and_resumes() {
 #[cfg(feature = "gpu")]
 #[test]
 fn nerf_training_on_the_gpu_matches_the_cpu() {
-    use homer::device::{ComputeDevice, DeviceRequest, select};
+    use homer::compute::{ComputeDevice, DeviceRequest, select};
     let (input, test) = scene();
-    let gpu = select(DeviceRequest::Gpu, true, "NeRF trainer").expect("a wgpu adapter");
+    let gpu = select(DeviceRequest::Gpu).expect("a wgpu adapter");
     let run = |device: ComputeDevice| {
         let opts = TrainOptions {
             device,
@@ -200,11 +200,11 @@ fn nerf_training_on_the_gpu_matches_the_cpu() {
 #[cfg(feature = "gpu")]
 #[test]
 fn a_gpu_checkpoint_resumes_on_the_cpu() {
-    use homer::device::{ComputeDevice, DeviceRequest, select};
+    use homer::compute::{ComputeDevice, DeviceRequest, select};
     let (input, test) = scene();
     let dir = tempfile::tempdir().unwrap();
     let ck = dir.path().join("checkpoint.bin");
-    let gpu = select(DeviceRequest::Gpu, true, "NeRF trainer").expect("a wgpu adapter");
+    let gpu = select(DeviceRequest::Gpu).expect("a wgpu adapter");
     let first = train_nerf(
         &input,
         &config(100),

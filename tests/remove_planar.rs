@@ -2,7 +2,8 @@
 //! other views must beat invented pixels by far, and no mode may touch pixels outside the masks.
 
 use homer::image::Mask;
-use homer::inpaint::testing::{Mode, PlanarParams, format_scores, planar_scene, score_modes};
+use homer::inpaint::modes::{Mode, format_scores, score_modes};
+use homer::synth::planar::{PlanarParams, planar_scene};
 use homer::inpaint::{InpaintConfig, PatchMatchInpainter, ViewSet};
 
 #[test]
@@ -44,7 +45,7 @@ fn background_from_views_beats_invention_on_a_textured_plane() {
         };
         let h = set.chain(u, v).unwrap();
         let (w, ht) = scene.truth[v].dimensions();
-        let (warped, _) = homer::image::warp::warp_rgb(&scene.truth[u], &h, w, ht);
+        let (warped, _) = homer::geometry::warp::warp_rgb(&scene.truth[u], &h, w, ht);
         ceiling += homer::eval::metrics::psnr_masked(&warped, &scene.truth[v], &scene.masks[v])
             .unwrap()
             / set.images.len() as f64;

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use homer::homm::{HommConfig, ObjectPrompt, Prompts};
 use homer::image::Mask;
-use homer::inpaint::testing::{Mode, format_scores, score_modes};
+use homer::inpaint::modes::{Mode, format_scores, score_modes};
 use homer::inpaint::{InpaintConfig, PatchMatchInpainter, remove, view_set};
 use homer::models::matcher_builtin::BuiltinMatcher;
 use homer::models::segment_builtin::BuiltinSegmenter;

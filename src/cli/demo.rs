@@ -124,7 +124,7 @@ pub fn run(common: &CommonArgs, args: DemoArgs) -> anyhow::Result<()> {
         resume: false,
         ignore_masks: false,
         prompts: Some(prompts_path),
-        device: homer::device::DeviceRequest::Auto,
+        device: homer::compute::DeviceRequest::Auto,
     };
     let train_metrics = report.stage("remove + train + render", || {
         train_with_config(&config, &train_args)
@@ -203,11 +203,7 @@ fn render_path(
     let (splats, degree) = homer::field::gs::ply::load(&gs_dir.join("model.ply"))?;
     let scene = homer::scene::Scene::load(scene_dir, &homer::scene::LoadOptions::default())?;
     let jobs = super::render::path_jobs(&scene, 30)?;
-    let device = homer::device::select(
-        homer::device::DeviceRequest::Auto,
-        cfg!(feature = "gpu"),
-        "splat renderer",
-    )?;
+    let device = homer::compute::select(homer::compute::DeviceRequest::Auto)?;
     super::render::render_jobs(
         &super::render::Model::Splats(splats, degree, device.device),
         &jobs,

@@ -31,7 +31,7 @@ pub struct RenderArgs {
     pub path: Option<usize>,
     /// Where to render (`auto`: a hardware GPU when built with `--features gpu`, else the CPU).
     #[arg(long, value_enum, default_value = "auto")]
-    pub device: homer::device::DeviceRequest,
+    pub device: homer::compute::DeviceRequest,
 }
 
 /// A frame to render: file name, camera, pose.
@@ -99,11 +99,11 @@ pub(super) fn render_jobs(
 pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
     let config = common.load_config(&[])?;
     let model = if is_nerf_file(&args.model) {
-        let device = homer::device::select(args.device, true, "NeRF renderer")?;
+        let device = homer::compute::select(args.device)?;
         tracing::info!("rendering on {}", device.description);
         Model::Nerf(Box::new(NerfModel::load(&args.model)?), device.device)
     } else {
-        let device = homer::device::select(args.device, cfg!(feature = "gpu"), "splat renderer")?;
+        let device = homer::compute::select(args.device)?;
         tracing::info!("rendering on {}", device.description);
         let (splats, degree) =
             ply::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;

@@ -53,19 +53,18 @@ pub struct TrainArgs {
     /// Where to train: `auto` takes a hardware GPU when homer is built with `--features gpu`
     /// (both trainers have GPU kernels), else the CPU; `gpu` insists (lavapipe included).
     #[arg(long, value_enum, default_value = "auto")]
-    pub device: homer::device::DeviceRequest,
+    pub device: homer::compute::DeviceRequest,
 }
 
-/// The run options of `homer train` for a trainer that `has_gpu_kernels` (or not, named `what`):
+/// The run options of `homer train` for a trainer named `what`:
 /// OUT/checkpoint.bin, `--resume`, a progress bar, and the device `--device` resolves to, which
 /// goes into the run record.
 pub(super) fn training_options(
     args: &TrainArgs,
-    has_gpu_kernels: bool,
     what: &str,
     report: &mut RunReport,
 ) -> anyhow::Result<TrainOptions> {
-    let device = homer::device::select(args.device, has_gpu_kernels, what)?;
+    let device = homer::compute::select(args.device)?;
     tracing::info!("{what} on {}", device.description);
     report.metric("device", device.record(args.device));
     Ok(TrainOptions {
@@ -134,7 +133,7 @@ pub(super) fn train_with_config(
         "scene loaded"
     );
     homer::fsutil::ensure_dir(&args.out)?;
-    let opts = training_options(args, true, "splat trainer", &mut report)?;
+    let opts = training_options(args, "splat trainer", &mut report)?;
     let trained = report
         .stage("train", || train::train_gs(&input, cfg, &opts))
         .context("training")?;

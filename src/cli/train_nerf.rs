@@ -32,7 +32,7 @@ pub(super) fn train_nerf_with_config(
         "scene loaded"
     );
     homer::fsutil::ensure_dir(&args.out)?;
-    let opts = training_options(args, true, "NeRF trainer", &mut report)?;
+    let opts = training_options(args, "NeRF trainer", &mut report)?;
     let trained = report
         .stage("train", || nerf_train::train_nerf(&input, cfg, &opts))
         .context("training the NeRF")?;

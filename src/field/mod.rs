@@ -1,7 +1,5 @@
 //! Radiance fields the trainer can fit: 3D Gaussian Splatting (`gs`) and a nerfacto-style
 //! hash-grid NeRF (`nerf`); both are trained from views handed over in memory.
 
-#[cfg(feature = "gpu")]
-pub(crate) mod cube;
 pub mod gs;
 pub mod nerf;

@@ -4,14 +4,17 @@
 //!
 //! Everything here works in continuous pixel coordinates with pixel centres at integer + 0.5
 //! (COLMAP's convention, the same as `scene::Camera`), so a homography estimated from matcher
-//! output can be handed to the warps in `image::warp` without half-pixel corrections.
+//! output can be handed to the warps in `warp` without half-pixel corrections.
 
 pub mod homography;
 pub mod hungarian;
+pub mod matches;
 pub mod ransac;
 pub mod shape_context;
 pub mod triangulate;
+pub mod warp;
 
 pub use homography::{Homography, fit_homography_dlt};
+pub use matches::Match;
 pub use ransac::{Degeneracy, HomographyError, HomographyFit, RansacParams, estimate_homography};
 pub use shape_context::{ShapeContextParams, shape_context_distance};

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use super::homography::{
     Homography, dlt_normalised, hartley_normalisation, matrix_conditioning, transform_points,
 };
-use crate::models::matcher::Match;
+use super::Match;
 
 /// RANSAC settings (config section values of the HoMM stage).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -9,7 +9,7 @@ use super::{
     HommConfig, HommError, HomographyStatus, MaskPropagation, ObjectStatus, Prompts, ViewStatus,
 };
 use crate::geometry::{Homography, estimate_homography};
-use crate::image::warp::warp_mask;
+use crate::geometry::warp::warp_mask;
 use crate::image::{Mask, RgbImage};
 use crate::models::matcher::Matcher;
 use crate::models::segmenter::Segmenter;

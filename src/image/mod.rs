@@ -7,7 +7,7 @@
 
 pub mod io;
 pub mod mask;
-pub mod warp;
+pub mod sample;
 
 pub use io::{ImageIoError, load_mask, load_rgb, save_mask, save_rgb};
 pub use mask::{BoundingBox, Mask};

@@ -19,7 +19,7 @@ pub mod migan;
 pub mod patchmatch;
 pub mod remove;
 #[doc(hidden)]
-pub mod testing;
+pub mod modes;
 pub mod views;
 
 use std::sync::Arc;

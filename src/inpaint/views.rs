@@ -26,7 +26,7 @@ use serde::Serialize;
 use super::blend::seamless_paste;
 use super::{InpaintConfig, InpaintError, Inpainter, Propagation, SourceMode};
 use crate::geometry::Homography;
-use crate::image::warp::{warp_mask, warp_rgb};
+use crate::geometry::warp::{warp_mask, warp_rgb};
 use crate::image::{Mask, RgbImage};
 
 /// What the multi-view fill consumes: the views in order with their masks and the homographies
@@ -376,10 +376,10 @@ fn background_candidates(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::inpaint::testing::{PlanarParams, planar_scene};
+    use crate::synth::planar::{PlanarParams, planar_scene};
     use crate::inpaint::{PatchMatchInpainter, SourceMode};
 
-    fn small() -> crate::inpaint::testing::PlanarScene {
+    fn small() -> crate::synth::planar::PlanarScene {
         planar_scene(&PlanarParams {
             width: 96,
             height: 72,

@@ -9,13 +9,7 @@ use std::path::PathBuf;
 
 use crate::image::RgbImage;
 
-/// One correspondence: `a` in the first image, `b` in the second, `score` higher = more reliable.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Match {
-    pub a: [f32; 2],
-    pub b: [f32; 2],
-    pub score: f32,
-}
+pub use crate::geometry::Match;
 
 #[derive(Debug, thiserror::Error)]
 pub enum MatcherError {

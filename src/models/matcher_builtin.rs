@@ -551,7 +551,7 @@ pub(crate) mod tests {
     use super::testing::textured;
     use super::*;
     use crate::geometry::{Homography, RansacParams, estimate_homography};
-    use crate::image::warp::warp_rgb;
+    use crate::geometry::warp::warp_rgb;
     use nalgebra::Matrix3;
 
     pub(crate) fn test_homography() -> Homography {

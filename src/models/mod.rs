@@ -8,8 +8,9 @@ pub mod loftr;
 pub mod matcher;
 pub mod matcher_builtin;
 pub mod onnx;
-#[doc(hidden)]
-pub mod onnx_testing;
+/// Tiny ONNX graphs written by hand, for the model tests (no weights needed).
+#[cfg(test)]
+pub(crate) mod onnx_testing;
 pub mod sam;
 pub mod sam2;
 pub mod segment_builtin;

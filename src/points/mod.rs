@@ -134,16 +134,6 @@ pub struct PosedImage<'a> {
     pub pose: &'a Pose,
 }
 
-impl<'a> From<&'a crate::train::TrainView> for PosedImage<'a> {
-    fn from(view: &'a crate::train::TrainView) -> Self {
-        Self {
-            image: &view.image,
-            camera: &view.camera,
-            pose: &view.cam_to_world,
-        }
-    }
-}
-
 /// What the triangulation did (written to run records and next to the cached points).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -293,23 +283,6 @@ impl TrackSets {
         self.parent[gone] = keep;
         true
     }
-}
-
-/// Bilinear colour at continuous pixel coordinates (clamped to the image).
-fn sample(image: &RgbImage, p: [f64; 2]) -> [f32; 3] {
-    let (w, h) = image.dimensions();
-    let x = (p[0] - 0.5).clamp(0.0, (w - 1) as f64);
-    let y = (p[1] - 0.5).clamp(0.0, (h - 1) as f64);
-    let (x0, y0) = (x.floor() as u32, y.floor() as u32);
-    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
-    let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-    let px = |x, y| image.get_pixel(x, y).0;
-    let (a, b, c, d) = (px(x0, y0), px(x1, y0), px(x0, y1), px(x1, y1));
-    [0, 1, 2].map(|k| {
-        let top = a[k] * (1.0 - fx) + b[k] * fx;
-        let bottom = c[k] * (1.0 - fx) + d[k] * fx;
-        top * (1.0 - fy) + bottom * fy
-    })
 }
 
 /// A pair of views and its matches that passed the epipolar test, with their Sampson distance.
@@ -524,7 +497,7 @@ pub fn triangulate_views(
             let mut colour = [0.0f32; 3];
             for &i in track {
                 let (view, pixel) = pixels[i];
-                let c = sample(views[view].image, pixel);
+                let c = crate::image::sample::sample_at(views[view].image, pixel);
                 for k in 0..3 {
                     colour[k] += c[k] / track.len() as f32;
                 }

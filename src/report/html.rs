@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use crate::fsutil::{self, WriteError};
 use crate::image::io::to_rgb8;
 use crate::image::{ImageIoError, Mask, RgbImage};
+use super::plot::PlotError;
 use crate::report::StageTiming;
 
 /// Thumbnails are at most this wide (height follows the aspect ratio).
@@ -29,8 +30,8 @@ pub enum HtmlError {
     Image(#[from] ImageIoError),
     #[error("encoding {path}: {message}")]
     Encode { path: PathBuf, message: String },
-    #[error("drawing the plot {name}: {message}")]
-    Plot { name: String, message: String },
+    #[error(transparent)]
+    Plot(#[from] PlotError),
 }
 
 /// One named series of a plot: (x, y) points.

@@ -4,11 +4,17 @@
 
 use plotters::prelude::*;
 
-use super::html::HtmlError;
+/// A plot that `plotters` could not draw.
+#[derive(Debug, thiserror::Error)]
+#[error("drawing the plot {name}: {message}")]
+pub struct PlotError {
+    pub name: String,
+    pub message: String,
+}
 
 /// A 420×260 SVG line plot of `points` titled `name`, x axis labelled `x_label`.
-pub fn line_svg(name: &str, x_label: &str, points: &[(f64, f64)]) -> Result<String, HtmlError> {
-    let err = |e: &dyn std::fmt::Display| HtmlError::Plot {
+pub fn line_svg(name: &str, x_label: &str, points: &[(f64, f64)]) -> Result<String, PlotError> {
+    let err = |e: &dyn std::fmt::Display| PlotError {
         name: name.to_string(),
         message: e.to_string(),
     };

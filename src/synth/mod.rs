@@ -12,6 +12,7 @@
 
 pub mod geometry;
 pub mod layout;
+pub mod planar;
 pub mod render;
 pub mod texture;
 pub mod write;

@@ -100,7 +100,7 @@ impl DeviceStats {
 
     /// Overwrites `state` with the device's statistics.
     pub fn download(&self, state: &mut DensifyState) {
-        let values = |t: &Tensor<1>| crate::field::gs::op::tensor_values(t.clone());
+        let values = |t: &Tensor<1>| crate::compute::tensor_values(t.clone());
         state.grad_accum = values(&self.grad_accum);
         state.count = values(&self.count).iter().map(|&c| c as u32).collect();
         state.max_radius2d = values(&self.max_radius2d);

@@ -29,7 +29,7 @@ use burn_cubecl::ops::numeric::empty_device_dtype;
 use burn_cubecl::tensor::CubeTensor;
 
 use super::loss::{C1, C2, WINDOW_RADIUS, gaussian_kernel};
-use crate::field::cube::upload;
+use crate::compute::cube::upload;
 use crate::field::gs::sort_gpu::linear;
 
 const RADIUS: usize = WINDOW_RADIUS;
@@ -505,12 +505,12 @@ mod tests {
     use burn::tensor::{Tensor, TensorData};
     use rand::{Rng, SeedableRng};
 
-    use crate::field::gs::op::tensor_values;
+    use crate::compute::tensor_values;
     use crate::train::loss::{photometric_loss, valid_mask_tensor};
     use crate::train::loss_op::photometric_loss_fast;
 
     fn gpu() -> burn::tensor::Device {
-        crate::device::test_gpu("photometric loss")
+        crate::compute::test_gpu("photometric loss")
     }
 
     fn random(n: usize, seed: u64) -> Vec<f32> {

@@ -25,7 +25,7 @@ use burn::backend::{Backend, Flex, TensorMetadata, backend_extension};
 use burn::tensor::{Tensor, TensorData};
 
 use super::loss::photometric_loss;
-use crate::field::gs::op::flex_values as values;
+use crate::compute::tensors::flex_values as values;
 
 #[backend_extension(Flex, Cube: cfg(feature = "gpu"), Autodiff)]
 pub trait PhotometricLossOps: Backend {
@@ -203,7 +203,7 @@ pub fn photometric_loss_fast(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::field::gs::op::tensor_values as values;
+    use crate::compute::tensor_values as values;
     use crate::train::loss::photometric_loss_tensor;
     use burn::tensor::Device;
     use rand::{Rng, SeedableRng};

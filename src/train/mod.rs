@@ -36,7 +36,7 @@ use std::time::Instant;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use crate::field::gs::op::UnsupportedDevice;
+use crate::compute::UnsupportedDevice;
 use crate::field::gs::raster::{RasterError, RenderCamera};
 use crate::field::gs::sh;
 use crate::field::gs::splats::{self, Group, Splats};
@@ -226,7 +226,7 @@ pub struct TrainOptions {
     pub resume: bool,
     pub show_progress: bool,
     /// Where each step's tensors live (flex, or the GPU with `--features gpu`).
-    pub device: crate::device::ComputeDevice,
+    pub device: crate::compute::ComputeDevice,
 }
 
 /// A sample of the training curve.
@@ -286,7 +286,7 @@ pub enum TrainError {
     )]
     Diverged { step: u64, count: u32 },
     #[error(transparent)]
-    Placement(#[from] crate::device::DeviceError),
+    Placement(#[from] crate::compute::DeviceError),
     #[error(
         "step {step} failed on {device} with {splats} splats at {width}×{height}: {reason}; lower \
          gs.max_splats or the image size, or train with --device cpu{}",

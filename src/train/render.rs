@@ -33,7 +33,7 @@ pub struct SplatRenderer<'a> {
     sh_degree: u32,
     /// The device copy when `device` was a GPU.
     #[cfg(feature = "gpu")]
-    on_gpu: Option<crate::field::gs::op::SplatTensors>,
+    on_gpu: Option<crate::field::gs::tensors::SplatTensors>,
 }
 
 impl<'a> SplatRenderer<'a> {
@@ -41,8 +41,8 @@ impl<'a> SplatRenderer<'a> {
     /// rasteriser.
     pub fn new(splats: &'a Splats, sh_degree: u32, device: &burn::tensor::Device) -> Self {
         #[cfg(feature = "gpu")]
-        let on_gpu = crate::field::gs::op::is_cube(device)
-            .then(|| crate::field::gs::op::SplatTensors::from_splats(splats, device, false).ok())
+        let on_gpu = crate::compute::tensors::is_cube(device)
+            .then(|| crate::field::gs::tensors::SplatTensors::from_splats(splats, device, false).ok())
             .flatten();
         #[cfg(not(feature = "gpu"))]
         let _ = device;
@@ -72,13 +72,13 @@ impl<'a> SplatRenderer<'a> {
         if let Some(tensors) = &self.on_gpu {
             let rc = RenderCamera::new(camera, cam_to_world)?;
             let (w, h) = (rc.width, rc.height);
-            let image = tensors.render(&crate::field::gs::op::RasterSettings {
+            let image = tensors.render(&crate::field::gs::tensors::RasterSettings {
                 camera: rc,
                 sh_degree: self.sh_degree,
                 background,
             });
             return Ok(to_rgb_image(
-                &crate::field::gs::op::tensor_values(image),
+                &crate::compute::tensor_values(image),
                 w,
                 h,
             ));
@@ -102,7 +102,7 @@ mod tests {
 
     #[test]
     fn the_gpu_renders_what_the_cpu_renders() {
-        let Ok(gpu) = crate::device::select(crate::device::DeviceRequest::Gpu, true, "test") else {
+        let Ok(gpu) = crate::compute::select(crate::compute::DeviceRequest::Gpu) else {
             eprintln!("no Vulkan adapter (not even lavapipe): skipped");
             return;
         };
@@ -126,7 +126,7 @@ mod tests {
             Point3::origin(),
             Vector3::new(0.0, -1.0, 0.0),
         );
-        let cpu = SplatRenderer::new(&model, 0, &crate::device::ComputeDevice::cpu().device);
+        let cpu = SplatRenderer::new(&model, 0, &crate::compute::ComputeDevice::cpu().device);
         let on_gpu = SplatRenderer::new(&model, 0, &gpu.device);
         assert!(!cpu.on_gpu() && on_gpu.on_gpu());
         let a = cpu.render(&camera, &pose, [0.1, 0.2, 0.3]).unwrap();

@@ -82,6 +82,18 @@ pub fn drop_points_inside_masks(input: &mut TrainInput, masks: &[Mask]) -> usize
     before - input.points.len()
 }
 
+/// A training view as the points stage takes it (points come before training and know nothing
+/// of it, so the conversion lives on this side).
+impl<'a> From<&'a TrainView> for crate::points::PosedImage<'a> {
+    fn from(view: &'a TrainView) -> Self {
+        Self {
+            image: &view.image,
+            camera: &view.camera,
+            pose: &view.cam_to_world,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,6 +7,7 @@
 //! (wgpu) backend instead: the projection as burn tensor code (`project_gpu`) and the tile
 //! lists, forward and backward as CubeCL kernels (`raster_gpu`, sorting with `sort_gpu`).
 
+pub mod constants;
 pub mod op;
 pub mod ply;
 #[cfg(feature = "gpu")]
@@ -18,6 +19,8 @@ pub mod sh;
 #[cfg(feature = "gpu")]
 pub(crate) mod sort_gpu;
 pub mod splats;
+pub mod tensors;
 
 pub use raster::{Gradients, RasterError, RenderCamera, Rendered, backward, render};
 pub use splats::{Group, Splats};
+pub use tensors::{RasterSettings, SplatTensors};

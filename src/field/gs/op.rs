@@ -31,19 +31,15 @@ use burn::backend::autodiff::grads::Gradients as AutodiffGradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
-use burn::backend::{Backend, DispatchDevice, Flex, backend_extension};
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::backend::{Backend, Flex, backend_extension};
+use burn::tensor::{Tensor, TensorData};
 
-use super::raster::{self, Gradients, RenderCamera, Rendered};
-use super::splats::{Group, Splats};
-
-/// What the rasteriser needs besides the splats.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RasterSettings {
-    pub camera: RenderCamera,
-    pub sh_degree: u32,
-    pub background: [f32; 3],
-}
+use super::raster::{self, Gradients, Rendered};
+use super::splats::Splats;
+use super::tensors::{RasterSettings, SplatTensors};
+#[cfg(feature = "gpu")]
+use crate::compute::tensors::is_cube;
+use crate::compute::tensors::flex_values;
 
 /// The rasteriser as a burn backend extension (see the module header).
 #[backend_extension(Flex, Autodiff)]
@@ -61,22 +57,6 @@ pub trait SplatRasterOps: Backend {
         probe: FloatTensor<Self>,
         settings: RasterSettings,
     ) -> FloatTensor<Self>;
-}
-
-/// The values of a tensor this crate built (always f32; anything else is a programming error,
-/// not bad user input), for the CPU kernels and for reading gradients back.
-pub(crate) fn data_values(data: TensorData) -> Vec<f32> {
-    data.convert::<f32>()
-        .try_into_vec::<f32>()
-        .expect("the crate's tensors are f32")
-}
-
-pub(crate) fn flex_values(t: FlexTensor) -> Vec<f32> {
-    data_values(t.into_data())
-}
-
-pub(crate) fn tensor_values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    data_values(t.into_data())
 }
 
 fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FlexTensor {
@@ -222,95 +202,10 @@ impl<C: CheckpointStrategy> SplatRasterOps for Autodiff<Flex, C> {
     }
 }
 
-/// A splat set as burn tensors, one per parameter group (shapes as in
-/// [`SplatRasterOps::rasterize_splats`]), plus the densification probe.
-#[derive(Clone, Debug)]
-pub struct SplatTensors {
-    pub means: Tensor<2>,
-    pub log_scales: Tensor<2>,
-    pub quats: Tensor<2>,
-    pub opacity_logits: Tensor<1>,
-    pub sh_dc: Tensor<2>,
-    pub sh_rest: Tensor<2>,
-    pub probe: Tensor<2>,
-}
-
-/// The op was called on a device it has no kernels for.
-#[derive(Debug, thiserror::Error)]
-#[error(
-    "the splat rasteriser runs on burn's flex (CPU) backend and, built with `--features gpu`, on \
-     its Cube (wgpu) one; device {device} has no kernels for it"
-)]
-pub struct UnsupportedDevice {
-    pub device: String,
-}
-
 impl SplatTensors {
-    /// Copies `splats` onto `device`. With `track_gradients` every group (and the probe)
-    /// becomes an autodiff leaf whose gradient `backward` fills.
-    pub fn from_splats(
-        splats: &Splats,
-        device: &Device,
-        track_gradients: bool,
-    ) -> Result<Self, UnsupportedDevice> {
-        check_device(device)?;
-        let n = splats.len();
-        let device = if track_gradients {
-            device.clone().autodiff()
-        } else {
-            device.clone()
-        };
-        let leaf2 = |values: Vec<f32>, cols: usize| {
-            let t = Tensor::<2>::from_data(TensorData::new(values, [n, cols]), &device);
-            if track_gradients { t.require_grad() } else { t }
-        };
-        let opacity = Tensor::<1>::from_data(
-            TensorData::new(splats.group(Group::OpacityLogits).to_vec(), [n]),
-            &device,
-        );
-        Ok(Self {
-            means: leaf2(splats.group(Group::Means).to_vec(), 3),
-            log_scales: leaf2(splats.group(Group::LogScales).to_vec(), 3),
-            quats: leaf2(splats.group(Group::Quats).to_vec(), 4),
-            opacity_logits: if track_gradients {
-                opacity.require_grad()
-            } else {
-                opacity
-            },
-            sh_dc: leaf2(splats.group(Group::ShDc).to_vec(), 3),
-            sh_rest: leaf2(splats.group(Group::ShRest).to_vec(), Group::ShRest.stride()),
-            probe: leaf2(vec![0.0; n * 2], 2),
-        })
-    }
-
-    /// After `backward()`: every group's gradient (zeros for a leaf that got none) and the
-    /// probe's densification statistics, in the rasteriser's own layout.
-    pub fn gradients(&self, grads: &burn::tensor::Gradients) -> Gradients {
-        let n = self.means.dims()[0];
-        let read = |g: Option<Tensor<2>>, width: usize| {
-            g.map(tensor_values).unwrap_or_else(|| vec![0.0; n * width])
-        };
-        let probe = read(self.probe.grad(grads), 2);
-        Gradients {
-            data: [
-                read(self.means.grad(grads), 3),
-                read(self.log_scales.grad(grads), 3),
-                read(self.quats.grad(grads), 4),
-                self.opacity_logits
-                    .grad(grads)
-                    .map(tensor_values)
-                    .unwrap_or_else(|| vec![0.0; n]),
-                read(self.sh_dc.grad(grads), 3),
-                read(self.sh_rest.grad(grads), Group::ShRest.stride()),
-            ],
-            mean2d_norm: probe.iter().step_by(2).copied().collect(),
-            visible: probe.iter().skip(1).step_by(2).map(|&r| r > 0.0).collect(),
-            radius2d: probe.iter().skip(1).step_by(2).copied().collect(),
-        }
-    }
-
-    /// Renders through the custom op: `[H, W, 3]`, differentiable when the inputs track
-    /// gradients.
+    /// Renders through the custom op, or the GPU projection and kernels on a Cube device:
+    /// `[H, W, 3]`, differentiable when the inputs track gradients. Written here, not beside the
+    /// type in `tensors`, so that the front file imports neither implementation.
     pub fn render(&self, settings: &RasterSettings) -> Tensor<3> {
         #[cfg(feature = "gpu")]
         if is_cube(&self.means.device()) {
@@ -327,32 +222,6 @@ impl SplatTensors {
             settings.clone(),
         );
         Tensor::<3>::from_dispatch(out)
-    }
-}
-
-/// Whether `device` (with or without autodiff) is burn's Cube (wgpu) backend.
-#[cfg(feature = "gpu")]
-pub(crate) fn is_cube(device: &Device) -> bool {
-    matches!(
-        device.clone().inner().as_dispatch(),
-        DispatchDevice::Cube(_)
-    )
-}
-
-/// Whether the custom ops have kernels for `device`: flex and, built with `gpu`, Cube.
-pub fn check_device(device: &Device) -> Result<(), UnsupportedDevice> {
-    let supported = match device.as_dispatch() {
-        DispatchDevice::Flex(_) => true,
-        #[cfg(feature = "gpu")]
-        DispatchDevice::Cube(_) => true,
-        _ => false,
-    };
-    if supported {
-        Ok(())
-    } else {
-        Err(UnsupportedDevice {
-            device: format!("{device:?}"),
-        })
     }
 }
 

@@ -32,13 +32,11 @@ use burn::backend::{Backend, backend_extension};
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Bool, Tensor};
 
-use super::op::{RasterSettings, SplatTensors};
+use super::tensors::{RasterSettings, SplatTensors};
 use super::raster_gpu::{self, ForwardState, Frame, ScreenSplats};
 use super::sh;
 
-const ALPHA_MIN: f32 = 1.0 / 255.0;
-const LOW_PASS: f32 = 0.3;
-const NEAR: f32 = 0.01;
+use super::constants::{ALPHA_MIN, FRUSTUM_MARGIN, LOW_PASS, NEAR};
 
 /// What the screen-space rasteriser needs besides the splats.
 #[derive(Clone, Debug, PartialEq)]
@@ -249,8 +247,8 @@ pub fn project(t: &SplatTensors, settings: &RasterSettings) -> Screen {
 
     // The Jacobian at the position clamped to the field of view widened by 30 %.
     let (wf, hf) = (cam.width as f32, cam.height as f32);
-    let margin_x = 0.3 * 0.5 * wf / cam.fx;
-    let margin_y = 0.3 * 0.5 * hf / cam.fy;
+    let margin_x = FRUSTUM_MARGIN * 0.5 * wf / cam.fx;
+    let margin_y = FRUSTUM_MARGIN * 0.5 * hf / cam.fy;
     let x = p_cam[0].clone() / z.clone();
     let y = p_cam[1].clone() / z.clone();
     let tx = x.clamp(

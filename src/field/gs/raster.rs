@@ -24,12 +24,8 @@ use super::sh;
 use super::splats::{Group, Splats, sigmoid};
 use crate::scene::{Camera, Pose};
 
-pub const TILE: usize = 16;
-const ALPHA_MAX: f32 = 0.99;
-const ALPHA_MIN: f32 = 1.0 / 255.0;
-const T_MIN: f32 = 1e-4;
-const LOW_PASS: f32 = 0.3;
-const NEAR: f32 = 0.01;
+pub use super::constants::TILE;
+use super::constants::{ALPHA_MAX, ALPHA_MIN, FRUSTUM_MARGIN, LOW_PASS, NEAR, T_MIN};
 
 #[derive(Debug, thiserror::Error)]
 pub enum RasterError {
@@ -269,8 +265,8 @@ fn project_parts(splats: &Splats, i: usize, cam: &RenderCamera) -> Option<Projec
     // Clamp the projected position used in the Jacobian to the field of view widened by 30 %
     // of its half-width, as 3DGS does, so splats far outside the image get no huge footprints.
     let (wf, hf) = (cam.width as f32, cam.height as f32);
-    let margin_x = 0.3 * 0.5 * wf / cam.fx;
-    let margin_y = 0.3 * 0.5 * hf / cam.fy;
+    let margin_x = FRUSTUM_MARGIN * 0.5 * wf / cam.fx;
+    let margin_y = FRUSTUM_MARGIN * 0.5 * hf / cam.fy;
     let (x, y, z) = (p_cam[0] / p_cam[2], p_cam[1] / p_cam[2], p_cam[2]);
     let tx = x.clamp(
         -cam.cx / cam.fx - margin_x,

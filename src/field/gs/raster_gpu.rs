@@ -31,15 +31,14 @@ use burn_cubecl::kernel::into_contiguous;
 use burn_cubecl::ops::numeric::{empty_device_dtype, zeros_client};
 use burn_cubecl::tensor::CubeTensor;
 
-use crate::field::cube::{AtomicAddF32, CasAdd, NativeAdd, native_float_atomics, upload};
+use crate::compute::cube::{AtomicAddF32, CasAdd, NativeAdd, native_float_atomics, upload};
 use crate::field::gs::sort_gpu::{
     bits_below, exclusive_scan, linear, radix_sort_pairs, u32_tensor,
 };
 
-const TILE: u32 = 16;
-const ALPHA_MAX: f32 = 0.99;
-const ALPHA_MIN: f32 = 1.0 / 255.0;
-const T_MIN: f32 = 1e-4;
+use super::constants::{ALPHA_MAX, ALPHA_MIN, T_MIN};
+/// The tile side as the kernels index with it.
+const TILE: u32 = super::constants::TILE as u32;
 /// Splats a forward tile loads into shared memory at a time: one per thread.
 const BATCH: usize = (TILE * TILE) as usize;
 /// Screen-space gradient entries per splat: mean (2), conic (3), colour (3), opacity (1).

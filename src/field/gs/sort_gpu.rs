@@ -297,7 +297,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     fn cube_device() -> burn_cubecl::CubeDevice {
-        let device = crate::device::test_gpu("radix sort");
+        let device = crate::compute::test_gpu("radix sort");
         let burn::backend::DispatchDevice::Cube(cube) = device.as_dispatch() else {
             panic!("not a cube device: {device:?}");
         };
@@ -330,7 +330,7 @@ mod tests {
                 })
                 .collect();
             let values: Vec<u32> = (0..len as u32).collect();
-            let upload = |v: &[u32]| crate::field::cube::upload(&client, &device, [len], v);
+            let upload = |v: &[u32]| crate::compute::cube::upload(&client, &device, [len], v);
             let (sorted_keys, sorted_values) =
                 radix_sort_pairs(upload(&keys), upload(&values), len, bits);
             let mut expected: Vec<(u32, u32)> = keys.iter().copied().zip(values).collect();
@@ -357,7 +357,7 @@ mod tests {
         let device = cube_device();
         let client = device.client();
         let counts: Vec<u32> = (0..1000u32).map(|i| i % 7).collect();
-        let t = crate::field::cube::upload(&client, &device, [counts.len()], &counts);
+        let t = crate::compute::cube::upload(&client, &device, [counts.len()], &counts);
         let (offsets, total) = exclusive_scan(&t, counts.len());
         let mut running = 0;
         let expected: Vec<u32> = counts

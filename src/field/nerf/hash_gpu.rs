@@ -27,7 +27,7 @@ use burn_cubecl::ops::numeric::{empty_device_dtype, zeros_client};
 use burn_cubecl::tensor::CubeTensor;
 
 use super::hash::{GridLayout, PRIMES};
-use crate::field::cube::{AtomicAddF32, CasAdd, NativeAdd, native_float_atomics, upload};
+use crate::compute::cube::{AtomicAddF32, CasAdd, NativeAdd, native_float_atomics, upload};
 
 /// Points whose `(point, level)` threads one launch covers at most; larger batches launch
 /// again, so the grid's cube count stays within every adapter's dispatch limit.
@@ -340,12 +340,12 @@ mod tests {
     use burn::tensor::{Tensor, TensorData};
     use rand::{Rng, SeedableRng};
 
-    use crate::field::gs::op::tensor_values;
+    use crate::compute::tensor_values;
     use crate::field::nerf::hash::{self, GridLayout, GridSpec};
     use crate::field::nerf::op;
 
     fn gpu() -> burn::tensor::Device {
-        crate::device::test_gpu("hash encoding")
+        crate::compute::test_gpu("hash encoding")
     }
 
     /// Dense coarse levels and hashed fine ones, 2 features, as the NeRF's grids.

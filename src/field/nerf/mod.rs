@@ -166,5 +166,5 @@ pub enum NerfError {
     )]
     CameraModel { view: String, model: String },
     #[error(transparent)]
-    Device(#[from] crate::field::gs::op::UnsupportedDevice),
+    Device(#[from] crate::compute::UnsupportedDevice),
 }

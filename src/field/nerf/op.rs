@@ -21,7 +21,7 @@ use burn::backend::{Backend, Flex, backend_extension};
 use burn::tensor::{Tensor, TensorData};
 
 use super::hash::{self, GridLayout};
-use crate::field::gs::op::flex_values;
+use crate::compute::tensors::flex_values;
 
 /// The hash encoding as a burn backend extension (see the module header).
 #[backend_extension(Flex, Cube: cfg(feature = "gpu"), Autodiff)]
@@ -176,12 +176,11 @@ pub fn encode(table: Tensor<1>, positions: Tensor<2>, layout: &Arc<GridLayout>) 
 
 /// The op has kernels on the same devices as the splat rasteriser: flex and, built with `gpu`,
 /// Cube.
-pub use crate::field::gs::op::check_device;
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::field::gs::op::tensor_values;
+    use crate::compute::tensor_values;
     use crate::field::nerf::hash::GridSpec;
     use burn::tensor::Device;
     use rand::{Rng, SeedableRng};

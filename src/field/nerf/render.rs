@@ -12,7 +12,7 @@ use super::field::{Architecture, FieldTensors, SH_DIM, sh_encoding};
 use super::model::NerfModel;
 use super::sampler::{self, Bins};
 use super::{NerfConfig, NerfError, volume};
-use crate::field::gs::op::tensor_values;
+use crate::compute::tensor_values;
 use crate::image::RgbImage;
 use crate::scene::{Camera, Pose};
 
@@ -141,7 +141,7 @@ pub fn render_image(
     device: &Device,
 ) -> Result<RgbImage, NerfError> {
     check_camera(camera, "render")?;
-    super::op::check_device(device)?;
+    crate::compute::check_device(device)?;
     let cfg = &model.config;
     let tensors = FieldTensors::new(&model.arch, &model.params, device, |_| false);
     let anneal = sampler::anneal(model.steps, cfg.anneal_slope, cfg.anneal_steps);

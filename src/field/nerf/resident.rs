@@ -13,7 +13,7 @@
 use burn::tensor::{Device, Tensor, TensorData};
 
 use super::model::AdamState;
-use crate::field::gs::op::tensor_values;
+use crate::compute::tensor_values;
 use crate::train::adam::{BETA1, BETA2};
 
 pub struct ResidentParams {

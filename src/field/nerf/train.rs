@@ -26,7 +26,7 @@ use super::render::{self, Rays};
 use super::resident::ResidentParams;
 use super::sampler::{self, SceneNorm};
 use super::{NerfConfig, NerfError, volume};
-use crate::field::gs::op::tensor_values;
+use crate::compute::tensor_values;
 use crate::train::loss::psnr_from_mse;
 use crate::train::{TrainInput, TrainOptions, adam};
 
@@ -165,7 +165,7 @@ pub fn train_nerf(
     }
     let pool = pool(input)?;
     let device = opts.device.device.clone();
-    super::op::check_device(&device).map_err(NerfError::from)?;
+    crate::compute::check_device(&device).map_err(NerfError::from)?;
     let ad = device.clone().autodiff();
     let num_images = input.views.len();
     let arch = Architecture::new(cfg, num_images)?;

@@ -106,7 +106,7 @@ pub fn distortion(weights: Tensor<2>, bins: &Bins) -> Tensor<1> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::field::gs::op::tensor_values;
+    use crate::compute::tensor_values;
     use rand::{Rng, SeedableRng};
 
     #[test]

@@ -1,7 +1,7 @@
 //! The op against the rasteriser it wraps, and the whole chain (op → burn loss) against
 //! central finite differences.
 
-use super::tensor_values as values;
+use crate::compute::tensor_values as values;
 use super::*;
 use crate::field::gs::raster::tests::{smooth_scene, test_camera};
 use crate::field::gs::sh;

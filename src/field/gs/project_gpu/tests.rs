@@ -5,14 +5,15 @@
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::{Rng, SeedableRng};
 
-use crate::field::gs::op::{RasterSettings, SplatTensors, tensor_values};
+use crate::compute::tensor_values;
+use crate::field::gs::tensors::{RasterSettings, SplatTensors};
 use crate::field::gs::raster::tests::{random_splats, test_camera};
 use crate::field::gs::raster::{self, RenderCamera};
 use crate::field::gs::sh;
 use crate::field::gs::splats::{Group, SplatInit, Splats, logit};
 
 fn gpu() -> Device {
-    crate::device::test_gpu("splat rasteriser")
+    crate::compute::test_gpu("splat rasteriser")
 }
 
 /// A camera whose image is no multiple of the tile size.
@@ -169,7 +170,7 @@ fn both_atomic_adds_give_the_same_screen_gradients() {
     };
     let client = cube.client();
     let upload = |values: Vec<f32>, shape: Vec<usize>| {
-        crate::field::cube::upload(&client, cube, shape, &values)
+        crate::compute::cube::upload(&client, cube, shape, &values)
     };
     let n = splats.len();
     let on_screen = raster_gpu::ScreenSplats::new(
@@ -186,7 +187,7 @@ fn both_atomic_adds_give_the_same_screen_gradients() {
         .map(|_| rng.random_range(-1.0..1.0))
         .collect();
     let d_image = upload(weights, vec![frame.height, frame.width, 3]);
-    let native_available = crate::field::cube::native_float_atomics(&on_screen.aux.client);
+    let native_available = crate::compute::cube::native_float_atomics(&on_screen.aux.client);
     eprintln!("adapter adds f32 atomically: {native_available}");
     let run = |native: bool| {
         let g = raster_gpu::backward_with(&on_screen, &fwd, d_image.clone(), native);

@@ -7,8 +7,9 @@
 
 use rayon::prelude::*;
 
-use super::{Mask, RgbImage};
-use crate::geometry::Homography;
+use super::Homography;
+use crate::image::sample::sample_bilinear;
+use crate::image::{Mask, RgbImage};
 
 /// Warps `src` into a `width × height` image through `h_src_to_dst`. Returns the warped image and
 /// the mask of destination pixels whose preimage lies inside `src` (the others are black). A
@@ -74,29 +75,6 @@ pub fn warp_mask(src: &Mask, h_src_to_dst: &Homography, width: u32, height: u32)
 fn source_point(inverse: &Homography, x: usize, y: usize, sw: u32, sh: u32) -> Option<(f64, f64)> {
     let (sx, sy) = inverse.apply(x as f64 + 0.5, y as f64 + 0.5)?;
     (sx >= 0.0 && sy >= 0.0 && sx < sw as f64 && sy < sh as f64).then_some((sx, sy))
-}
-
-/// Bilinear sample at pixel-index coordinates (pixel (i, j)'s value sits at (i, j)), clamping at
-/// the borders so the half pixel around the edge repeats the edge value.
-pub fn sample_bilinear(img: &RgbImage, fx: f64, fy: f64) -> [f32; 3] {
-    let (w, h) = (img.width() as i64, img.height() as i64);
-    let x0 = fx.floor();
-    let y0 = fy.floor();
-    let (tx, ty) = ((fx - x0) as f32, (fy - y0) as f32);
-    let clamp = |v: i64, hi: i64| v.clamp(0, hi - 1) as u32;
-    let (xa, xb) = (clamp(x0 as i64, w), clamp(x0 as i64 + 1, w));
-    let (ya, yb) = (clamp(y0 as i64, h), clamp(y0 as i64 + 1, h));
-    let p00 = img.get_pixel(xa, ya).0;
-    let p10 = img.get_pixel(xb, ya).0;
-    let p01 = img.get_pixel(xa, yb).0;
-    let p11 = img.get_pixel(xb, yb).0;
-    let mut out = [0.0f32; 3];
-    for c in 0..3 {
-        let top = p00[c] + (p10[c] - p00[c]) * tx;
-        let bottom = p01[c] + (p11[c] - p01[c]) * tx;
-        out[c] = top + (bottom - top) * ty;
-    }
-    out
 }
 
 #[cfg(test)]

@@ -1,15 +1,23 @@
-//! Which device a trainer runs on: the CPU (burn's flex backend) or a GPU (burn's CubeCL
-//! backend on wgpu, built with `--features gpu`).
+//! The device glue, in one place: which device a run uses (the CPU through burn's flex backend,
+//! or a GPU through burn's CubeCL backend on wgpu, built with `--features gpu`), the tensor
+//! read-back and device checks every custom op shares (`tensors`), and the CubeCL runtime
+//! helpers both fields' kernels use (`cube`).
 //!
 //! `auto` takes a hardware GPU when the build has the `gpu` feature and wgpu finds one, and the
 //! CPU otherwise: a software Vulkan driver such as Mesa's lavapipe runs the GPU kernels on the
 //! CPU several times slower than the CPU kernels, so `auto` never picks it; asking for `gpu`
 //! explicitly does (that is how the GPU kernels are tested on machines without a GPU). A
 //! trainer whose kernels have no GPU version says so instead of falling back behind the user's
-//! back when `gpu` was asked for. The choice and the adapter's name go into the run record.
+//! back when `gpu` was asked for; a build without the `gpu` feature asked for `gpu` says to rebuild with it. The choice and the adapter's name go into the run record.
 
 use burn::tensor::Device;
 use serde::Serialize;
+
+#[cfg(feature = "gpu")]
+pub mod cube;
+pub mod tensors;
+
+pub use tensors::{UnsupportedDevice, check_device, tensor_values};
 
 /// What the user asked for (`--device`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -37,8 +45,8 @@ pub struct ComputeDevice {
 #[derive(Debug, thiserror::Error)]
 pub enum DeviceError {
     #[error(
-        "--device gpu: this homer was built without the `gpu` feature; rebuild with \
-         `cargo build --release --features gpu` (it needs a Vulkan, Metal or DX12 driver at run time)"
+        "--device gpu: this homer was built without the gpu feature: rebuild with --features gpu \
+         (`cargo build --release --features gpu`; it needs a Vulkan, Metal or DX12 driver at run time)"
     )]
     NotBuilt,
     #[error(
@@ -46,8 +54,6 @@ pub enum DeviceError {
          (or Mesa's lavapipe, `mesa-vulkan-drivers`, to run the kernels on the CPU), or use --device cpu"
     )]
     NoAdapter { seen: String },
-    #[error("--device gpu: the {what} has no GPU kernels yet; use --device cpu")]
-    Unsupported { what: String },
     #[error("--device gpu: starting {adapter} failed: {reason}")]
     Init { adapter: String, reason: String },
 }
@@ -81,19 +87,12 @@ impl ComputeDevice {
     }
 }
 
-/// Resolves `request` for a trainer that `has_gpu_kernels` (or not, named `what`).
-pub fn select(
-    request: DeviceRequest,
-    has_gpu_kernels: bool,
-    what: &str,
-) -> Result<ComputeDevice, DeviceError> {
+/// Resolves `request`: every trainer and renderer of homer has GPU kernels, so `gpu` fails only
+/// where the build or the machine has none.
+pub fn select(request: DeviceRequest) -> Result<ComputeDevice, DeviceError> {
     match request {
         DeviceRequest::Cpu => Ok(ComputeDevice::cpu()),
-        DeviceRequest::Gpu if !has_gpu_kernels => Err(DeviceError::Unsupported {
-            what: what.to_string(),
-        }),
         DeviceRequest::Gpu => gpu::open(true),
-        DeviceRequest::Auto if !has_gpu_kernels => Ok(ComputeDevice::cpu()),
         DeviceRequest::Auto => match gpu::open(false) {
             Ok(device) => Ok(device),
             Err(DeviceError::NotBuilt | DeviceError::NoAdapter { .. }) => Ok(ComputeDevice::cpu()),
@@ -220,9 +219,12 @@ mod gpu {
 /// fail, rather than skip, without one.
 #[cfg(all(test, feature = "gpu"))]
 pub(crate) fn test_gpu(what: &str) -> Device {
-    select(DeviceRequest::Gpu, true, what)
-        .expect("the gpu tests need a wgpu adapter (lavapipe: apt-get install mesa-vulkan-drivers)")
-        .device
+    match select(DeviceRequest::Gpu) {
+        Ok(gpu) => gpu.device,
+        Err(e) => panic!(
+            "the {what} GPU tests need a wgpu adapter (lavapipe: apt-get install mesa-vulkan-drivers): {e}"
+        ),
+    }
 }
 
 #[cfg(test)]
@@ -231,27 +233,21 @@ mod tests {
 
     #[test]
     fn cpu_is_always_available_and_auto_never_fails() {
-        assert_eq!(select(DeviceRequest::Cpu, true, "x").unwrap().kind, "cpu");
-        assert_eq!(select(DeviceRequest::Auto, false, "x").unwrap().kind, "cpu");
+        assert_eq!(select(DeviceRequest::Cpu).unwrap().kind, "cpu");
         // Without a hardware GPU (or without the feature) auto is the CPU, never an error.
-        let auto = select(DeviceRequest::Auto, true, "x").unwrap();
+        let auto = select(DeviceRequest::Auto).unwrap();
         assert!(auto.kind == "cpu" || !auto.description.contains("Cpu"));
-    }
-
-    #[test]
-    fn asking_for_a_gpu_a_trainer_cannot_use_is_an_error() {
-        let e = select(DeviceRequest::Gpu, false, "some part").unwrap_err();
-        assert!(
-            e.to_string().contains("some part has no GPU kernels"),
-            "{e}"
-        );
     }
 
     #[cfg(not(feature = "gpu"))]
     #[test]
     fn asking_for_a_gpu_without_the_feature_says_how_to_build_it() {
-        let e = select(DeviceRequest::Gpu, true, "NeRF trainer").unwrap_err();
-        assert!(e.to_string().contains("--features gpu"), "{e}");
+        let e = select(DeviceRequest::Gpu).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("built without the gpu feature: rebuild with --features gpu"),
+            "{e}"
+        );
     }
 
     #[test]
