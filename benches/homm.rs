@@ -14,8 +14,8 @@ use homer::homm::{HommConfig, ObjectPrompt, Prompts, propagate_masks};
 use homer::models::matcher::Matcher;
 use homer::models::matcher_builtin::BuiltinMatcher;
 use homer::models::onnx::SessionOptions;
-use homer::models::select::build_segmenter;
 use homer::models::xfeat::{XFeatMatcher, XFeatParams};
+use homer::pipeline::models::build_segmenter;
 use homer::synth::{SynthConfig, generate};
 
 fn arg<T: std::str::FromStr>(name: &str, default: T) -> T {

@@ -9,8 +9,8 @@ use std::time::Instant;
 
 use homer::image::{Mask, RgbImage};
 use homer::inpaint::modes::{format_scores, score_modes};
-use homer::synth::planar::{PlanarParams, planar_scene};
 use homer::inpaint::{InpaintConfig, Inpainter, PatchMatchInpainter, ViewSet};
+use homer::synth::planar::{PlanarParams, planar_scene};
 
 fn textured(w: u32, h: u32) -> RgbImage {
     RgbImage::from_fn(w, h, |x, y| {

@@ -9,10 +9,10 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use homer::geometry::warp::{warp_mask, warp_rgb};
 use homer::geometry::{
     Homography, RansacParams, ShapeContextParams, estimate_homography, shape_context_distance,
 };
-use homer::geometry::warp::{warp_mask, warp_rgb};
 use homer::image::{Mask, RgbImage, load_rgb};
 use homer::models::matcher::Matcher;
 use homer::models::matcher_builtin::{BuiltinMatcher, testing::textured};

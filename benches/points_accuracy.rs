@@ -96,7 +96,7 @@ fn main() -> anyhow::Result<()> {
         "setting", "points", "track", "reproj", "near 2px", "median %", "p90 %", "s"
     );
     for (name, cfg) in settings {
-        let built = homer::models::build_points_matcher(&cfg, &config.homm, &session)?;
+        let built = homer::pipeline::models::build_points_matcher(&cfg, &config.homm, &session)?;
         let started = Instant::now();
         let out = triangulate_views(&views, built.matcher.as_ref(), &cfg, false)?;
         let seconds = started.elapsed().as_secs_f64();

@@ -6,8 +6,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 # The shared build directory (CI and the other scripts build there; a plain target/ would rebuild burn).
 source scripts/env.sh
-cargo build --quiet --bin homer
-bin="${CARGO_TARGET_DIR:-target}/debug/homer"
+# The featureless build, in its own directory (scripts/features.sh): the tests' GPU build stays.
+homer_cargo cpu build --quiet --bin homer
+bin="$(homer_bin cpu)"
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
 run() {

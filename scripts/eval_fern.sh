@@ -16,8 +16,8 @@ TIME_LIMIT=${TIME_LIMIT:-0}
 MAX_SPLATS=${MAX_SPLATS:-150000}
 CONFIG=${CONFIG:-configs/default.toml}
 DEVICE=${DEVICE:-auto}
-BIN=${HOMER:-${CARGO_TARGET_DIR:-target}/debug/homer}
-[ -x "$BIN" ] || cargo build --bin homer
+BIN=${HOMER:-$(homer_bin gpu)}
+[ -x "$BIN" ] || homer_cargo gpu build --bin homer
 start=$(date +%s)
 "$BIN" --config "$CONFIG" --set gs.time_limit_s="$TIME_LIMIT" --set gs.max_splats="$MAX_SPLATS" \
   train --backend gs --device "$DEVICE" --scene "$SCENE" --images images_8 --out "$OUT" --steps "$STEPS"

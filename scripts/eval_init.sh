@@ -14,8 +14,8 @@ STEPS=${STEPS:-600}
 MAX_SPLATS=${MAX_SPLATS:-30000}
 JOBS=${JOBS:-5}
 source scripts/env.sh
-BIN=${HOMER:-$CARGO_TARGET_DIR/debug/homer}
-[ -x "$BIN" ] || cargo build --bin homer
+BIN=${HOMER:-$(homer_bin gpu)}
+[ -x "$BIN" ] || homer_cargo gpu build --bin homer
 FERN="../shared/data/llff_fern --images images_8"
 DTU="../shared/data/dtu_scan24"
 runs=(

@@ -14,8 +14,8 @@ HEIGHT=${HEIGHT:-567}
 STEPS=${STEPS:-2000}
 JOBS=${JOBS:-2}
 source scripts/env.sh
-BIN=${HOMER:-$CARGO_TARGET_DIR/debug/homer}
-[ -x "$BIN" ] || cargo build --bin homer
+BIN=${HOMER:-$(homer_bin gpu)}
+[ -x "$BIN" ] || homer_cargo gpu build --bin homer
 mkdir -p "$OUT"
 for init in auto random; do
   rm -rf "$OUT/$init"

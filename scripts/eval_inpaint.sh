@@ -5,4 +5,6 @@
 # Uses the dev profile (the project's only profile). Usage: scripts/eval_inpaint.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo bench --profile dev --bench inpaint
+# The shared build directory's featureless build (scripts/features.sh): the tests' GPU build stays.
+source scripts/env.sh
+homer_cargo cpu bench --profile dev --bench inpaint

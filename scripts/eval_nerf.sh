@@ -16,8 +16,8 @@ STEPS=${STEPS:-2000}
 TIME_LIMIT=${TIME_LIMIT:-0}
 CONFIG=${CONFIG:-configs/fast.toml}
 SEED=${SEED:-0}
-BIN=${HOMER:-${CARGO_TARGET_DIR:-target}/debug/homer}
-[ -x "$BIN" ] || cargo build --bin homer
+BIN=${HOMER:-$(homer_bin gpu)}
+[ -x "$BIN" ] || homer_cargo gpu build --bin homer
 rm -rf "$OUT"
 case "$WHAT" in
   synth)

@@ -11,9 +11,10 @@ source scripts/env.sh
 DATA="${DATA:-$(cd .. && pwd)/shared/data}"
 scenes=("$@")
 [[ ${#scenes[@]} -gt 0 ]] || scenes=("$DATA/llff_fern" "$DATA/dtu_scan24")
-cargo build --profile dev --bench phantom --locked
+# The featureless build, in its own directory (scripts/features.sh): the tests' GPU build stays.
+homer_cargo cpu build --profile dev --bench phantom --locked
 for scene in "${scenes[@]}"; do
   # shellcheck disable=SC2086
-  cargo bench --profile dev --bench phantom --locked -- "$scene" ${PHANTOM_ARGS:-}
+  homer_cargo cpu bench --profile dev --bench phantom --locked -- "$scene" ${PHANTOM_ARGS:-}
   echo
 done

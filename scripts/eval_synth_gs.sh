@@ -11,8 +11,8 @@ source scripts/env.sh
 OUT=${1:-/tmp/homer_synth_gs}
 STEPS=${STEPS:-1500}
 SEED=${SEED:-0}
-BIN=${HOMER:-${CARGO_TARGET_DIR:-target}/debug/homer}
-[ -x "$BIN" ] || cargo build --bin homer
+BIN=${HOMER:-$(homer_bin gpu)}
+[ -x "$BIN" ] || homer_cargo gpu build --bin homer
 rm -rf "$OUT"
 "$BIN" synth --out "$OUT/scene" --objects 0 --seed "$SEED"
 start=$(date +%s)

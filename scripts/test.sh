@@ -11,11 +11,11 @@ export HOMER_REQUIRE_BROWSER=1
 # Likewise the LPIPS/FID reference tests: set-up fetched their weights.
 export HOMER_REQUIRE_METRIC_WEIGHTS=1
 # The GPU kernels (`--features gpu`) are built and checked wherever a Vulkan driver is installed
-# (set-up installs Mesa's lavapipe, which runs them on the CPU): one build covers every test.
-features=()
-if [ -z "${HOMER_NO_GPU:-}" ] && compgen -G "/usr/share/vulkan/icd.d/*.json" >/dev/null; then
-  features=(--features gpu)
-else
-  echo "test: no Vulkan driver (or HOMER_NO_GPU set): the GPU kernels are not built or tested" >&2
+# (set-up installs Mesa's lavapipe, which runs them on the CPU): one build covers every test. That build
+# is in $CARGO_TARGET_DIR (CI's cache); without a driver (or with HOMER_NO_GPU) the featureless one is in
+# $CARGO_TARGET_DIR/cpu (scripts/features.sh). The tests run their own build's binary (CARGO_BIN_EXE_homer).
+homer_test_features
+if [ "$homer_feature_set" != gpu ]; then
+  echo "test: $homer_feature_why: the GPU kernels are not built or tested (build in $(homer_target_dir cpu))" >&2
 fi
-cargo test --locked "${features[@]}" "$@"
+homer_cargo "$homer_feature_set" test --locked "$@"

@@ -2,9 +2,9 @@
 //! homography must explain the next view far better than no motion does, which is what HoMM's
 //! mask warping needs.
 
+use homer::geometry::warp::warp_rgb;
 use homer::geometry::{Homography, RansacParams, estimate_homography};
 use homer::image::RgbImage;
-use homer::geometry::warp::warp_rgb;
 use homer::models::matcher::Matcher;
 use homer::models::matcher_builtin::BuiltinMatcher;
 use homer::models::xfeat::XFeatMatcher;

@@ -3,8 +3,8 @@
 
 use homer::image::Mask;
 use homer::inpaint::modes::{Mode, format_scores, score_modes};
-use homer::synth::planar::{PlanarParams, planar_scene};
 use homer::inpaint::{InpaintConfig, PatchMatchInpainter, ViewSet};
+use homer::synth::planar::{PlanarParams, planar_scene};
 
 #[test]
 fn background_from_views_beats_invention_on_a_textured_plane() {

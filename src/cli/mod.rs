@@ -10,14 +10,12 @@ mod demo;
 mod eval;
 mod info;
 mod masks;
-mod pages;
 mod points;
 mod prompt;
 mod remove;
 mod render;
 mod synth;
 mod train;
-mod train_nerf;
 
 #[derive(Parser, Debug)]
 #[command(

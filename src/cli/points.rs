@@ -1,18 +1,16 @@
 //! `homer points`: the sparse points a splat run would start from, written as a standard PLY
 //! for inspection (`gs.init` decides: the scene's own, or triangulated by homer from matches
-//! between its training views). Also the hook `homer train` uses to choose its points.
+//! between its training views; `homer::pipeline::points` chooses, as for `homer train`).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
 
-use homer::config::Config;
-use homer::models::onnx::SessionOptions;
-use homer::points::{PointsOrigin, PosedImage, resolve_points, triangulates};
+use homer::pipeline::points::choose_points;
 use homer::report::RunReport;
 use homer::scene::{LoadOptions, Scene};
-use homer::train::{TrainInput, scene_input};
+use homer::train::scene_input;
 
 use super::CommonArgs;
 
@@ -50,53 +48,4 @@ pub fn run(common: &CommonArgs, args: PointsArgs) -> anyhow::Result<()> {
     report.write(&args.out.with_extension("json"))?;
     println!("{} -> {}", origin.describe(), args.out.display());
     Ok(())
-}
-
-/// Replaces `input.points` by the points `gs.init` asks for (triangulating, with a cache in
-/// `cache_dir`, when needed) and records where they came from.
-pub(super) fn choose_points(
-    config: &Config,
-    input: &mut TrainInput,
-    cache_dir: Option<&Path>,
-    report: &mut RunReport,
-) -> anyhow::Result<PointsOrigin> {
-    let session = SessionOptions {
-        library: config.homm.onnx_library.clone(),
-        threads: 0,
-    };
-    let scene_points = std::mem::take(&mut input.points);
-    let needs_matcher = triangulates(config.gs.init, !scene_points.is_empty());
-    let views: Vec<PosedImage> = input.views.iter().map(PosedImage::from).collect();
-    let mut matcher_choice = None;
-    let (points, origin) = report.stage("points", || -> anyhow::Result<_> {
-        // The matcher is only built when triangulation runs (XFeat loads weights); otherwise
-        // resolve_points never calls the stand-in.
-        let matcher: Box<dyn homer::models::matcher::Matcher> = if needs_matcher {
-            let built = homer::models::build_points_matcher(&config.points, &config.homm, &session)
-                .context("setting up the points matcher (points.matcher)")?;
-            built.choice.log();
-            matcher_choice = Some(built.choice);
-            built.matcher
-        } else {
-            Box::new(homer::models::matcher_builtin::BuiltinMatcher::new(
-                config.homm.builtin_matcher.clone(),
-            ))
-        };
-        Ok(resolve_points(
-            config.gs.init,
-            scene_points,
-            &views,
-            matcher.as_ref(),
-            &config.points,
-            cache_dir,
-            true,
-        )?)
-    })?;
-    input.points = points;
-    if let Some(choice) = matcher_choice {
-        report.metric("points_matcher", &choice);
-    }
-    tracing::info!("initial points: {}", origin.describe());
-    report.metric("points", &origin);
-    Ok(origin)
 }

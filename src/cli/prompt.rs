@@ -1,8 +1,7 @@
 //! `homer prompt`: a local web page to mark the objects to remove on one view, see the masks as
-//! one clicks, propagate them and run the removal (see `homer::serve`). This file only builds
-//! what the server borrows: the configured segmenter and matcher (the same `make_*` functions
-//! `homer masks` uses) and a removal that is `homer remove`'s own function, so the page writes
-//! exactly what the command would.
+//! one clicks, propagate them and run the removal (see `homer::serve`). The server borrows the
+//! models the pipeline's factories build for the configuration (as `homer masks` does) and runs
+//! `homer remove`'s own function, so the page writes exactly what the command would.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -11,16 +10,7 @@ use std::sync::atomic::AtomicBool;
 use anyhow::Context;
 use clap::Args;
 
-use homer::homm::Prompts;
-use homer::image::RgbImage;
-use homer::models::onnx::SessionOptions;
-use homer::report::RunReport;
-use homer::serve::{
-    JobProgress, Listener, Models, RemoveOutcome, Remover, ServeOptions, Workspace,
-    WorkspaceOptions,
-};
-
-use super::masks::{self, mask_file_name};
+use homer::serve::{Listener, Models, ServeOptions, Workspace, WorkspaceOptions};
 
 #[derive(Args, Debug)]
 pub struct PromptArgs {
@@ -51,12 +41,7 @@ pub struct PromptArgs {
 
 pub fn run(common: &super::CommonArgs, args: PromptArgs) -> anyhow::Result<()> {
     let config = common.load_config(&[])?;
-    let session = SessionOptions {
-        library: config.homm.onnx_library.clone(),
-        threads: 0,
-    };
-    let matcher = masks::make_matcher(&config.homm, &session)?;
-    let segmenter = masks::make_segmenter(&config.homm, &session)?.segmenter;
+    let models = Models::from_config(&config)?;
     let out = args.out.clone().unwrap_or_else(|| default_out(&args.scene));
     let workspace = Workspace::load(
         &args.scene,
@@ -68,14 +53,6 @@ pub fn run(common: &super::CommonArgs, args: PromptArgs) -> anyhow::Result<()> {
         },
     )
     .with_context(|| format!("setting up the page for {}", args.scene.display()))?;
-    let models = Models {
-        segmenter,
-        matcher,
-        homm: config.homm.clone(),
-        remover: Box::new(CliRemover {
-            config: config.clone(),
-        }),
-    };
     let listener = Listener::bind(&args.host, args.port)?;
     if !listener.local_addr().ip().is_loopback() {
         tracing::warn!(
@@ -112,61 +89,4 @@ fn default_out(scene: &Path) -> PathBuf {
         .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
         .unwrap_or_else(|| "scene".into());
     PathBuf::from("out").join(format!("prompt-{name}"))
-}
-
-/// `homer remove` for the page.
-struct CliRemover {
-    config: homer::config::Config,
-}
-
-impl Remover for CliRemover {
-    fn remove(
-        &self,
-        images: &[RgbImage],
-        names: &[String],
-        prompts: &Prompts,
-        out: &Path,
-        progress: &JobProgress,
-    ) -> Result<RemoveOutcome, Box<dyn std::error::Error + Send + Sync>> {
-        Ok(remove(&self.config, images, names, prompts, out, progress)?)
-    }
-}
-
-/// `homer remove` for the page: the same function and outputs (OUT/inpainted, OUT/masks,
-/// OUT/report.json).
-fn remove(
-    config: &homer::config::Config,
-    images: &[RgbImage],
-    names: &[String],
-    prompts: &Prompts,
-    out: &Path,
-    progress: &JobProgress,
-) -> anyhow::Result<RemoveOutcome> {
-    let mut report = RunReport::new("remove", config);
-    report.metric("started_from", "homer prompt");
-    progress.phase(&format!(
-        "removing from {} views: masks (HoMM), then inpainting",
-        names.len()
-    ));
-    let removal =
-        super::remove::remove_and_write(config, images, names, prompts, out, &mut report)?;
-    progress.phase("writing the report");
-    report.write(&out.join("report.json"))?;
-    let inpainted = removal
-        .masks
-        .view_names
-        .iter()
-        .map(|n| (n.clone(), Path::new("inpainted").join(mask_file_name(n))))
-        .collect();
-    Ok(RemoveOutcome {
-        inpainted,
-        report: Some(PathBuf::from("report.json")),
-        message: format!(
-            "{} views → {} (masks {:.1} s, inpainting {:.1} s)",
-            names.len(),
-            out.display(),
-            removal.masks_seconds,
-            removal.inpaint_seconds
-        ),
-    })
 }

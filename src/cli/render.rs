@@ -9,10 +9,10 @@ use clap::Args;
 
 use homer::field::gs::ply;
 use homer::field::nerf::model::{NerfModel, is_nerf_file};
-use homer::scene::{LoadOptions, Scene, Split};
+use homer::pipeline::render::{Job, Model, path_jobs, render_jobs, scene_test_jobs};
+use homer::scene::{LoadOptions, Scene};
 
 use super::CommonArgs;
-use super::train::render_name;
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
@@ -34,77 +34,13 @@ pub struct RenderArgs {
     pub device: homer::compute::DeviceRequest,
 }
 
-/// A frame to render: file name, camera, pose.
-pub(super) type Job = (String, homer::scene::Camera, homer::scene::Pose);
-
-/// `frames` frames along the path through all views (in name order), named `frame_NNNNN.png`.
-pub(super) fn path_jobs(scene: &Scene, frames: usize) -> anyhow::Result<Vec<Job>> {
-    let first = scene.views.first().context("the scene has no views")?;
-    let camera = scene.camera(first).clone();
-    let poses: Vec<_> = scene.views.iter().map(|v| v.cam_to_world).collect();
-    Ok(homer::render::camera_path(&poses, frames)
-        .into_iter()
-        .enumerate()
-        .map(|(i, p)| (format!("frame_{i:05}.png"), camera.clone(), p))
-        .collect())
-}
-
-/// A trained model of either backend.
-pub(super) enum Model {
-    /// The splats, their SH degree and the device they render on.
-    Splats(homer::field::gs::splats::Splats, u32, burn::tensor::Device),
-    /// The model and the device it renders on.
-    Nerf(Box<NerfModel>, burn::tensor::Device),
-}
-
-/// One frame of a model for a camera and pose.
-type RenderFrame<'a> = Box<
-    dyn Fn(&homer::scene::Camera, &homer::scene::Pose) -> anyhow::Result<homer::image::RgbImage>
-        + 'a,
->;
-
-/// Renders every job into `out` (with a progress bar) and returns the frames.
-pub(super) fn render_jobs(
-    model: &Model,
-    jobs: &[Job],
-    background: [f32; 3],
-    out: &std::path::Path,
-) -> anyhow::Result<Vec<homer::image::RgbImage>> {
-    homer::fsutil::ensure_dir(out)?;
-    let bar = homer::progress::bar(jobs.len() as u64, "render");
-    let mut frames = Vec::with_capacity(jobs.len());
-    // Splats are uploaded to their device once, for every frame.
-    let splat_renderer;
-    let render: RenderFrame = match model {
-        Model::Splats(splats, degree, device) => {
-            splat_renderer = homer::train::SplatRenderer::new(splats, *degree, device);
-            Box::new(|camera, pose| Ok(splat_renderer.render(camera, pose, background)?))
-        }
-        Model::Nerf(nerf, device) => Box::new(move |camera, pose| {
-            Ok(homer::field::nerf::render::render_image(
-                nerf, camera, pose, device,
-            )?)
-        }),
-    };
-    for (name, camera, pose) in jobs {
-        let img = render(camera, pose).with_context(|| format!("rendering {name}"))?;
-        homer::image::save_rgb(&img, &out.join(name))?;
-        frames.push(img);
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    Ok(frames)
-}
-
 pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
     let config = common.load_config(&[])?;
+    let device = homer::compute::select(args.device)?;
+    tracing::info!("rendering on {}", device.description);
     let model = if is_nerf_file(&args.model) {
-        let device = homer::compute::select(args.device)?;
-        tracing::info!("rendering on {}", device.description);
         Model::Nerf(Box::new(NerfModel::load(&args.model)?), device.device)
     } else {
-        let device = homer::compute::select(args.device)?;
-        tracing::info!("rendering on {}", device.description);
         let (splats, degree) =
             ply::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
         Model::Splats(splats, degree, device.device)
@@ -119,18 +55,7 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
     homer::fsutil::ensure_dir(&args.out)?;
     let jobs: Vec<Job> = match args.path {
         Some(frames) => path_jobs(&scene, frames)?,
-        None => scene
-            .views
-            .iter()
-            .filter(|v| v.split == Split::Test)
-            .map(|v| {
-                (
-                    render_name(&v.name),
-                    scene.camera(v).clone(),
-                    v.cam_to_world,
-                )
-            })
-            .collect(),
+        None => scene_test_jobs(&scene),
     };
     let frames = render_jobs(&model, &jobs, config.gs.background, &args.out)?;
     if args.path.is_some() {

@@ -46,7 +46,9 @@ pub struct ComputeDevice {
 pub enum DeviceError {
     #[error(
         "--device gpu: this homer was built without the gpu feature: rebuild with --features gpu \
-         (`cargo build --release --features gpu`; it needs a Vulkan, Metal or DX12 driver at run time)"
+         (`cargo build --features gpu --bin homer`; scripts/demo.sh does so itself where a hardware \
+         GPU has a Vulkan driver, or with HOMER_GPU=1); it needs a Vulkan, Metal or DX12 driver at \
+         run time"
     )]
     NotBuilt,
     #[error(

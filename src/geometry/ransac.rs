@@ -12,10 +12,10 @@ use rand::SeedableRng;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
+use super::Match;
 use super::homography::{
     Homography, dlt_normalised, hartley_normalisation, matrix_conditioning, transform_points,
 };
-use super::Match;
 
 /// RANSAC settings (config section values of the HoMM stage).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

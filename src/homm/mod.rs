@@ -30,7 +30,7 @@ use crate::models::segment_builtin::BuiltinSegmenterConfig;
 
 pub use anchor::{AnchorConfig, AnchorResult};
 pub use prompts::{ObjectPrompt, PromptError, Prompts};
-pub use propagate::propagate_masks;
+pub use propagate::{SourceMask, propagate_masks, segment_source};
 
 /// Which segmenter HoMM uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]

@@ -8,11 +8,57 @@ use super::anchor;
 use super::{
     HommConfig, HommError, HomographyStatus, MaskPropagation, ObjectStatus, Prompts, ViewStatus,
 };
-use crate::geometry::{Homography, estimate_homography};
 use crate::geometry::warp::warp_mask;
+use crate::geometry::{Homography, estimate_homography};
 use crate::image::{Mask, RgbImage};
 use crate::models::matcher::Matcher;
-use crate::models::segmenter::Segmenter;
+use crate::models::segmenter::{PreparedImage, SegmentError, Segmenter};
+
+/// One object's mask on the source view.
+#[derive(Clone, Debug)]
+pub struct SourceMask {
+    pub mask: Mask,
+    /// The segmenter gave nothing; the marked region (box or polygon) stands in.
+    pub fallback: bool,
+}
+
+/// HoMM's first step, on the source view already prepared for the segmenter: each object from
+/// its own box, polygon and points, with the keep points and the *other* objects' points as
+/// negatives, and the marked region where the segmenter returns nothing. The prompt page's
+/// overlay calls this too, so what a person sees while clicking is what propagation starts from.
+pub fn segment_source(
+    prepared: &dyn PreparedImage,
+    prompts: &Prompts,
+    w: u32,
+    h: u32,
+) -> Result<Vec<SourceMask>, SegmentError> {
+    let mut out = Vec::with_capacity(prompts.objects.len());
+    for obj in 0..prompts.objects.len() {
+        let mut prompt = prompts.segment_prompt(obj, w, h);
+        // The other objects' points lie on other objects: they tell this object where it ends,
+        // which matters where a box overlaps a neighbour.
+        for (other, o) in prompts.objects.iter().enumerate() {
+            if other != obj {
+                prompt
+                    .negative
+                    .extend(o.points.iter().map(|p| [p[0] as f32, p[1] as f32]));
+            }
+        }
+        let m = prepared.segment(&prompt)?;
+        out.push(if m.is_empty() {
+            SourceMask {
+                mask: prompts.marked_region(obj, w, h),
+                fallback: true,
+            }
+        } else {
+            SourceMask {
+                mask: m,
+                fallback: false,
+            }
+        });
+    }
+    Ok(out)
+}
 
 /// One pair's fit: the homography (if good enough) and how it went.
 struct PairFit {
@@ -215,28 +261,14 @@ pub fn propagate_masks(
         .prepare(&images[source])
         .map_err(seg_err(source))?;
     let mut source_status = Vec::with_capacity(k);
-    for obj in 0..k {
-        let mut prompt = prompts.segment_prompt(obj, w, h);
-        // The other objects' points lie on other objects: they tell this object where it ends,
-        // which matters where a box overlaps a neighbour.
-        for (other, o) in prompts.objects.iter().enumerate() {
-            if other != obj {
-                prompt
-                    .negative
-                    .extend(o.points.iter().map(|p| [p[0] as f32, p[1] as f32]));
-            }
-        }
-        let m = prepared.segment(&prompt).map_err(seg_err(source))?;
-        let (m, fallback) = if m.is_empty() {
-            (prompts.marked_region(obj, w, h), true)
-        } else {
-            (m, false)
-        };
+    for SourceMask { mask, fallback } in
+        segment_source(prepared.as_ref(), prompts, w, h).map_err(seg_err(source))?
+    {
         source_status.push(ObjectStatus::Source {
-            pixels: m.count(),
+            pixels: mask.count(),
             fallback,
         });
-        object_masks[source].push(m);
+        object_masks[source].push(mask);
     }
     drop(prepared);
     status[source] = Some(ViewStatus {

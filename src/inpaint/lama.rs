@@ -379,30 +379,6 @@ mod tests {
     }
 
     #[test]
-    fn lama_without_a_model_path_is_a_clear_error() {
-        let config = crate::inpaint::InpaintConfig {
-            method: crate::inpaint::InpainterKind::Lama,
-            ..Default::default()
-        };
-        let err = crate::inpaint::build_inpainter(&config, &SessionOptions::default())
-            .map(|_| ())
-            .err()
-            .unwrap()
-            .to_string();
-        assert!(err.contains("lama_model"), "{err}");
-        let config = crate::inpaint::InpaintConfig {
-            lama_model: Some("/nonexistent/lama.onnx".into()),
-            ..config
-        };
-        let err = crate::inpaint::build_inpainter(&config, &SessionOptions::default())
-            .map(|_| ())
-            .err()
-            .unwrap()
-            .to_string();
-        assert!(err.contains("/nonexistent/lama.onnx"), "{err}");
-    }
-
-    #[test]
     fn wrong_output_length_is_an_error() {
         let image = RgbImage::new(20, 20);
         let mask = Mask::from_fn(20, 20, |x, _| x < 5);

@@ -201,10 +201,10 @@ pub struct MiganInpainter {
 
 impl MiganInpainter {
     /// Opens the pipeline model at `config.model` (found through
-    /// [`crate::models::sam::locate`]) and checks its signature.
+    /// [`crate::models::onnx::locate`]) and checks its signature.
     pub fn load(config: &MiganConfig, options: &SessionOptions) -> Result<Self, InpaintError> {
         let path =
-            crate::models::sam::locate(&config.model).unwrap_or_else(|| config.model.clone());
+            crate::models::onnx::locate(&config.model).unwrap_or_else(|| config.model.clone());
         let options = SessionOptions {
             threads: if config.threads > 0 {
                 config.threads
@@ -437,7 +437,7 @@ mod tests {
     }
 
     fn open_fetched(mode: MiganMode) -> Option<MiganInpainter> {
-        crate::models::select::fetched_models_for_test(&[DEFAULT_MODEL])?;
+        crate::models::onnx::fetched_models_for_test(&[DEFAULT_MODEL])?;
         let config = MiganConfig {
             mode,
             ..Default::default()
@@ -502,54 +502,5 @@ mod tests {
                 assert!(err.contains("10×10"), "{err}");
             }
         }
-    }
-
-    /// `homer remove` runs MI-GAN behind the fill check unless the configuration turns it off.
-    #[test]
-    fn migan_runs_behind_the_fill_check_unless_it_is_turned_off() {
-        if open_fetched(MiganMode::Whole).is_none() {
-            return;
-        }
-        let config = crate::inpaint::InpaintConfig {
-            method: crate::inpaint::InpainterKind::Migan,
-            ..Default::default()
-        };
-        let built = crate::inpaint::build_inpainter(&config, &SessionOptions::default()).unwrap();
-        assert_eq!(built.inpainter.name(), "migan");
-        let check = built.fill_check.expect("checked by default");
-        assert_eq!(check.summary().max_foreign, 0.05);
-        let off = crate::inpaint::InpaintConfig {
-            learned_max_foreign: 1.0,
-            ..config
-        };
-        let built = crate::inpaint::build_inpainter(&off, &SessionOptions::default()).unwrap();
-        assert!(built.fill_check.is_none());
-    }
-
-    #[test]
-    fn asking_for_migan_without_its_file_names_it_and_auto_falls_back() {
-        let config = crate::inpaint::InpaintConfig {
-            method: crate::inpaint::InpainterKind::Migan,
-            migan: MiganConfig {
-                model: "/nonexistent/migan.onnx".into(),
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        let err = crate::inpaint::build_inpainter(&config, &SessionOptions::default())
-            .map(|_| ())
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.contains("/nonexistent/migan.onnx") && err.contains("scripts/setup.sh"),
-            "{err}"
-        );
-        let auto = crate::inpaint::InpaintConfig {
-            method: crate::inpaint::InpainterKind::Auto,
-            ..config
-        };
-        let built = crate::inpaint::build_inpainter(&auto, &SessionOptions::default()).unwrap();
-        assert_eq!(built.choice.used, "patchmatch");
-        assert_eq!(built.inpainter.name(), "patchmatch");
     }
 }

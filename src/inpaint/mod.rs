@@ -16,10 +16,10 @@ pub mod fill_check;
 pub mod harmonic;
 pub mod lama;
 pub mod migan;
-pub mod patchmatch;
-pub mod remove;
 #[doc(hidden)]
 pub mod modes;
+pub mod patchmatch;
+pub mod remove;
 pub mod views;
 
 use std::sync::Arc;
@@ -163,45 +163,6 @@ impl Default for InpaintConfig {
 /// See [`InpaintConfig::learned_max_foreign`] (chosen from the fills measured in the README).
 pub const DEFAULT_MAX_FOREIGN: f32 = 0.05;
 
-/// An inpainter with the record of why it was chosen.
-pub struct BuiltInpainter {
-    pub inpainter: Box<dyn Inpainter>,
-    pub choice: crate::models::ModelChoice,
-    /// The fill check around a learned inpainter (the same object `inpainter` runs).
-    pub fill_check: Option<Arc<CheckedInpainter>>,
-}
-
-impl BuiltInpainter {
-    fn plain(inpainter: Box<dyn Inpainter>, choice: crate::models::ModelChoice) -> Self {
-        Self {
-            inpainter,
-            choice,
-            fill_check: None,
-        }
-    }
-
-    /// A learned inpainter, checked unless `max_foreign` ≥ 1.
-    fn learned(
-        inpainter: Box<dyn Inpainter>,
-        choice: crate::models::ModelChoice,
-        config: &InpaintConfig,
-    ) -> Self {
-        if config.learned_max_foreign >= 1.0 {
-            return Self::plain(inpainter, choice);
-        }
-        let checked = Arc::new(CheckedInpainter::new(
-            inpainter,
-            PatchMatchInpainter::new(config.patchmatch.clone()),
-            config.learned_max_foreign,
-        ));
-        Self {
-            inpainter: Box::new(checked.clone()),
-            choice,
-            fill_check: Some(checked),
-        }
-    }
-}
-
 impl<T: Inpainter + ?Sized> Inpainter for Arc<T> {
     fn name(&self) -> &str {
         (**self).name()
@@ -209,85 +170,5 @@ impl<T: Inpainter + ?Sized> Inpainter for Arc<T> {
 
     fn inpaint(&self, image: &RgbImage, mask: &Mask) -> Result<RgbImage, InpaintError> {
         (**self).inpaint(image, mask)
-    }
-}
-
-/// The inpainter the configuration asks for. `auto` takes MI-GAN when its file is present and
-/// ONNX Runtime loads, else PatchMatch. Naming a model whose file is missing (`migan`, `lama`
-/// without `lama_model`) is an error naming the problem, never a silent fall-back.
-pub fn build_inpainter(
-    config: &InpaintConfig,
-    onnx: &crate::models::onnx::SessionOptions,
-) -> Result<BuiltInpainter, InpaintError> {
-    use crate::models::ModelChoice;
-    let requested = match config.method {
-        InpainterKind::Auto => "auto",
-        InpainterKind::Patchmatch => "patchmatch",
-        InpainterKind::Migan => "migan",
-        InpainterKind::Lama => "lama",
-    };
-    let choice = |used: &str, files: Vec<std::path::PathBuf>, reason: String| ModelChoice {
-        part: "inpainter".into(),
-        requested: requested.into(),
-        used: used.into(),
-        files,
-        reason,
-    };
-    let patchmatch = |reason: String| {
-        BuiltInpainter::plain(
-            Box::new(PatchMatchInpainter::new(config.patchmatch.clone())),
-            choice("patchmatch", Vec::new(), reason),
-        )
-    };
-    let migan = |reason: String| -> Result<BuiltInpainter, InpaintError> {
-        let m = MiganInpainter::load(&config.migan, onnx)?;
-        let file = m.path().to_path_buf();
-        Ok(BuiltInpainter::learned(
-            Box::new(m),
-            choice("migan", vec![file], reason),
-            config,
-        ))
-    };
-    let migan_file = crate::models::sam::locate(&config.migan.model);
-    match config.method {
-        InpainterKind::Patchmatch => Ok(patchmatch("asked for".into())),
-        InpainterKind::Migan => match migan_file {
-            None => Err(InpaintError::Model(format!(
-                "inpaint.method = \"migan\" needs {} but it is not there; run scripts/setup.sh (scripts/fetch_models.sh fetches it)",
-                config.migan.model.display()
-            ))),
-            Some(_) => migan("asked for".into()),
-        },
-        InpainterKind::Auto => {
-            if migan_file.is_none() {
-                return Ok(patchmatch(format!(
-                    "MI-GAN model {} not found (scripts/setup.sh fetches it)",
-                    config.migan.model.display()
-                )));
-            }
-            if let Err(why) = crate::models::select::runtime_status(onnx) {
-                tracing::warn!("MI-GAN model present but ONNX Runtime is not: {why}");
-                return Ok(patchmatch(format!("ONNX Runtime unavailable: {why}")));
-            }
-            migan("auto: MI-GAN model file present".into())
-        }
-        InpainterKind::Lama => {
-            let path = config.lama_model.as_ref().ok_or_else(|| {
-                InpaintError::Model(
-                    "inpaint.method = \"lama\" needs inpaint.lama_model = \"path/to/lama.onnx\" (no LaMa weights ship with homer)"
-                        .to_string(),
-                )
-            })?;
-            Ok(BuiltInpainter::learned(
-                Box::new(LamaInpainter::load(
-                    path,
-                    onnx,
-                    config.lama_size,
-                    config.ring_px,
-                )?),
-                choice("lama", vec![path.clone()], "asked for".into()),
-                config,
-            ))
-        }
     }
 }

@@ -376,8 +376,8 @@ fn background_candidates(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::synth::planar::{PlanarParams, planar_scene};
     use crate::inpaint::{PatchMatchInpainter, SourceMode};
+    use crate::synth::planar::{PlanarParams, planar_scene};
 
     fn small() -> crate::synth::planar::PlanarScene {
         planar_scene(&PlanarParams {

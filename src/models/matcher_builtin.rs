@@ -550,8 +550,8 @@ pub mod testing {
 pub(crate) mod tests {
     use super::testing::textured;
     use super::*;
-    use crate::geometry::{Homography, RansacParams, estimate_homography};
     use crate::geometry::warp::warp_rgb;
+    use crate::geometry::{Homography, RansacParams, estimate_homography};
     use nalgebra::Matrix3;
 
     pub(crate) fn test_homography() -> Homography {

@@ -1,5 +1,6 @@
 //! Learned (and built-in stand-in) components behind small traits, so the pipeline stages never
-//! know which implementation they run: matchers, segmenters, inpainters.
+//! know which implementation they run: matchers and segmenters (the inpainters are `inpaint`'s).
+//! Which one a configuration asks for is decided by the factories in `pipeline::models`.
 //!
 //! Each trait has a built-in implementation that needs no weights and, where an ONNX export is
 //! supplied, one running it through ONNX Runtime (`onnx`).
@@ -15,10 +16,4 @@ pub mod sam;
 pub mod sam2;
 pub mod segment_builtin;
 pub mod segmenter;
-pub mod select;
 pub mod xfeat;
-
-pub use select::{
-    BuiltMatcher, BuiltSegmenter, ModelChoice, ModelError, build_matcher, build_points_matcher,
-    build_segmenter,
-};

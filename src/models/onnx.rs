@@ -223,6 +223,53 @@ pub fn runtime_available() -> bool {
     }
 }
 
+/// A model file as configured, looked up relative to the working directory first and then to
+/// the project root (where `scripts/fetch_models.sh` writes), so the defaults work from anywhere
+/// inside a checkout. `None` when neither exists.
+pub fn locate(path: &Path) -> Option<PathBuf> {
+    if path.as_os_str().is_empty() {
+        return None;
+    }
+    if path.is_file() {
+        return Some(path.to_path_buf());
+    }
+    let rooted = Path::new(env!("CARGO_MANIFEST_DIR")).join(path);
+    (path.is_relative() && rooted.is_file()).then_some(rooted)
+}
+
+/// Whether ONNX Runtime can be loaded with these options (the reason when not).
+pub fn runtime_status(session: &SessionOptions) -> Result<(), String> {
+    environment(session.library.as_deref())
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
+
+/// For tests: the fetched model files at `paths`, or `None` (with a message) when they or the
+/// runtime are missing. With `HOMER_REQUIRE_ORT` set (scripts/test.sh, hence CI, which runs
+/// scripts/setup.sh first) a missing file is a failure, so these tests never skip silently.
+#[cfg(test)]
+pub(crate) fn fetched_models_for_test(paths: &[&str]) -> Option<Vec<std::path::PathBuf>> {
+    let found: Vec<Option<std::path::PathBuf>> =
+        paths.iter().map(|p| locate(Path::new(p))).collect();
+    if let Some(i) = found.iter().position(Option::is_none) {
+        assert!(
+            std::env::var_os("HOMER_REQUIRE_ORT").is_none(),
+            "HOMER_REQUIRE_ORT is set but model {} is missing (scripts/setup.sh fetches it)",
+            paths[i]
+        );
+        eprintln!(
+            "skipped: model {} missing (scripts/fetch_models.sh)",
+            paths[i]
+        );
+        return None;
+    }
+    if !runtime_available() {
+        eprintln!("skipped: no ONNX Runtime library (scripts/fetch_onnxruntime.sh)");
+        return None;
+    }
+    Some(found.into_iter().flatten().collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -5,13 +5,12 @@
 //! megabytes and cannot be fetched; a graph of a few standard operators that computes something
 //! checkable (a mask drawn from the prompt points, shifted keypoints) is written here instead.
 //! Only the parts of `onnx.proto` these graphs use are encoded: ModelProto, GraphProto,
-//! NodeProto, AttributeProto (int, float, ints), TensorProto (raw data), ValueInfoProto.
+//! NodeProto, AttributeProto (int, ints), TensorProto (raw data), ValueInfoProto.
 
 /// ONNX element types used here.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ElemType {
     Float = 1,
-    Int32 = 6,
     Int64 = 7,
 }
 
@@ -19,7 +18,6 @@ pub enum ElemType {
 #[derive(Clone, Debug)]
 pub enum Attr {
     Int(i64),
-    Float(f32),
     Ints(Vec<i64>),
 }
 
@@ -148,11 +146,6 @@ impl GraphBuilder {
             let mut a = Vec::new();
             bytes_field(&mut a, 1, name.as_bytes());
             match attr {
-                Attr::Float(f) => {
-                    key(&mut a, 2, 5);
-                    a.extend_from_slice(&f.to_le_bytes());
-                    int_field(&mut a, 20, 1);
-                }
                 Attr::Int(i) => {
                     int_field(&mut a, 3, *i);
                     int_field(&mut a, 20, 2);

@@ -26,7 +26,7 @@ use ort::value::Tensor;
 use serde::{Deserialize, Serialize};
 
 use crate::image::{Mask, RgbImage};
-use crate::models::onnx::{OnnxError, OnnxModel, SessionOptions};
+use crate::models::onnx::{OnnxError, OnnxModel, SessionOptions, locate};
 use crate::models::segmenter::{
     PreparedImage, PropagationPrompts, SegmentError, SegmentPrompt, Segmenter, check_prompt,
 };
@@ -95,20 +95,6 @@ impl Default for SamConfig {
             threads: 0,
         }
     }
-}
-
-/// A model file as configured, looked up relative to the working directory first and then to
-/// the project root (where `scripts/fetch_models.sh` writes), so the defaults work from anywhere
-/// inside a checkout. `None` when neither exists.
-pub fn locate(path: &Path) -> Option<PathBuf> {
-    if path.as_os_str().is_empty() {
-        return None;
-    }
-    if path.is_file() {
-        return Some(path.to_path_buf());
-    }
-    let rooted = Path::new(env!("CARGO_MANIFEST_DIR")).join(path);
-    (path.is_relative() && rooted.is_file()).then_some(rooted)
 }
 
 /// The SAM encoder + decoder pair.
@@ -568,7 +554,7 @@ mod tests {
     }
 
     fn open_fetched() -> Option<SamSegmenter> {
-        crate::models::select::fetched_models_for_test(&[DEFAULT_ENCODER, DEFAULT_DECODER])?;
+        crate::models::onnx::fetched_models_for_test(&[DEFAULT_ENCODER, DEFAULT_DECODER])?;
         Some(SamSegmenter::open(&SamConfig::default(), &SessionOptions::default()).unwrap())
     }
 
@@ -628,7 +614,7 @@ mod tests {
     #[test]
     fn truncated_or_wrong_model_files_are_clear_errors() {
         let Some(files) =
-            crate::models::select::fetched_models_for_test(&[DEFAULT_ENCODER, DEFAULT_DECODER])
+            crate::models::onnx::fetched_models_for_test(&[DEFAULT_ENCODER, DEFAULT_DECODER])
         else {
             return;
         };

@@ -15,7 +15,7 @@
 //! each track is triangulated and
 //! checked (`geometry::triangulate`: cheirality, reprojection error, parallax). Each point is
 //! coloured by the mean of its observed pixels. The matcher is XFeat when its weights were
-//! fetched (`points.matcher = "auto"`, chosen in `models::select`), else the built-in one.
+//! fetched (`points.matcher = "auto"`, chosen in `pipeline::models`), else the built-in one.
 //! Splat training starts from these instead of random points, which on real captures is most
 //! of the difference between a sharp model and a blurred one full of floaters.
 

@@ -11,10 +11,10 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use super::plot::PlotError;
 use crate::fsutil::{self, WriteError};
 use crate::image::io::to_rgb8;
 use crate::image::{ImageIoError, Mask, RgbImage};
-use super::plot::PlotError;
 use crate::report::StageTiming;
 
 /// Thumbnails are at most this wide (height follows the aspect ratio).

@@ -232,6 +232,13 @@ impl Camera {
             1.0,
         )
     }
+
+    /// World-space direction (not normalised) of the ray through continuous pixel coordinates
+    /// (u, v) of this camera at `pose`; the ray starts at `pose.center()`. The one ray
+    /// generator: the scene generator's renderer and the NeRF's sampler both start here.
+    pub fn ray_direction(&self, pose: &Pose, u: f64, v: f64) -> Vector3<f64> {
+        pose.rotation * self.unproject_pinhole(u, v)
+    }
 }
 
 /// A rigid camera-to-world transform: `x_world = rotation · x_cam + translation`.

@@ -265,6 +265,25 @@ impl Scene {
             SplitRule::LlffEvery8
         }
     }
+
+    /// The views a removal works on, in scene order: every view, except that test views are left
+    /// out where they are photographed without the objects (a SPIn-NeRF layout, or a split.json
+    /// as homer's generator writes) unless `all_views`; LLFF's every-8th held-out views show the
+    /// objects like every other view, so they stay. `also` (the prompted view) is always in.
+    /// `homer masks`, `homer remove` and the prompt page all choose their views here.
+    pub fn removal_views(&self, all_views: bool, also: Option<&str>) -> Vec<usize> {
+        let has_split = self.views.iter().any(|v| v.split == Split::Train)
+            && self.views.iter().any(|v| v.split == Split::Test)
+            && self.split_rule() != SplitRule::LlffEvery8;
+        (0..self.views.len())
+            .filter(|&i| {
+                all_views
+                    || !has_split
+                    || self.views[i].split == Split::Train
+                    || also == Some(self.views[i].name.as_str())
+            })
+            .collect()
+    }
 }
 
 fn from_colmap(

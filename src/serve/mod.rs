@@ -11,8 +11,10 @@
 //!   edge weights) can be cached per view as plain borrows of those images (`cache`).
 //! * Long work (propagation, removal) runs on one job thread, one job at a time (`jobs`); a
 //!   second request while one runs is answered 409 "busy", and the page polls `/api/job`.
-//! * The removal itself is whatever the caller hands in as a [`Remover`]: the binary passes the
-//!   same function `homer remove` runs, so the page and the command write the same outputs.
+//! * The page calls the pipeline's own functions (`pipeline`): the source-view segmentation and
+//!   propagation are HoMM's, the views are chosen as `homer masks` chooses them, and the removal
+//!   is a [`Remover`], by default [`PipelineRemover`] (`homer remove`'s function), so the page
+//!   and the commands write the same outputs; tests hand in others to exercise failures.
 //! * Every request's failure is a typed `http::ApiError` turned into a 4xx/5xx JSON message;
 //!   files are served only from the output folder (by relative path, checked) and views only by
 //!   name from the loaded scene, never by a path the client gives.
@@ -25,6 +27,7 @@ mod conn;
 mod encode;
 mod http;
 mod jobs;
+mod remove;
 mod routes;
 mod state;
 
@@ -35,10 +38,11 @@ use crate::homm::HommConfig;
 use crate::image::RgbImage;
 use crate::models::matcher::Matcher;
 use crate::models::segmenter::Segmenter;
-use crate::scene::{LoadOptions, Scene, Split};
+use crate::scene::{LoadOptions, Scene};
 
 pub use encode::{rle_decode, rle_encode};
 pub use jobs::JobProgress;
+pub use remove::PipelineRemover;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
@@ -106,11 +110,8 @@ impl Workspace {
             path: scene_dir.to_path_buf(),
             source,
         })?;
-        let has_split = scene.views.iter().any(|v| v.split == Split::Train)
-            && scene.views.iter().any(|v| v.split == Split::Test);
-        let indices: Vec<usize> = (0..scene.views.len())
-            .filter(|&i| options.all_views || !has_split || scene.views[i].split == Split::Train)
-            .collect();
+        // The views `homer masks` would propagate over.
+        let indices = scene.removal_views(options.all_views, None);
         if indices.is_empty() {
             return Err(ServeError::NoViews(scene_dir.to_path_buf()));
         }
@@ -204,7 +205,7 @@ pub struct RemoveOutcome {
 }
 
 /// Runs a removal for the page: the prompted objects out of every view, outputs under `out`.
-/// The binary passes `homer remove`'s own function; tests pass their own.
+/// [`PipelineRemover`] is `homer remove`'s own function; tests pass their own.
 pub trait Remover: Send + Sync {
     fn remove(
         &self,
@@ -247,6 +248,24 @@ pub struct Models {
     pub matcher: Box<dyn Matcher>,
     pub homm: HommConfig,
     pub remover: Box<dyn Remover>,
+}
+
+impl Models {
+    /// What `homer masks` and `homer remove` build for `config` (the pipeline's factories), with
+    /// the pipeline's removal.
+    pub fn from_config(
+        config: &crate::config::Config,
+    ) -> Result<Self, crate::pipeline::PipelineError> {
+        let session = crate::pipeline::models::session_options(&config.homm);
+        Ok(Self {
+            matcher: crate::pipeline::models::homm_matcher(&config.homm, &session)?,
+            segmenter: crate::pipeline::models::segmenter(&config.homm, &session)?.segmenter,
+            homm: config.homm.clone(),
+            remover: Box::new(PipelineRemover {
+                config: config.clone(),
+            }),
+        })
+    }
 }
 
 /// Server knobs (defaults suit one person on a laptop).

@@ -13,9 +13,8 @@ use super::cache::{CachedSegmenter, PreparedCache};
 use super::http::ApiError;
 use super::jobs::{JobKind, JobProgress, Jobs};
 use super::{Models, ServeOptions, Workspace};
-use crate::homm::{MaskPropagation, Prompts};
-use crate::image::Mask;
-use crate::models::segmenter::{PreparedImage, SegmentError};
+use crate::homm::{MaskPropagation, Prompts, SourceMask, segment_source};
+use crate::models::segmenter::SegmentError;
 
 /// A job handed to the job thread, with the slot already taken for it.
 pub struct JobRequest<'s> {
@@ -30,13 +29,6 @@ pub struct Propagated {
     pub prompts: Prompts,
     pub result: MaskPropagation,
     pub seconds: f64,
-}
-
-/// One object's mask on the source view, as the overlay shows it.
-pub struct SourceMask {
-    pub mask: Mask,
-    /// The segmenter gave nothing; the marked region (box or polygon) stands in, as HoMM does.
-    pub fallback: bool,
 }
 
 /// Timings of one overlay request, milliseconds.
@@ -120,11 +112,8 @@ impl<'a> State<'a> {
         Ok(self.thumbs[v].get_or_init(|| bytes))
     }
 
-    /// Segments the prompted objects on the source view exactly as HoMM's first step does
-    /// (`homm::propagate_masks`): each object from its own box, polygon and points, with the
-    /// keep points and the *other* objects' points as negatives, and the marked region when
-    /// the segmenter returns nothing. Kept in step with it by the server test that compares
-    /// the two.
+    /// Segments the prompted objects on the source view with HoMM's own first step
+    /// (`homm::segment_source`), on the cached prepared image.
     pub fn segment_source(
         &self,
         v: usize,
@@ -136,7 +125,7 @@ impl<'a> State<'a> {
             .map_err(|e| segment_error(&self.ws.names[v], e))?;
         let start = Instant::now();
         let (w, h) = self.ws.images[v].dimensions();
-        let masks = source_masks(lookup.prepared.as_ref(), prompts, w, h)
+        let masks = segment_source(lookup.prepared.as_ref(), prompts, w, h)
             .map_err(|e| segment_error(&self.ws.names[v], e))?;
         Ok((
             masks,
@@ -261,39 +250,6 @@ impl<'a> State<'a> {
             .unwrap_or_else(|p| p.into_inner())
             .clone()
     }
-}
-
-/// The source-view step of `homm::propagate_masks`, on an already prepared image.
-pub fn source_masks(
-    prepared: &dyn PreparedImage,
-    prompts: &Prompts,
-    w: u32,
-    h: u32,
-) -> Result<Vec<SourceMask>, SegmentError> {
-    let mut out = Vec::with_capacity(prompts.objects.len());
-    for obj in 0..prompts.objects.len() {
-        let mut prompt = prompts.segment_prompt(obj, w, h);
-        for (other, o) in prompts.objects.iter().enumerate() {
-            if other != obj {
-                prompt
-                    .negative
-                    .extend(o.points.iter().map(|p| [p[0] as f32, p[1] as f32]));
-            }
-        }
-        let m = prepared.segment(&prompt)?;
-        out.push(if m.is_empty() {
-            SourceMask {
-                mask: prompts.marked_region(obj, w, h),
-                fallback: true,
-            }
-        } else {
-            SourceMask {
-                mask: m,
-                fallback: false,
-            }
-        });
-    }
-    Ok(out)
 }
 
 /// Per-view status of a propagation, for the page: flagged views and why.

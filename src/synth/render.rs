@@ -144,7 +144,7 @@ impl<'a> World<'a> {
 
 /// World-space ray through continuous pixel coordinates (u, v) (pixel centres at +0.5).
 pub fn pixel_ray(camera: &Camera, pose: &Pose, u: f64, v: f64) -> Ray {
-    let dir = pose.rotation * camera.unproject_pinhole(u, v);
+    let dir = camera.ray_direction(pose, u, v);
     Ray {
         origin: pose.center(),
         dir: dir.normalize(),

@@ -16,9 +16,9 @@ use burn::tensor::{Device, Tensor, TensorData};
 use super::loss::{psnr_from_mse, valid_mask_tensor};
 use super::loss_op::photometric_loss_fast;
 use crate::compute::{UnsupportedDevice, tensor_values};
-use crate::field::gs::tensors::{RasterSettings, SplatTensors};
 use crate::field::gs::raster::{Gradients, RenderCamera};
 use crate::field::gs::splats::{Group, Splats};
+use crate::field::gs::tensors::{RasterSettings, SplatTensors};
 use crate::field::nerf::resident::ResidentParams;
 
 /// Per-pixel "ignore" flags (row-major), shared between calls.

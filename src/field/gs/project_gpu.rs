@@ -32,9 +32,9 @@ use burn::backend::{Backend, backend_extension};
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Bool, Tensor};
 
-use super::tensors::{RasterSettings, SplatTensors};
 use super::raster_gpu::{self, ForwardState, Frame, ScreenSplats};
 use super::sh;
+use super::tensors::{RasterSettings, SplatTensors};
 
 use super::constants::{ALPHA_MIN, FRUSTUM_MARGIN, LOW_PASS, NEAR};
 

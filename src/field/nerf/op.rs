@@ -174,9 +174,6 @@ pub fn encode(table: Tensor<1>, positions: Tensor<2>, layout: &Arc<GridLayout>) 
     Tensor::<2>::from_dispatch(out)
 }
 
-/// The op has kernels on the same devices as the splat rasteriser: flex and, built with `gpu`,
-/// Cube.
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -73,7 +73,7 @@ impl SceneNorm {
         let r = self.matrix();
         let c = Vector3::from(self.center);
         let o = (r * (pose.translation - c)) * self.scale;
-        let d = (r * pose.rotation * camera.unproject_pinhole(u, v)).normalize();
+        let d = (r * camera.ray_direction(pose, u, v)).normalize();
         (
             [o.x as f32, o.y as f32, o.z as f32],
             [d.x as f32, d.y as f32, d.z as f32],

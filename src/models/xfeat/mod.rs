@@ -19,8 +19,8 @@ use serde::{Deserialize, Serialize};
 use self::network::{XFeatNetwork, XFeatOutput};
 use super::matcher::{FeatureCache, Match, Matcher, MatcherError};
 use crate::geometry::Homography;
-use crate::image::RgbImage;
 use crate::geometry::warp::warp_rgb;
+use crate::image::RgbImage;
 
 /// Where `scripts/fetch_xfeat.sh` puts the weights, relative to the project root.
 pub const DEFAULT_WEIGHTS: &str = ".cache/models/xfeat.pt";

@@ -1,11 +1,14 @@
 //! The op against the rasteriser it wraps, and the whole chain (op → burn loss) against
 //! central finite differences.
 
-use crate::compute::tensor_values as values;
 use super::*;
+use crate::compute::tensor_values as values;
+use crate::field::gs::raster::RenderCamera;
 use crate::field::gs::raster::tests::{smooth_scene, test_camera};
 use crate::field::gs::sh;
+use crate::field::gs::splats::Group;
 use crate::train::loss::photometric_loss_tensor;
+use burn::tensor::Device;
 use rand::{Rng, SeedableRng};
 
 fn settings(degree: u32) -> RasterSettings {

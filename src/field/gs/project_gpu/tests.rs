@@ -6,11 +6,11 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::{Rng, SeedableRng};
 
 use crate::compute::tensor_values;
-use crate::field::gs::tensors::{RasterSettings, SplatTensors};
 use crate::field::gs::raster::tests::{random_splats, test_camera};
 use crate::field::gs::raster::{self, RenderCamera};
 use crate::field::gs::sh;
 use crate::field::gs::splats::{Group, SplatInit, Splats, logit};
+use crate::field::gs::tensors::{RasterSettings, SplatTensors};
 
 fn gpu() -> Device {
     crate::compute::test_gpu("splat rasteriser")

@@ -1,5 +1,6 @@
-//! Choosing the segmenter a configuration asks for, in the library so every front end (the CLI,
-//! a prompt page) builds the same one and reports the same choice.
+//! The model factories: choosing the segmenter, matchers and inpainter a configuration asks for,
+//! in the pipeline so every front end (the CLI, the prompt page, the demo) builds the same ones
+//! and reports the same choice, and so the models themselves never read the stages' configs.
 //!
 //! `homm.segmenter = "auto"` (the default) takes the learned SAM model when its files are where
 //! `scripts/fetch_models.sh` puts them and ONNX Runtime can be loaded, and the built-in graph
@@ -17,12 +18,18 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::homm::{HommConfig, MatcherKind, SegmenterKind};
+use crate::inpaint::{
+    CheckedInpainter, InpaintConfig, InpaintError, Inpainter, InpainterKind, LamaInpainter,
+    MiganInpainter, PatchMatchInpainter,
+};
 use crate::models::matcher::{Matcher, MatcherError};
-use crate::models::onnx::{OnnxError, SessionOptions};
-use crate::models::sam::{SamSegmenter, locate};
+use crate::models::onnx::{OnnxError, SessionOptions, locate, runtime_status};
+use crate::models::sam::SamSegmenter;
 use crate::models::segmenter::Segmenter;
 use crate::models::xfeat::{XFeatMatcher, XFeatParams};
 use crate::points::{PointsConfig, PointsMatcherKind};
+
+use super::error::{Context, PipelineError};
 
 /// Which implementation of a part ran, as recorded in run.json / report.json.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -94,13 +101,6 @@ pub fn missing_files(paths: &[&Path]) -> Vec<PathBuf> {
         .filter(|p| locate(p).is_none())
         .map(|p| p.to_path_buf())
         .collect()
-}
-
-/// Whether ONNX Runtime can be loaded with these options (the reason when not).
-pub fn runtime_status(session: &SessionOptions) -> Result<(), String> {
-    crate::models::onnx::environment(session.library.as_deref())
-        .map(|_| ())
-        .map_err(|e| e.to_string())
 }
 
 /// A segmenter with the record of why it was chosen.
@@ -221,31 +221,6 @@ pub fn build_segmenter(
             })
         }
     }
-}
-
-/// For tests: the fetched model files at `paths`, or `None` (with a message) when they or the
-/// runtime are missing. With `HOMER_REQUIRE_ORT` set (scripts/test.sh, hence CI, which runs
-/// scripts/setup.sh first) a missing file is a failure, so these tests never skip silently.
-#[doc(hidden)]
-pub fn fetched_models_for_test(paths: &[&str]) -> Option<Vec<PathBuf>> {
-    let found: Vec<Option<PathBuf>> = paths.iter().map(|p| locate(Path::new(p))).collect();
-    if let Some(i) = found.iter().position(Option::is_none) {
-        assert!(
-            std::env::var_os("HOMER_REQUIRE_ORT").is_none(),
-            "HOMER_REQUIRE_ORT is set but model {} is missing (scripts/setup.sh fetches it)",
-            paths[i]
-        );
-        eprintln!(
-            "skipped: model {} missing (scripts/fetch_models.sh)",
-            paths[i]
-        );
-        return None;
-    }
-    if !crate::models::onnx::runtime_available() {
-        eprintln!("skipped: no ONNX Runtime library (scripts/fetch_onnxruntime.sh)");
-        return None;
-    }
-    Some(found.into_iter().flatten().collect())
 }
 
 /// A matcher with the record of why it was chosen.
@@ -371,6 +346,150 @@ pub fn build_points_matcher(
     })
 }
 
+/// An inpainter with the record of why it was chosen.
+pub struct BuiltInpainter {
+    pub inpainter: Box<dyn Inpainter>,
+    pub choice: ModelChoice,
+    /// The fill check around a learned inpainter (the same object `inpainter` runs).
+    pub fill_check: Option<std::sync::Arc<CheckedInpainter>>,
+}
+
+impl BuiltInpainter {
+    pub(crate) fn plain(inpainter: Box<dyn Inpainter>, choice: ModelChoice) -> Self {
+        Self {
+            inpainter,
+            choice,
+            fill_check: None,
+        }
+    }
+
+    /// A learned inpainter, checked unless `max_foreign` ≥ 1.
+    pub(crate) fn learned(
+        inpainter: Box<dyn Inpainter>,
+        choice: ModelChoice,
+        config: &InpaintConfig,
+    ) -> Self {
+        if config.learned_max_foreign >= 1.0 {
+            return Self::plain(inpainter, choice);
+        }
+        let checked = std::sync::Arc::new(CheckedInpainter::new(
+            inpainter,
+            PatchMatchInpainter::new(config.patchmatch.clone()),
+            config.learned_max_foreign,
+        ));
+        Self {
+            inpainter: Box::new(checked.clone()),
+            choice,
+            fill_check: Some(checked),
+        }
+    }
+}
+
+/// The inpainter the configuration asks for. `auto` takes MI-GAN when its file is present and
+/// ONNX Runtime loads, else PatchMatch. Naming a model whose file is missing (`migan`, `lama`
+/// without `lama_model`) is an error naming the problem, never a silent fall-back.
+pub fn build_inpainter(
+    config: &InpaintConfig,
+    onnx: &SessionOptions,
+) -> Result<BuiltInpainter, InpaintError> {
+    let requested = match config.method {
+        InpainterKind::Auto => "auto",
+        InpainterKind::Patchmatch => "patchmatch",
+        InpainterKind::Migan => "migan",
+        InpainterKind::Lama => "lama",
+    };
+    let choice = |used: &str, files: Vec<std::path::PathBuf>, reason: String| ModelChoice {
+        part: "inpainter".into(),
+        requested: requested.into(),
+        used: used.into(),
+        files,
+        reason,
+    };
+    let patchmatch = |reason: String| {
+        BuiltInpainter::plain(
+            Box::new(PatchMatchInpainter::new(config.patchmatch.clone())),
+            choice("patchmatch", Vec::new(), reason),
+        )
+    };
+    let migan = |reason: String| -> Result<BuiltInpainter, InpaintError> {
+        let m = MiganInpainter::load(&config.migan, onnx)?;
+        let file = m.path().to_path_buf();
+        Ok(BuiltInpainter::learned(
+            Box::new(m),
+            choice("migan", vec![file], reason),
+            config,
+        ))
+    };
+    let migan_file = locate(&config.migan.model);
+    match config.method {
+        InpainterKind::Patchmatch => Ok(patchmatch("asked for".into())),
+        InpainterKind::Migan => match migan_file {
+            None => Err(InpaintError::Model(format!(
+                "inpaint.method = \"migan\" needs {} but it is not there; run scripts/setup.sh (scripts/fetch_models.sh fetches it)",
+                config.migan.model.display()
+            ))),
+            Some(_) => migan("asked for".into()),
+        },
+        InpainterKind::Auto => {
+            if migan_file.is_none() {
+                return Ok(patchmatch(format!(
+                    "MI-GAN model {} not found (scripts/setup.sh fetches it)",
+                    config.migan.model.display()
+                )));
+            }
+            if let Err(why) = runtime_status(onnx) {
+                tracing::warn!("MI-GAN model present but ONNX Runtime is not: {why}");
+                return Ok(patchmatch(format!("ONNX Runtime unavailable: {why}")));
+            }
+            migan("auto: MI-GAN model file present".into())
+        }
+        InpainterKind::Lama => {
+            let path = config.lama_model.as_ref().ok_or_else(|| {
+                InpaintError::Model(
+                    "inpaint.method = \"lama\" needs inpaint.lama_model = \"path/to/lama.onnx\" (no LaMa weights ship with homer)"
+                        .to_string(),
+                )
+            })?;
+            Ok(BuiltInpainter::learned(
+                Box::new(LamaInpainter::load(
+                    path,
+                    onnx,
+                    config.lama_size,
+                    config.ring_px,
+                )?),
+                choice("lama", vec![path.clone()], "asked for".into()),
+                config,
+            ))
+        }
+    }
+}
+
+/// The ONNX Runtime options every model of a run shares.
+pub fn session_options(homm: &HommConfig) -> SessionOptions {
+    SessionOptions {
+        library: homm.onnx_library.clone(),
+        threads: 0,
+    }
+}
+
+/// HoMM's matcher (`homm.matcher`), with what failed said.
+pub fn homm_matcher(
+    cfg: &HommConfig,
+    session: &SessionOptions,
+) -> Result<Box<dyn Matcher>, PipelineError> {
+    build_matcher(cfg, session).context("setting up the matcher (homm.matcher)")
+}
+
+/// The segmenter the configuration names, its choice logged.
+pub fn segmenter(
+    cfg: &HommConfig,
+    session: &SessionOptions,
+) -> Result<BuiltSegmenter, PipelineError> {
+    let built = build_segmenter(cfg, session).context("setting up the segmenter")?;
+    built.choice.log();
+    Ok(built)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -430,5 +549,80 @@ mod tests {
             assert_eq!(built.choice.used, "xfeat");
             assert_eq!(built.choice.files, vec![weights]);
         }
+    }
+
+    /// `homer remove` runs MI-GAN behind the fill check unless the configuration turns it off.
+    #[test]
+    fn migan_runs_behind_the_fill_check_unless_it_is_turned_off() {
+        if crate::models::onnx::fetched_models_for_test(&[crate::inpaint::migan::DEFAULT_MODEL])
+            .is_none()
+        {
+            return;
+        }
+        let config = crate::inpaint::InpaintConfig {
+            method: crate::inpaint::InpainterKind::Migan,
+            ..Default::default()
+        };
+        let built = build_inpainter(&config, &SessionOptions::default()).unwrap();
+        assert_eq!(built.inpainter.name(), "migan");
+        let check = built.fill_check.expect("checked by default");
+        assert_eq!(check.summary().max_foreign, 0.05);
+        let off = crate::inpaint::InpaintConfig {
+            learned_max_foreign: 1.0,
+            ..config
+        };
+        let built = build_inpainter(&off, &SessionOptions::default()).unwrap();
+        assert!(built.fill_check.is_none());
+    }
+
+    #[test]
+    fn asking_for_migan_without_its_file_names_it_and_auto_falls_back() {
+        let config = crate::inpaint::InpaintConfig {
+            method: crate::inpaint::InpainterKind::Migan,
+            migan: crate::inpaint::MiganConfig {
+                model: "/nonexistent/migan.onnx".into(),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let err = build_inpainter(&config, &SessionOptions::default())
+            .map(|_| ())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("/nonexistent/migan.onnx") && err.contains("scripts/setup.sh"),
+            "{err}"
+        );
+        let auto = crate::inpaint::InpaintConfig {
+            method: crate::inpaint::InpainterKind::Auto,
+            ..config
+        };
+        let built = build_inpainter(&auto, &SessionOptions::default()).unwrap();
+        assert_eq!(built.choice.used, "patchmatch");
+        assert_eq!(built.inpainter.name(), "patchmatch");
+    }
+
+    #[test]
+    fn lama_without_a_model_path_is_a_clear_error() {
+        let config = crate::inpaint::InpaintConfig {
+            method: crate::inpaint::InpainterKind::Lama,
+            ..Default::default()
+        };
+        let err = build_inpainter(&config, &SessionOptions::default())
+            .map(|_| ())
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("lama_model"), "{err}");
+        let config = crate::inpaint::InpaintConfig {
+            lama_model: Some("/nonexistent/lama.onnx".into()),
+            ..config
+        };
+        let err = build_inpainter(&config, &SessionOptions::default())
+            .map(|_| ())
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("/nonexistent/lama.onnx"), "{err}");
     }
 }

@@ -1,14 +1,15 @@
 //! The sections of `report.html` that `homer remove`, `homer train` and `homer demo` share,
-//! built from what each command has in hand (`homer::report::html` does the page itself).
+//! built from what each stage has in hand (`report::html` does the page itself).
 
 use std::path::Path;
 
-use anyhow::Context;
-
-use homer::eval::EvalScores;
-use homer::image::{Mask, RgbImage};
-use homer::report::RunReport;
-use homer::report::html::{Report, Series, cell, mask_overlay};
+use super::error::{Context, PipelineError};
+use super::views::render_name;
+use crate::eval::EvalScores;
+use crate::image::{Mask, RgbImage};
+use crate::inpaint::Removal;
+use crate::report::RunReport;
+use crate::report::html::{Report, Series, cell, mask_overlay};
 
 /// The metric table of a scored set of test views: means, then one row per view.
 pub fn scores_table(page: &mut Report, scores: &EvalScores) {
@@ -73,7 +74,7 @@ pub fn scores_table(page: &mut Report, scores: &EvalScores) {
 }
 
 /// Training curves (loss, PSNR, splat count against step) from the run record's history.
-pub fn curves(page: &mut Report, history: &serde_json::Value) -> anyhow::Result<()> {
+pub fn curves(page: &mut Report, history: &serde_json::Value) -> Result<(), PipelineError> {
     let Some(steps) = history.as_array() else {
         return Ok(());
     };
@@ -105,7 +106,7 @@ pub fn removal_grid(
     masks: &[Mask],
     inpainted: &[RgbImage],
     truth: Option<&[RgbImage]>,
-) -> anyhow::Result<()> {
+) -> Result<(), PipelineError> {
     let mut rows = Vec::with_capacity(names.len());
     for (i, name) in names.iter().enumerate() {
         let (Some(input), Some(mask), Some(out)) = (inputs.get(i), masks.get(i), inpainted.get(i))
@@ -135,7 +136,7 @@ pub fn removal_grid(
 pub fn test_grid(
     page: &mut Report,
     views: &[(String, RgbImage, RgbImage, Option<Mask>)],
-) -> anyhow::Result<()> {
+) -> Result<(), PipelineError> {
     let rows = views
         .iter()
         .map(|(name, render, gt, mask)| {
@@ -156,7 +157,7 @@ pub fn test_grid(
 }
 
 /// An animated preview of `frame_*.png` in `dir` (as `homer render --path` names them), if any.
-pub fn path_animation(page: &mut Report, dir: &Path) -> anyhow::Result<usize> {
+pub fn path_animation(page: &mut Report, dir: &Path) -> Result<usize, PipelineError> {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return Ok(0);
     };
@@ -172,7 +173,7 @@ pub fn path_animation(page: &mut Report, dir: &Path) -> anyhow::Result<usize> {
     files.sort();
     let frames = files
         .iter()
-        .map(|p| homer::image::load_rgb(p))
+        .map(|p| crate::image::load_rgb(p))
         .collect::<Result<Vec<_>, _>>()?;
     page.animation("Camera path (homer render --path)", &frames, 12)
         .context("writing the camera-path animation")?;
@@ -180,91 +181,10 @@ pub fn path_animation(page: &mut Report, dir: &Path) -> anyhow::Result<usize> {
 }
 
 /// The timing table of a run record, and the page written; prints where it went.
-pub fn finish(mut page: Report, record: &RunReport) -> anyhow::Result<()> {
+pub fn finish(mut page: Report, record: &RunReport) -> Result<(), PipelineError> {
     page.timings(&record.timings);
     let path = page.write().context("writing report.html")?;
     tracing::info!("report: {}", path.display());
-    Ok(())
-}
-
-/// The SPIn-NeRF evaluation mask (`test_label/`) of each test view of `scene`, in split order.
-pub fn test_masks(scene: &homer::scene::Scene) -> anyhow::Result<Vec<Option<Mask>>> {
-    let mut out = Vec::new();
-    for (i, v) in scene.views.iter().enumerate() {
-        if v.split != homer::scene::Split::Test {
-            continue;
-        }
-        let mask = match scene.test_label_path(i)? {
-            Some(p) => Some(homer::image::load_mask(&p, None)?),
-            None => None,
-        };
-        out.push(mask);
-    }
-    Ok(out)
-}
-
-/// Scores the written renders of `test_views` (with `masks[i]` for view i) with the `[eval]`
-/// configuration.
-pub fn score_test_renders(
-    test_views: &[homer::train::TrainView],
-    masks: &[Option<Mask>],
-    render_dir: &Path,
-    cfg: &homer::eval::EvalConfig,
-) -> anyhow::Result<EvalScores> {
-    let views: Vec<_> = test_views
-        .iter()
-        .enumerate()
-        .map(|(i, v)| {
-            (
-                v.name.clone(),
-                render_dir.join(super::train::render_name(&v.name)),
-                &v.image,
-                masks.get(i).and_then(Option::as_ref),
-            )
-        })
-        .collect();
-    Ok(homer::eval::score_render_files(&views, cfg, true)?)
-}
-
-/// Completes a training's `metrics.json`: the shared protocol line, the test views' scores
-/// (`per_view`, `scores`, and the summary keys psnr, ssim, lpips, bbox_*, fid, kid: null where
-/// there are no test views), writes it to `OUT/metrics.json` and copies the scalar entries into
-/// the run record. Both backends report through here, so their files agree key for key.
-pub fn write_train_metrics(
-    out: &Path,
-    metrics: &mut serde_json::Value,
-    scores: &EvalScores,
-    test_views: usize,
-    report: &mut RunReport,
-) -> anyhow::Result<()> {
-    let serde_json::Value::Object(map) = metrics else {
-        anyhow::bail!("training metrics must be a JSON object");
-    };
-    map.insert(
-        "protocol".into(),
-        "held-out test views, rendered PNG (8-bit) against the source image; full image and inside the bounding box of the view's mask (see scores.protocol)".into(),
-    );
-    map.insert("test_views".into(), test_views.into());
-    map.insert("per_view".into(), serde_json::to_value(&scores.images)?);
-    map.insert("scores".into(), serde_json::to_value(scores)?);
-    map.extend(scores.summary().into_iter().map(|(k, v)| {
-        (
-            k,
-            if test_views == 0 {
-                serde_json::Value::Null
-            } else {
-                v
-            },
-        )
-    }));
-    homer::fsutil::write_json_atomic(&out.join("metrics.json"), metrics)?;
-    if let serde_json::Value::Object(map) = &*metrics {
-        for (k, v) in map {
-            if k != "per_view" && k != "scores" {
-                report.metric(k, v);
-            }
-        }
-    }
     Ok(())
 }
 
@@ -274,10 +194,10 @@ pub fn train_page(
     out: &Path,
     record: &RunReport,
     scores: &EvalScores,
-    test_views: &[homer::train::TrainView],
+    test_views: &[crate::train::TrainView],
     masks: &[Option<Mask>],
     render_dir: &Path,
-) -> anyhow::Result<()> {
+) -> Result<(), PipelineError> {
     let mut page = Report::new(out, &format!("homer train — {}", out.display()));
     scores_table(&mut page, scores);
     if let Some(h) = record.metrics.get("history") {
@@ -288,11 +208,49 @@ pub fn train_page(
     }
     let mut views = Vec::with_capacity(test_views.len());
     for (i, v) in test_views.iter().enumerate() {
-        let render = homer::image::load_rgb(&render_dir.join(super::train::render_name(&v.name)))?;
+        let render = crate::image::load_rgb(&render_dir.join(render_name(&v.name)))?;
         let mask = masks.get(i).cloned().flatten();
         views.push((v.name.clone(), render, v.image.clone(), mask));
     }
     test_grid(&mut page, &views)?;
     path_animation(&mut page, &out.join("renders").join("path"))?;
     finish(page, record)
+}
+
+/// `out/report.html` of a removal: per view the input, its mask overlaid and the result.
+pub fn removal_page(
+    out: &Path,
+    images: &[RgbImage],
+    removal: &Removal,
+    report: &RunReport,
+) -> Result<(), PipelineError> {
+    let mut page = Report::new(out, &format!("homer remove — {}", out.display()));
+    let invented = report
+        .metrics
+        .get("mean_fraction_invented")
+        .and_then(|v| v.as_f64());
+    page.table(
+        "Removal",
+        &[
+            "views",
+            "masks (s)",
+            "inpainting (s)",
+            "masked pixels invented",
+        ],
+        vec![vec![
+            removal.masks.view_names.len().to_string(),
+            format!("{:.1}", removal.masks_seconds),
+            format!("{:.1}", removal.inpaint_seconds),
+            invented.map_or("—".into(), |f| format!("{:.1} %", 100.0 * f)),
+        ]],
+    );
+    removal_grid(
+        &mut page,
+        &removal.masks.view_names,
+        images,
+        &removal.masks.union_masks,
+        &removal.fill.images,
+        None,
+    )?;
+    finish(page, report)
 }

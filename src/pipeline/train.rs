@@ -1,0 +1,321 @@
+//! Training as a pipeline stage, for both backends: the scene's training views (with ignore masks
+//! when asked), the points a splat run starts from, the removal of prompted objects in memory,
+//! the trainer on the chosen device, the held-out views rendered and scored, and every output
+//! written (`model.ply` or `model`, `renders/test/`, `metrics.json`, `run.json`, `report.html`,
+//! `checkpoint.bin`). `homer train` and `homer demo` call [`train`]; the two backends differ only
+//! in their trainer, model file and metrics, so the rest is written once.
+
+use std::path::{Path, PathBuf};
+
+use super::error::{Context, PipelineError, bail};
+use super::remove::{RemovalOutcome, remove_and_write};
+use super::render::{Model, render_jobs, test_jobs};
+use super::score::{score_test_renders, test_masks, write_train_metrics};
+use crate::compute::{ComputeDevice, DeviceRequest};
+use crate::config::Config;
+use crate::eval::EvalScores;
+use crate::homm::Prompts;
+use crate::report::RunReport;
+use crate::scene::{LoadOptions, Scene, Split};
+use crate::train::{self, TrainInput, TrainOptions, scene_input};
+
+/// Which radiance field to train.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backend {
+    /// 3D Gaussian Splatting.
+    Gs,
+    /// Hash-grid NeRF (nerfacto-style).
+    Nerf,
+}
+
+impl Backend {
+    /// The configuration section of this backend's trainer.
+    pub fn section(self) -> &'static str {
+        match self {
+            Backend::Gs => "gs",
+            Backend::Nerf => "nerf",
+        }
+    }
+}
+
+/// What to train on and where the outputs go.
+#[derive(Clone, Debug)]
+pub struct TrainRequest {
+    pub backend: Backend,
+    /// Scene folder (COLMAP, LLFF, nerfstudio or SPIn-NeRF layout).
+    pub scene: PathBuf,
+    /// Image folder under the scene; default: the loader's preference.
+    pub images: Option<String>,
+    pub out: PathBuf,
+    /// Continue from `out/checkpoint.bin`.
+    pub resume: bool,
+    /// Ignore the pixels of each training view's mask.
+    pub ignore_masks: bool,
+    /// Remove the prompted objects first and train on the inpainted views.
+    pub prompts: Option<PathBuf>,
+    pub device: DeviceRequest,
+}
+
+/// What a training run produced, besides its files.
+pub struct TrainOutcome {
+    /// What `out/metrics.json` holds.
+    pub metrics: serde_json::Value,
+    pub scores: EvalScores,
+    pub test_views: usize,
+    /// The trained model, on the device it trained on.
+    pub model: Model,
+    /// "trained N steps (… s), … -> OUT".
+    pub summary: String,
+}
+
+/// The whole `homer train` run for a configuration already loaded.
+pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, PipelineError> {
+    let mut report = RunReport::new("train", config);
+    let (scene, mut input) = load_training_input(request, &mut report)?;
+    if request.backend == Backend::Gs {
+        super::points::choose_points(
+            config,
+            &mut input,
+            Some(&request.out.join("points")),
+            &mut report,
+        )
+        .context("choosing the initial points")?;
+    }
+    remove_if_prompted(config, request, &mut input, &mut report)?;
+    let test_views = scene_input::views_from_scene(&scene, Split::Test, false)
+        .context("reading the test views")?;
+    // SPIn-NeRF's test_label/ masks, when the scene has them, give the bbox scores.
+    let test_masks = test_masks(&scene)?;
+    tracing::info!(
+        train = input.views.len(),
+        test = test_views.len(),
+        points = input.points.len(),
+        "scene loaded"
+    );
+    crate::fsutil::ensure_dir(&request.out)?;
+    let what = match request.backend {
+        Backend::Gs => "splat trainer",
+        Backend::Nerf => "NeRF trainer",
+    };
+    let opts = training_options(request, what, &mut report)?;
+    let (model, mut metrics, history, summary) = match request.backend {
+        Backend::Gs => train_splats(config, &input, &opts, &request.out, &mut report)?,
+        Backend::Nerf => train_nerf(config, &input, &opts, &request.out, &mut report)?,
+    };
+    let render_dir = request.out.join("renders").join("test");
+    report.stage("render test views", || {
+        render_jobs(
+            &model,
+            &test_jobs(&test_views),
+            config.gs.background,
+            &render_dir,
+        )
+    })?;
+    // Scored as written (8-bit PNG), with one protocol and scorer for both backends.
+    let scores = report
+        .stage("score test views", || {
+            score_test_renders(&test_views, &test_masks, &render_dir, &config.eval)
+        })
+        .context("scoring the test views")?;
+    write_train_metrics(
+        &request.out,
+        &mut metrics,
+        &scores,
+        test_views.len(),
+        &mut report,
+    )?;
+    report.metric("history", &history);
+    report.write(&request.out.join("run.json"))?;
+    super::pages::train_page(
+        &request.out,
+        &report,
+        &scores,
+        &test_views,
+        &test_masks,
+        &render_dir,
+    )?;
+    Ok(TrainOutcome {
+        metrics,
+        scores,
+        test_views: test_views.len(),
+        model,
+        summary,
+    })
+}
+
+/// A trained model, its metrics so far, its step history and its summary line.
+type Trained = (Model, serde_json::Value, serde_json::Value, String);
+
+fn train_splats(
+    config: &Config,
+    input: &TrainInput,
+    opts: &TrainOptions,
+    out: &Path,
+    report: &mut RunReport,
+) -> Result<Trained, PipelineError> {
+    let trained = report
+        .stage("train", || train::train_gs(input, &config.gs, opts))
+        .context("training")?;
+    let model_path = out.join("model.ply");
+    report
+        .stage("write model", || {
+            crate::field::gs::ply::save(&trained.splats, &model_path)
+        })
+        .with_context(|| format!("writing {}", model_path.display()))?;
+    let metrics = serde_json::json!({
+        "steps": trained.steps_done,
+        "splats": trained.splats.len(),
+        "train_seconds": trained.seconds,
+        "seconds_per_step": trained.seconds / (trained.steps_done - trained.resumed_from.unwrap_or(0)).max(1) as f64,
+        "init": trained.init,
+        "resumed_from": trained.resumed_from,
+        "skipped_steps": trained.skipped_steps,
+        "scene_scale": trained.scene_scale,
+        "schedule": trained.schedule,
+    });
+    let summary = format!(
+        "trained {} steps ({:.0} s), {} splats -> {}",
+        trained.steps_done,
+        trained.seconds,
+        trained.splats.len(),
+        out.display()
+    );
+    let history = serde_json::to_value(&trained.history)?;
+    // On the device that trained the splats.
+    let model = Model::Splats(
+        trained.splats,
+        trained.sh_degree,
+        opts.device.device.clone(),
+    );
+    Ok((model, metrics, history, summary))
+}
+
+fn train_nerf(
+    config: &Config,
+    input: &TrainInput,
+    opts: &TrainOptions,
+    out: &Path,
+    report: &mut RunReport,
+) -> Result<Trained, PipelineError> {
+    let cfg = &config.nerf;
+    let trained = report
+        .stage("train", || {
+            crate::field::nerf::train::train_nerf(input, cfg, opts)
+        })
+        .context("training the NeRF")?;
+    let model_path = out.join("model");
+    report
+        .stage("write model", || trained.model.save(&model_path))
+        .with_context(|| format!("writing {}", model_path.display()))?;
+    let trained_steps = trained.steps_done - trained.resumed_from.unwrap_or(0);
+    let metrics = serde_json::json!({
+        "backend": "nerf",
+        "steps": trained.steps_done,
+        "rays_per_batch": cfg.rays_per_batch,
+        "train_seconds": trained.seconds,
+        "seconds_per_step": trained.seconds / trained_steps.max(1) as f64,
+        "step_times": trained.step_times,
+        "resumed_from": trained.resumed_from,
+        "skipped_steps": trained.skipped_steps,
+    });
+    let summary = format!(
+        "trained the NeRF {} steps ({:.0} s) -> {}",
+        trained.steps_done,
+        trained.seconds,
+        out.display()
+    );
+    let history = serde_json::to_value(&trained.history)?;
+    let model = Model::Nerf(Box::new(trained.model), opts.device.device.clone());
+    Ok((model, metrics, history, summary))
+}
+
+/// The run options: `out/checkpoint.bin`, `--resume`, a progress bar, and the device the request
+/// resolves to, which goes into the run record.
+fn training_options(
+    request: &TrainRequest,
+    what: &str,
+    report: &mut RunReport,
+) -> Result<TrainOptions, PipelineError> {
+    let device: ComputeDevice = crate::compute::select(request.device)?;
+    tracing::info!("{what} on {}", device.description);
+    report.metric("device", device.record(request.device));
+    Ok(TrainOptions {
+        checkpoint: Some(request.out.join("checkpoint.bin")),
+        resume: request.resume,
+        show_progress: true,
+        device,
+    })
+}
+
+/// The scene and its training views (with ignore masks when asked).
+fn load_training_input(
+    request: &TrainRequest,
+    report: &mut RunReport,
+) -> Result<(Scene, TrainInput), PipelineError> {
+    let scene = report
+        .stage("load scene", || {
+            Scene::load(
+                &request.scene,
+                &LoadOptions {
+                    image_folder: request.images.clone(),
+                },
+            )
+        })
+        .with_context(|| format!("loading the scene {}", request.scene.display()))?;
+    let input = report
+        .stage("load views", || {
+            scene_input::train_input(&scene, request.ignore_masks)
+        })
+        .context("reading the training views")?;
+    Ok((scene, input))
+}
+
+/// With prompts, removes the objects from the training views in memory (see
+/// [`remove_before_training`]).
+fn remove_if_prompted(
+    config: &Config,
+    request: &TrainRequest,
+    input: &mut TrainInput,
+    report: &mut RunReport,
+) -> Result<(), PipelineError> {
+    if let Some(prompts_path) = &request.prompts {
+        let prompts = Prompts::load(prompts_path)?;
+        remove_before_training(config, input, &prompts, &request.out, report)
+            .with_context(|| format!("removing the objects of {}", prompts_path.display()))?;
+    }
+    Ok(())
+}
+
+/// Runs the removal on the training views (the prompted view must be one of them) and swaps the
+/// inpainted images into `input` in memory (moving them out of the returned removal); the
+/// removal's files go to `out/remove/`.
+pub fn remove_before_training(
+    config: &Config,
+    input: &mut TrainInput,
+    prompts: &Prompts,
+    out: &Path,
+    report: &mut RunReport,
+) -> Result<RemovalOutcome, PipelineError> {
+    let names: Vec<String> = input.views.iter().map(|v| v.name.clone()).collect();
+    if !names.contains(&prompts.view) {
+        bail!(
+            "the prompted view {} is not a training view (training views: {} …)",
+            prompts.view,
+            names.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
+        );
+    }
+    let images: Vec<_> = input.views.iter().map(|v| v.image.clone()).collect();
+    let remove_dir = out.join("remove");
+    let mut outcome = remove_and_write(config, &images, &names, prompts, &remove_dir, report)?;
+    tracing::info!("{}", outcome.summary_line(&remove_dir));
+    // The removal keeps the order it was given, so image v belongs to training view v.
+    let dropped = scene_input::drop_points_inside_masks(input, &outcome.removal.masks.union_masks);
+    tracing::info!(
+        dropped,
+        kept = input.points.len(),
+        "sparse points on the removed objects dropped"
+    );
+    report.metric("points_dropped_on_removed_objects", dropped);
+    input.replace_images(std::mem::take(&mut outcome.removal.fill.images))?;
+    Ok(outcome)
+}

@@ -1,0 +1,57 @@
+//! The page's Remove: the pipeline's own removal (`pipeline::remove`), so the page writes exactly
+//! what `homer remove --out OUT` writes (OUT/inpainted, OUT/masks, OUT/report.json,
+//! OUT/report.html). Tests hand the server other [`Remover`]s to exercise failures.
+
+use std::path::{Path, PathBuf};
+
+use super::{JobProgress, RemoveOutcome, Remover};
+use crate::config::Config;
+use crate::homm::Prompts;
+use crate::image::RgbImage;
+use crate::pipeline::remove::remove_and_write;
+use crate::pipeline::views::mask_file_name;
+use crate::report::RunReport;
+
+/// `homer remove` for the page, with the run's configuration.
+pub struct PipelineRemover {
+    pub config: Config,
+}
+
+impl Remover for PipelineRemover {
+    fn remove(
+        &self,
+        images: &[RgbImage],
+        names: &[String],
+        prompts: &Prompts,
+        out: &Path,
+        progress: &JobProgress,
+    ) -> Result<RemoveOutcome, Box<dyn std::error::Error + Send + Sync>> {
+        let mut report = RunReport::new("remove", &self.config);
+        report.metric("started_from", "homer prompt");
+        progress.phase(&format!(
+            "removing from {} views: masks (HoMM), then inpainting",
+            names.len()
+        ));
+        let outcome = remove_and_write(&self.config, images, names, prompts, out, &mut report)?;
+        progress.phase("writing the report");
+        report.write(&out.join("report.json"))?;
+        let removal = &outcome.removal;
+        let inpainted = removal
+            .masks
+            .view_names
+            .iter()
+            .map(|n| (n.clone(), Path::new("inpainted").join(mask_file_name(n))))
+            .collect();
+        Ok(RemoveOutcome {
+            inpainted,
+            report: Some(PathBuf::from("report.json")),
+            message: format!(
+                "{} views → {} (masks {:.1} s, inpainting {:.1} s)",
+                names.len(),
+                out.display(),
+                removal.masks_seconds,
+                removal.inpaint_seconds
+            ),
+        })
+    }
+}
