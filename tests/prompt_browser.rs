@@ -80,13 +80,11 @@ fn page_marks_propagates_and_saves_in_chromium() {
     let scene_dir = dir.path().join("scene");
     let synth = prompt_util::scene(&scene_dir, width, height);
     let out = dir.path().join("out");
-    // The built-in segmenter on both sides: the test compares the page's masks with `homer
-    // masks`' pixel for pixel, and with the learned SAM segmenter (the `auto` default when its
-    // files are fetched) a few views differed between the two runs (not yet explained).
+    // The configured segmenter on both sides (`auto`: SAM where set-up fetched it, as in CI):
+    // the page's masks must equal `homer masks`' pixel for pixel, because the page calls the
+    // pipeline's own source-view and propagation functions.
     let server = PromptProcess::start(
         &[
-            OsStr::new("--set"),
-            OsStr::new("homm.segmenter=builtin"),
             OsStr::new("--scene"),
             scene_dir.as_os_str(),
             OsStr::new("--out"),
@@ -250,13 +248,7 @@ fn page_marks_propagates_and_saves_in_chromium() {
     // match the scene's own masks.
     let masks_out = dir.path().join("masks_run");
     let status = Command::new(env!("CARGO_BIN_EXE_homer"))
-        .args([
-            "--set",
-            "homm.segmenter=builtin",
-            "masks",
-            "--evaluate",
-            "--scene",
-        ])
+        .args(["masks", "--evaluate", "--scene"])
         .arg(&scene_dir)
         .arg("--prompts")
         .arg(out.join("prompts.json"))
@@ -265,7 +257,12 @@ fn page_marks_propagates_and_saves_in_chromium() {
         .status()
         .unwrap();
     assert!(status.success());
-    let names: Vec<String> = get(server.addr, "/api/scene").json()["views"]
+    let scene_info = get(server.addr, "/api/scene").json();
+    if std::env::var_os("HOMER_REQUIRE_ORT").is_some() {
+        // Set-up fetched SAM (scripts/test.sh): the comparison is the learned segmenter's.
+        assert_eq!(scene_info["segmenter"], "sam", "{scene_info}");
+    }
+    let names: Vec<String> = scene_info["views"]
         .as_array()
         .unwrap()
         .iter()

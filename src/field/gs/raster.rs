@@ -14,6 +14,11 @@
 //! The splat footprint is the square of half-width `ceil(k·σ_max)` with `k = sqrt(2 ln(255 o))`,
 //! the distance beyond which `o·exp(−½m²) < 1/255` anyway, so tiling drops nothing the
 //! per-pixel rule would keep; the brute-force reference in the tests relies on that.
+//!
+//! One file over the usual size on purpose: the backward mirrors the forward step for step
+//! (the same projection parts, the same tile walk in reverse, the same skip and stop rules), and
+//! keeping both in one place is what lets a reader check one against the other; the constants
+//! they share with the GPU kernels are in `constants`, the tests in `raster/tests.rs`.
 
 // Small fixed-size matrix and per-channel arithmetic reads clearest with explicit indices.
 #![allow(clippy::needless_range_loop)]
