@@ -7,4 +7,4 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 # The shared build directory's featureless build (scripts/features.sh): the tests' GPU build stays.
 source scripts/env.sh
-homer_cargo cpu bench --profile dev --bench inpaint
+homer_cargo gpu bench --profile dev --bench inpaint

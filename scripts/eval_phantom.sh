@@ -11,10 +11,10 @@ source scripts/env.sh
 DATA="${DATA:-$(cd .. && pwd)/shared/data}"
 scenes=("$@")
 [[ ${#scenes[@]} -gt 0 ]] || scenes=("$DATA/llff_fern" "$DATA/dtu_scan24")
-# The featureless build, in its own directory (scripts/features.sh): the tests' GPU build stays.
-homer_cargo cpu build --profile dev --bench phantom --locked
+# In the tests' build (scripts/features.sh): a benchmark target replaces no binary, and the burn build is reused.
+homer_cargo gpu build --profile dev --bench phantom --locked
 for scene in "${scenes[@]}"; do
   # shellcheck disable=SC2086
-  homer_cargo cpu bench --profile dev --bench phantom --locked -- "$scene" ${PHANTOM_ARGS:-}
+  homer_cargo gpu bench --profile dev --bench phantom --locked -- "$scene" ${PHANTOM_ARGS:-}
   echo
 done

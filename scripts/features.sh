@@ -12,8 +12,9 @@
 #   scripts/demo.sh  gpu only where a hardware GPU has a Vulkan driver (lavapipe alone gains nothing: `--device
 #                    auto` never picks a software adapter); cpu otherwise. HOMER_NO_GPU=1 forces cpu, HOMER_GPU=1 gpu.
 #   the others      eval_{fern,nerf,synth_gs,init,init_synth}.sh run the gpu build's `debug/homer` (the one the
-#                    tests built; built with `--features gpu` if missing), gpu_bench.sh builds gpu, and
-#                    bench_synth.sh, eval_phantom.sh and eval_inpaint.sh build featureless, in the cpu directory.
+#                    tests built; built with `--features gpu` if missing), gpu_bench.sh builds gpu,
+#                    eval_phantom.sh and eval_inpaint.sh run their benchmark targets in the gpu build (a bench
+#                    target replaces no binary), and bench_synth.sh builds featureless, in the cpu directory.
 #
 # A hardware GPU is a device `vulkaninfo --summary` lists that is not a CPU device (deviceType
 # PHYSICAL_DEVICE_TYPE_CPU: Mesa's llvmpipe/lavapipe, SwiftShader). Without vulkaninfo (Debian: vulkan-tools) the

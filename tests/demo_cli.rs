@@ -98,6 +98,21 @@ fn demo_runs_every_stage_and_never_overwrites() {
         .map(|t| t["stage"].as_str().unwrap())
         .collect();
     assert!(stages.contains(&"remove + train + render"), "{stages:?}");
+    // The held-out views are scored once, by the training run, and scores.json is that score.
+    assert!(!stages.contains(&"score renders"), "{stages:?}");
+    let scores: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("scores.json")).unwrap()).unwrap();
+    let trained: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("gs/metrics.json")).unwrap())
+            .unwrap();
+    assert_eq!(scores, trained["scores"]);
+    // The record says where it trained: `auto` on this machine's best device.
+    let device = &demo["metrics"]["device"];
+    assert_eq!(device["requested"], "auto", "{device}");
+    assert!(
+        device["kind"] == "cpu" || device["kind"] == "gpu",
+        "{device}"
+    );
 
     let again = homer().args(args).output().unwrap();
     assert!(!again.status.success());

@@ -25,7 +25,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::image::Mask;
+use crate::image::{Mask, rasterize_polygon};
 use crate::models::segmenter::SegmentPrompt;
 
 /// One object's prompt.
@@ -222,24 +222,6 @@ impl ObjectPrompt {
             points,
         })
     }
-}
-
-/// Pixels whose centre lies inside the polygon (even-odd rule).
-pub fn rasterize_polygon(poly: &[[f64; 2]], w: u32, h: u32) -> Mask {
-    Mask::from_fn(w, h, |x, y| {
-        let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
-        let mut inside = false;
-        let mut j = poly.len() - 1;
-        for i in 0..poly.len() {
-            let (a, b) = (poly[i], poly[j]);
-            if (a[1] > py) != (b[1] > py) && px < (b[0] - a[0]) * (py - a[1]) / (b[1] - a[1]) + a[0]
-            {
-                inside = !inside;
-            }
-            j = i;
-        }
-        inside
-    })
 }
 
 #[cfg(test)]

@@ -294,6 +294,24 @@ impl Mask {
     }
 }
 
+/// Pixels whose centre lies inside the polygon (even-odd rule).
+pub fn rasterize_polygon(poly: &[[f64; 2]], w: u32, h: u32) -> Mask {
+    Mask::from_fn(w, h, |x, y| {
+        let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+        let mut inside = false;
+        let mut j = poly.len() - 1;
+        for i in 0..poly.len() {
+            let (a, b) = (poly[i], poly[j]);
+            if (a[1] > py) != (b[1] > py) && px < (b[0] - a[0]) * (py - a[1]) / (b[1] - a[1]) + a[0]
+            {
+                inside = !inside;
+            }
+            j = i;
+        }
+        inside
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

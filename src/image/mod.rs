@@ -10,7 +10,7 @@ pub mod mask;
 pub mod sample;
 
 pub use io::{ImageIoError, load_mask, load_rgb, save_mask, save_rgb};
-pub use mask::{BoundingBox, Mask};
+pub use mask::{BoundingBox, Mask, rasterize_polygon};
 
 /// The RGB image type used everywhere after loading: `f32` channels in [0, 1].
 pub type RgbImage = ::image::Rgb32FImage;

@@ -109,6 +109,7 @@ pub fn run(config: &Config, out: &Path) -> Result<DemoOutcome, PipelineError> {
         report.metric(&format!("test_{k}"), v);
     }
     report.metric("test_absent", &render_scores.absent);
+    report.metric("device", &trained.device);
     report.metric("splats", &trained.metrics["splats"]);
     report.metric("steps", &trained.metrics["steps"]);
     report.write(&out.join("demo.json"))?;

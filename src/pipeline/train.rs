@@ -66,6 +66,8 @@ pub struct TrainOutcome {
     pub model: Model,
     /// "trained N steps (… s), … -> OUT".
     pub summary: String,
+    /// The device it trained on, as the run record says it.
+    pub device: serde_json::Value,
 }
 
 /// The whole `homer train` run for a configuration already loaded.
@@ -98,6 +100,7 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
         Backend::Nerf => "NeRF trainer",
     };
     let opts = training_options(request, what, &mut report)?;
+    let device = opts.device.record(request.device);
     let (model, mut metrics, history, summary) = match request.backend {
         Backend::Gs => train_splats(config, &input, &opts, &request.out, &mut report)?,
         Backend::Nerf => train_nerf(config, &input, &opts, &request.out, &mut report)?,
@@ -140,6 +143,7 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
         test_views: test_views.len(),
         model,
         summary,
+        device,
     })
 }
 

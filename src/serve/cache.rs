@@ -132,6 +132,13 @@ impl Segmenter for CachedSegmenter<'_, '_> {
         self.cache.segmenter.name()
     }
 
+    // Forwarded, not left to the trait's default: HoMM prompts propagated views with these, and
+    // without them the page propagated SAM's masks with the built-in segmenter's prompts (the
+    // page's masks then differed from `homer masks`' on some views).
+    fn propagation_prompts(&self) -> crate::models::segmenter::PropagationPrompts {
+        self.cache.segmenter.propagation_prompts()
+    }
+
     fn prepare<'b>(
         &'b self,
         image: &'b RgbImage,
@@ -173,6 +180,13 @@ mod tests {
             self.0.fetch_add(1, Ordering::SeqCst);
             Ok(Box::new(BoxOnly(image.width(), image.height())))
         }
+        fn propagation_prompts(&self) -> crate::models::segmenter::PropagationPrompts {
+            crate::models::segmenter::PropagationPrompts {
+                box_from_coarse: true,
+                outside_points: 3,
+                ..Default::default()
+            }
+        }
     }
 
     #[test]
@@ -203,5 +217,10 @@ mod tests {
         wrapped.segment(&copy, &prompt).unwrap();
         assert_eq!(seg.0.load(Ordering::SeqCst), before + 1);
         assert_eq!(wrapped.name(), "counting");
+        // HoMM asks the segmenter it is given how to prompt propagated views: the cache's face
+        // must answer as the segmenter behind it does.
+        let through = wrapped.propagation_prompts();
+        assert!(through.box_from_coarse);
+        assert_eq!(through.outside_points, 3);
     }
 }

@@ -12,6 +12,7 @@
 
 pub mod geometry;
 pub mod layout;
+pub mod phantom;
 pub mod planar;
 pub mod render;
 pub mod texture;
