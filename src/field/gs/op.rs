@@ -34,12 +34,12 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, Flex, backend_extension};
 use burn::tensor::{Tensor, TensorData};
 
-use super::raster::{self, Gradients, Rendered};
-use super::splats::Splats;
+use super::raster::{self, Rendered};
+use super::splats::{Group, Splats};
 use super::tensors::{RasterSettings, SplatTensors};
+use crate::compute::tensors::flex_values;
 #[cfg(feature = "gpu")]
 use crate::compute::tensors::is_cube;
-use crate::compute::tensors::flex_values;
 
 /// The rasteriser as a burn backend extension (see the module header).
 #[backend_extension(Flex, Autodiff)]
