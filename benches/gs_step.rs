@@ -19,14 +19,14 @@ use std::time::Instant;
 
 use burn::tensor::{Tensor, TensorData};
 use homer::compute::{DeviceRequest, select};
-use homer::field::gs::tensors::{RasterSettings, SplatTensors};
 use homer::field::gs::raster::{RenderCamera, backward, render};
 use homer::field::gs::sh;
 use homer::field::gs::splats::{SplatInit, Splats, logit};
+use homer::field::gs::tensors::{RasterSettings, SplatTensors};
 use homer::scene::{Camera, Pose};
-use homer::train::SplatRenderer;
-use homer::train::loss::{photometric_loss, photometric_loss_tensor, valid_mask_tensor};
-use homer::train::loss_op::photometric_loss_fast;
+use homer::train::gs::SplatRenderer;
+use homer::train::gs::loss::{photometric_loss, photometric_loss_tensor, valid_mask_tensor};
+use homer::train::gs::loss_op::photometric_loss_fast;
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 

@@ -12,10 +12,11 @@
 use std::time::Instant;
 
 use homer::compute::{DeviceRequest, select};
+use homer::field::nerf::NerfConfig;
 use homer::field::nerf::hash::{self, GridLayout, GridSpec};
-use homer::field::nerf::{NerfConfig, train::train_nerf};
 use homer::image::RgbImage;
 use homer::scene::{Camera, Pose};
+use homer::train::nerf::train_nerf;
 use homer::train::{TrainInput, TrainOptions, TrainView};
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};

@@ -16,7 +16,7 @@ pub struct Config {
     pub synth: crate::synth::SynthConfig,
     pub inpaint: crate::inpaint::InpaintConfig,
     pub homm: crate::homm::HommConfig,
-    pub gs: crate::train::GsConfig,
+    pub gs: crate::train::gs::GsConfig,
     pub points: crate::points::PointsConfig,
     pub eval: crate::eval::EvalConfig,
     pub nerf: crate::field::nerf::NerfConfig,

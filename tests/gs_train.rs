@@ -2,12 +2,12 @@
 //! random splat model, so the target is exactly representable and held-out views measure
 //! generalisation, not the renderer's bias.
 
+use homer::eval::metrics::psnr_from_mse;
 use homer::field::gs::sh;
 use homer::field::gs::splats::{SplatInit, Splats, logit};
 use homer::scene::{Camera, Pose};
-use homer::train::{
-    GsConfig, TrainInput, TrainOptions, TrainView, loss::psnr_from_mse, render_image, train_gs,
-};
+use homer::train::gs::{GsConfig, render_image, train_gs};
+use homer::train::{TrainInput, TrainOptions, TrainView};
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 

@@ -3,14 +3,15 @@
 //! must continue from its checkpoint, and the saved model must render what training produced.
 
 use burn::tensor::Device;
+use homer::eval::metrics::psnr_from_mse;
 use homer::field::gs::sh;
 use homer::field::gs::splats::{SplatInit, Splats, logit};
 use homer::field::nerf::NerfConfig;
 use homer::field::nerf::model::NerfModel;
 use homer::field::nerf::render::render_image;
-use homer::field::nerf::train::train_nerf;
 use homer::scene::{Camera, Pose};
-use homer::train::{TrainInput, TrainOptions, TrainView, loss::psnr_from_mse};
+use homer::train::nerf::train_nerf;
+use homer::train::{TrainInput, TrainOptions, TrainView};
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 
@@ -37,7 +38,8 @@ fn views(gt: &Splats, count: usize, phase: f64) -> Vec<TrainView> {
             let a = phase + i as f64 * std::f64::consts::TAU / count as f64;
             let eye = Point3::new(4.0 * a.cos(), -1.0 + 0.3 * (3.0 * a).sin(), 4.0 * a.sin());
             let pose = Pose::look_at(eye, Point3::origin(), Vector3::new(0.0, -1.0, 0.0));
-            let image = homer::train::render_image(gt, 0, &camera, &pose, [0.2, 0.3, 0.4]).unwrap();
+            let image =
+                homer::train::gs::render_image(gt, 0, &camera, &pose, [0.2, 0.3, 0.4]).unwrap();
             TrainView {
                 name: format!("v{i:02}.png"),
                 image,

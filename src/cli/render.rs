@@ -77,7 +77,7 @@ pub(super) fn render_jobs(
     let splat_renderer;
     let render: RenderFrame = match model {
         Model::Splats(splats, degree, device) => {
-            splat_renderer = homer::train::SplatRenderer::new(splats, *degree, device);
+            splat_renderer = homer::train::gs::SplatRenderer::new(splats, *degree, device);
             Box::new(|camera, pose| Ok(splat_renderer.render(camera, pose, background)?))
         }
         Model::Nerf(nerf, device) => Box::new(move |camera, pose| {

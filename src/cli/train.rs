@@ -12,7 +12,7 @@ use homer::field::gs::ply;
 use homer::homm::Prompts;
 use homer::report::RunReport;
 use homer::scene::{LoadOptions, Scene, Split};
-use homer::train::{self, TrainInput, TrainOptions, scene_input};
+use homer::train::{TrainInput, TrainOptions, gs, scene_input};
 
 use super::CommonArgs;
 use super::remove::remove_and_write;
@@ -135,7 +135,7 @@ pub(super) fn train_with_config(
     homer::fsutil::ensure_dir(&args.out)?;
     let opts = training_options(args, "splat trainer", &mut report)?;
     let trained = report
-        .stage("train", || train::train_gs(&input, cfg, &opts))
+        .stage("train", || gs::train_gs(&input, cfg, &opts))
         .context("training")?;
     let model_path = args.out.join("model.ply");
     report
@@ -147,7 +147,7 @@ pub(super) fn train_with_config(
         let bar = homer::progress::bar(test_views.len() as u64, "render");
         // On the device that trained the splats.
         let renderer =
-            train::SplatRenderer::new(&trained.splats, trained.sh_degree, &opts.device.device);
+            gs::SplatRenderer::new(&trained.splats, trained.sh_degree, &opts.device.device);
         for v in &test_views {
             let img = renderer
                 .render(&v.camera, &v.cam_to_world, cfg.background)

@@ -7,8 +7,9 @@
 use anyhow::Context;
 
 use homer::config::Config;
-use homer::field::nerf::{render, train as nerf_train};
+use homer::field::nerf::render;
 use homer::scene::Split;
+use homer::train::nerf as nerf_train;
 use homer::train::scene_input;
 
 use super::train::{

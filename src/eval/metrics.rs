@@ -67,7 +67,8 @@ fn check_same_size(a: &RgbImage, b: &RgbImage) -> Result<(), MetricError> {
     Ok(())
 }
 
-fn psnr_from_mse(mse: f64) -> f64 {
+/// PSNR in dB of a mean squared error of signals in [0, 1].
+pub fn psnr_from_mse(mse: f64) -> f64 {
     // data_range = 1; identical images give +∞, as skimage does.
     10.0 * (1.0 / mse).log10()
 }

@@ -1,8 +1,9 @@
-//! The NeRF's parameters and Adam moments kept on the training device between steps (GPU runs);
-//! the splat trainer keeps its six parameter groups in it the same way.
+//! The device-resident form of a trainer's parameters and their [`AdamState`], kept on the
+//! training device between steps (GPU runs): the NeRF's tensors, or the splat trainer's six
+//! parameter groups.
 //!
-//! On the CPU the trainer keeps them in host vectors: uploading them to flex is a copy, and the
-//! host Adam loop (`train::adam::update`, fused and parallel) is cheaper than a dozen burn tensor
+//! On the CPU the trainers keep them in host vectors: uploading them to flex is a copy, and the
+//! host Adam loop (`adam::update`, fused and parallel) is cheaper than a dozen burn tensor
 //! ops over the same arrays. On a GPU that would move every parameter across the bus twice per
 //! step (the tables alone are 4–17 million floats), so there the tensors stay where they are:
 //! each step makes autodiff leaves of them, reads back only the loss and one finiteness flag,
@@ -12,9 +13,8 @@
 
 use burn::tensor::{Device, Tensor, TensorData};
 
-use super::model::AdamState;
+use super::adam::{AdamState, BETA1, BETA2};
 use crate::compute::tensor_values;
-use crate::train::adam::{BETA1, BETA2};
 
 pub struct ResidentParams {
     params: Vec<Tensor<1>>,
@@ -83,7 +83,7 @@ impl ResidentParams {
         self.params[i].zeros_like()
     }
 
-    /// Copies the parameters and moments back to the host.
+    /// Copies the parameters and moments back to the host (ε stays as `adam` has it).
     pub fn download(&self, params: &mut [Vec<f32>], adam: &mut AdamState) {
         for (i, p) in self.params.iter().enumerate() {
             params[i] = tensor_values(p.clone());
@@ -97,7 +97,6 @@ impl ResidentParams {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::adam;
 
     /// Three steps of the device update give the host update's parameters and moments.
     #[test]
@@ -110,28 +109,19 @@ mod tests {
             vec![vec![0.0f32, 0.7, -0.1, -2.0], vec![0.5f32, 0.5]],
         ];
         let mut host_p = p0.clone();
-        let mut host = AdamState::zeros(&p0);
+        let mut host = AdamState::zeros(&p0, 1e-15);
         let mut resident = ResidentParams::upload(&p0, &host, &device);
         for (k, g) in grads.iter().enumerate() {
             let lr = 0.01 / (k + 1) as f32;
             for i in 0..2 {
-                host.t[i] += 1;
-                adam::update(
-                    &mut host_p[i],
-                    &mut host.m[i],
-                    &mut host.v[i],
-                    &g[i],
-                    lr,
-                    1e-15,
-                    host.t[i],
-                );
+                host.step_tensor(i, &mut host_p[i], &g[i], lr);
                 let gt =
                     Tensor::<1>::from_data(TensorData::new(g[i].clone(), [g[i].len()]), &device);
                 resident.step(i, gt, lr, 1e-15);
             }
         }
         let mut dev_p = p0.clone();
-        let mut dev = AdamState::zeros(&p0);
+        let mut dev = AdamState::zeros(&p0, 1e-15);
         resident.download(&mut dev_p, &mut dev);
         assert_eq!(dev.t, host.t);
         for i in 0..2 {

@@ -192,7 +192,7 @@ impl FieldTensors {
         Self::from_leaves(arch, params)
     }
 
-    /// Wraps tensors already on the device (`resident::ResidentParams::leaves`).
+    /// Wraps tensors already on the device (`train::resident::ResidentParams::leaves`).
     pub fn from_leaves(arch: &Architecture, params: Vec<Tensor<1>>) -> Self {
         Self {
             params,

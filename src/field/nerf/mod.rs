@@ -7,8 +7,10 @@
 //! - `volume`: volume rendering, interlevel and distortion losses, burn tensor code;
 //! - `model`: the `OUT/model` file (header JSON + raw f32 tensors, versioned), also the
 //!   checkpoint container;
-//! - `render`: a trained model's image for any pinhole camera;
-//! - `train`: the training loop (Adam, schedules, NaN/Inf guards, resumable checkpoints).
+//! - `render`: a trained model's image for any pinhole camera.
+//!
+//! The training loop (Adam, schedules, NaN/Inf guards, resumable checkpoints) is
+//! `train::nerf`: the field knows nothing of training.
 //!
 //! Defaults are nerfacto's (`nerfstudio/models/nerfacto.py`); `configs/fast.toml` shrinks
 //! tables, samples and rays for CPU runs. Departures, each for the CPU budget or simplicity:
@@ -23,9 +25,7 @@ pub mod hash_gpu;
 pub mod model;
 pub mod op;
 pub mod render;
-pub mod resident;
 pub mod sampler;
-pub mod train;
 pub mod volume;
 
 use serde::{Deserialize, Serialize};

@@ -1,5 +1,7 @@
-//! The NeRF's files: `OUT/model` (what `homer render` reads back) and the training checkpoint,
-//! one versioned container for both.
+//! The NeRF's files: `OUT/model` (what `homer render` reads back) and the container the
+//! training checkpoint (`train::nerf::checkpoint`) is written in, one versioned format for
+//! both: a file of a `kind` holding the model's parameters and, after them, tensor groups
+//! shaped as the parameters (`NerfModel::save_as`, `load_as`).
 //!
 //! Layout (all integers little-endian):
 //!
@@ -83,32 +85,6 @@ impl PartialEq for NerfModel {
             && self.steps == o.steps
             && self.params == o.params
     }
-}
-
-/// Adam's state for every parameter tensor.
-#[derive(Clone, Debug, PartialEq)]
-pub struct AdamState {
-    pub m: Vec<Vec<f32>>,
-    pub v: Vec<Vec<f32>>,
-    /// Updates applied to each tensor (tensors skip steps, e.g. proposals between updates).
-    pub t: Vec<u64>,
-}
-
-impl AdamState {
-    pub fn zeros(params: &[Vec<f32>]) -> Self {
-        Self {
-            m: params.iter().map(|p| vec![0.0; p.len()]).collect(),
-            v: params.iter().map(|p| vec![0.0; p.len()]).collect(),
-            t: vec![0; params.len()],
-        }
-    }
-}
-
-/// A resumable training state.
-#[derive(Clone, Debug, PartialEq)]
-pub struct NerfCheckpoint {
-    pub model: NerfModel,
-    pub adam: AdamState,
 }
 
 /// Whether `path` starts with the NeRF container's magic bytes (how `homer render` tells a
@@ -220,7 +196,7 @@ fn header_for(model: &NerfModel, kind: &str, adam_steps: Vec<u64>, extra: &[&str
 }
 
 /// One value vector per parameter tensor.
-type Tensors = Vec<Vec<f32>>;
+pub type Tensors = Vec<Vec<f32>>;
 
 /// Rebuilds the model of `header` and checks that `tensors` are its parameters (then, for a
 /// checkpoint, its Adam moments).
@@ -274,65 +250,50 @@ fn model_from(
 
 impl NerfModel {
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        let header = header_for(self, "model", Vec::new(), &[]);
-        let tensors: Vec<&[f32]> = self.params.iter().map(|p| p.as_slice()).collect();
-        Ok(fsutil::write_atomic(path, &encode(&header, &tensors))?)
+        self.save_as(path, "model", Vec::new(), &[])
     }
 
     pub fn load(path: &Path) -> Result<Self, ModelError> {
-        let (header, tensors) = decode(path)?;
-        if header.kind != "model" {
-            return Err(ModelError::Format {
-                path: path.to_path_buf(),
-                problem: format!("it is a {}, not a model", header.kind),
-            });
-        }
-        Ok(model_from(path, &header, tensors, 1)?.0)
+        Ok(Self::load_as(path, "model", 0)?.0)
     }
-}
 
-impl NerfCheckpoint {
-    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        let header = header_for(
-            &self.model,
-            "checkpoint",
-            self.adam.t.clone(),
-            &["adam.m.", "adam.v."],
-        );
+    /// Writes the model as a file of `kind` whose parameters are followed by `groups` (a name
+    /// prefix and one tensor per parameter, shaped as it: a checkpoint's Adam moments), with
+    /// `adam_steps` in the header.
+    pub fn save_as(
+        &self,
+        path: &Path,
+        kind: &str,
+        adam_steps: Vec<u64>,
+        groups: &[(&str, &[Vec<f32>])],
+    ) -> Result<(), ModelError> {
+        let prefixes: Vec<&str> = groups.iter().map(|(prefix, _)| *prefix).collect();
+        let header = header_for(self, kind, adam_steps, &prefixes);
         let tensors: Vec<&[f32]> = self
-            .model
             .params
             .iter()
-            .chain(&self.adam.m)
-            .chain(&self.adam.v)
+            .chain(groups.iter().flat_map(|(_, group)| group.iter()))
             .map(|p| p.as_slice())
             .collect();
         Ok(fsutil::write_atomic(path, &encode(&header, &tensors))?)
     }
 
-    pub fn load(path: &Path) -> Result<Self, ModelError> {
+    /// Reads a file of `kind` with `groups` tensor groups after the parameters: the model,
+    /// the groups, and the header's `adam_steps`.
+    pub fn load_as(
+        path: &Path,
+        kind: &str,
+        groups: usize,
+    ) -> Result<(Self, Vec<Tensors>, Vec<u64>), ModelError> {
         let (header, tensors) = decode(path)?;
-        let bad = |problem: String| ModelError::Format {
-            path: path.to_path_buf(),
-            problem,
-        };
-        if header.kind != "checkpoint" {
-            return Err(bad(format!("it is a {}, not a checkpoint", header.kind)));
+        if header.kind != kind {
+            return Err(ModelError::Format {
+                path: path.to_path_buf(),
+                problem: format!("it is a {}, not a {kind}", header.kind),
+            });
         }
-        let (model, mut moments) = model_from(path, &header, tensors, 3)?;
-        if header.adam_steps.len() != model.params.len() {
-            return Err(bad("Adam step counts do not match the parameters".into()));
-        }
-        let v = moments.pop().unwrap_or_default();
-        let m = moments.pop().unwrap_or_default();
-        Ok(Self {
-            model,
-            adam: AdamState {
-                m,
-                v,
-                t: header.adam_steps,
-            },
-        })
+        let (model, groups) = model_from(path, &header, tensors, 1 + groups)?;
+        Ok((model, groups, header.adam_steps))
     }
 }
 
@@ -359,7 +320,8 @@ pub(crate) mod tests {
         }
     }
 
-    fn tiny_model() -> NerfModel {
+    /// A tiny model for three images, its parameters initialised, 42 steps trained.
+    pub(crate) fn tiny_model() -> NerfModel {
         let config = tiny_config();
         let arch = Architecture::new(&config, 3).unwrap();
         let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
@@ -379,25 +341,34 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn model_and_checkpoint_round_trip() {
+    fn model_and_grouped_files_round_trip_and_keep_their_kinds() {
         let dir = tempfile::tempdir().unwrap();
         let model = tiny_model();
         let path = dir.path().join("model");
         model.save(&path).unwrap();
         assert!(is_nerf_file(&path));
         assert_eq!(NerfModel::load(&path).unwrap(), model);
-        let mut adam = AdamState::zeros(&model.params);
-        adam.m[2][1] = 0.5;
-        adam.v[0][3] = 0.25;
-        adam.t[4] = 9;
-        let ck = NerfCheckpoint { model, adam };
-        let cpath = dir.path().join("checkpoint.bin");
-        ck.save(&cpath).unwrap();
-        assert_eq!(NerfCheckpoint::load(&cpath).unwrap(), ck);
-        // A checkpoint is not a model and vice versa.
-        let err = NerfModel::load(&cpath).unwrap_err().to_string();
-        assert!(err.contains("checkpoint"), "{err}");
-        assert!(NerfCheckpoint::load(&path).is_err());
+        let doubled: Vec<Vec<f32>> = model
+            .params
+            .iter()
+            .map(|p| p.iter().map(|v| 2.0 * v).collect())
+            .collect();
+        let steps: Vec<u64> = (0..model.params.len() as u64).collect();
+        let gpath = dir.path().join("grouped");
+        model
+            .save_as(
+                &gpath,
+                "checkpoint",
+                steps.clone(),
+                &[("double.", &doubled)],
+            )
+            .unwrap();
+        let (back, groups, back_steps) = NerfModel::load_as(&gpath, "checkpoint", 1).unwrap();
+        assert_eq!((back, groups, back_steps), (model, vec![doubled], steps));
+        // A file of one kind is not one of another.
+        let err = NerfModel::load(&gpath).unwrap_err().to_string();
+        assert!(err.contains("it is a checkpoint, not a model"), "{err}");
+        assert!(NerfModel::load_as(&path, "checkpoint", 1).is_err());
     }
 
     #[test]

@@ -7,10 +7,10 @@
 
 use std::path::{Path, PathBuf};
 
-use super::adam::Adam;
 use super::densify::DensifyState;
 use crate::field::gs::splats::{Group, Splats};
 use crate::fsutil::{self, WriteError};
+use crate::train::adam::AdamState;
 
 const MAGIC: &[u8; 8] = b"HOMERGS\0";
 const VERSION: u32 = 2;
@@ -23,7 +23,8 @@ pub struct Checkpoint {
     /// The run length (`--steps`) of the run that wrote it; 0 = unknown (version 1).
     pub planned_steps: u64,
     pub splats: Splats,
-    pub adam: Adam,
+    /// One tensor per group in group order; the groups are updated together, so one count.
+    pub adam: AdamState,
     pub densify: DensifyState,
 }
 
@@ -53,7 +54,9 @@ pub fn save(ck: &Checkpoint, path: &Path) -> Result<(), CheckpointError> {
     out.extend_from_slice(&VERSION.to_le_bytes());
     out.extend_from_slice(&ck.step.to_le_bytes());
     out.extend_from_slice(&ck.planned_steps.to_le_bytes());
-    out.extend_from_slice(&ck.adam.t.to_le_bytes());
+    // The file has one update count: the groups' counts are equal (see `adam`).
+    let t = ck.adam.t.first().copied().unwrap_or(0);
+    out.extend_from_slice(&t.to_le_bytes());
     out.extend_from_slice(&ck.adam.eps.to_le_bytes());
     for g in Group::ALL {
         put_f32s(&mut out, ck.splats.group(g));
@@ -128,15 +131,15 @@ pub fn load(path: &Path) -> Result<Checkpoint, CheckpointError> {
     let t = r.u64()?;
     let eps = f32::from_le_bytes(r.take(4)?.try_into().unwrap_or([0; 4]));
     let mut splats = Splats::default();
-    let mut adam = Adam {
-        t,
+    let mut adam = AdamState {
+        t: vec![t; Group::ALL.len()],
         eps,
         ..Default::default()
     };
     for g in Group::ALL {
         *splats.group_mut(g) = r.f32s()?;
-        adam.m[g.index()] = r.f32s()?;
-        adam.v[g.index()] = r.f32s()?;
+        adam.m.push(r.f32s()?);
+        adam.v.push(r.f32s()?);
     }
     let n = splats.len();
     for g in Group::ALL {
@@ -182,8 +185,8 @@ mod tests {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
         let pts: Vec<[f32; 3]> = (0..6).map(|i| [i as f32, 1.0, 2.0]).collect();
         let splats = from_points(&pts, &[[0.2, 0.4, 0.6]; 6], 0.1, &mut rng);
-        let mut adam = Adam::new(6, 1e-15);
-        adam.t = 17;
+        let mut adam = AdamState::zeros(&splats.data, 1e-15);
+        adam.t = vec![17; 6];
         adam.m[0][4] = 0.25;
         let mut densify = DensifyState::new(6);
         densify.accumulate(
@@ -212,11 +215,12 @@ mod tests {
     fn version_1_files_still_load() {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(10);
         let splats = from_points(&[[0.0, 1.0, 2.0]; 2], &[[0.5; 3]; 2], 0.1, &mut rng);
+        let adam = AdamState::zeros(&splats.data, 1e-15);
         let ck = Checkpoint {
             step: 5,
             planned_steps: 9,
             splats,
-            adam: Adam::new(2, 1e-15),
+            adam,
             densify: DensifyState::new(2),
         };
         let dir = tempfile::tempdir().unwrap();

@@ -14,10 +14,21 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::Rng;
 use rand_distr_free::standard_normal;
 
-use super::GsConfig;
-use super::adam::Adam;
+use super::config::GsConfig;
 use super::schedule::Schedule;
 use crate::field::gs::splats::{Group, Splats, logit};
+use crate::train::adam::AdamState;
+
+/// Floats per splat of each group's tensor, in group order: the rows Adam's moments are
+/// edited by, as the splats' own.
+const STRIDES: [usize; 6] = [
+    Group::Means.stride(),
+    Group::LogScales.stride(),
+    Group::Quats.stride(),
+    Group::OpacityLogits.stride(),
+    Group::ShDc.stride(),
+    Group::ShRest.stride(),
+];
 
 /// Running statistics between refinements.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -125,7 +136,7 @@ pub fn refine(
     cfg: &GsConfig,
     scene_scale: f32,
     splats: &mut Splats,
-    adam: &mut Adam,
+    adam: &mut AdamState,
     state: &mut DensifyState,
     rng: &mut impl Rng,
 ) -> Option<RefineReport> {
@@ -145,7 +156,7 @@ pub fn refine(
             .group_mut(Group::OpacityLogits)
             .iter_mut()
             .for_each(|o| *o = o.min(cap));
-        adam.reset_group(Group::OpacityLogits);
+        adam.reset_tensor(Group::OpacityLogits.index());
     }
     report
 }
@@ -154,7 +165,7 @@ fn grow(
     cfg: &GsConfig,
     scene_scale: f32,
     splats: &mut Splats,
-    adam: &mut Adam,
+    adam: &mut AdamState,
     state: &DensifyState,
     rng: &mut impl Rng,
 ) -> (RefineReport, Vec<usize>) {
@@ -183,12 +194,12 @@ fn grow(
         .filter(|&i| !small(i))
         .collect();
     splats.append_copies(&clone_idx);
-    adam.grow_zeros(clone_idx.len());
+    adam.grow_zero_rows(&STRIDES, clone_idx.len());
     // Each split splat becomes two samples from its own Gaussian, scales shrunk by 1.6.
     let first_new = splats.len();
     let doubled: Vec<usize> = split_idx.iter().chain(&split_idx).copied().collect();
     splats.append_copies(&doubled);
-    adam.grow_zeros(doubled.len());
+    adam.grow_zero_rows(&STRIDES, doubled.len());
     let shrink = 1.6f32.ln();
     for (k, &src) in doubled.iter().enumerate() {
         let q = splats.get(Group::Quats, src).to_vec();
@@ -215,7 +226,7 @@ fn grow(
         keep[i] = false;
     }
     splats.retain(&keep);
-    adam.retain(&keep);
+    adam.retain_rows(&STRIDES, &keep);
     // Which splat of before the growth each splat of after it came from.
     let origins: Vec<usize> = (0..n)
         .chain(clone_idx.iter().copied())
@@ -241,7 +252,7 @@ fn prune(
     scene_scale: f32,
     radii: &[f32],
     splats: &mut Splats,
-    adam: &mut Adam,
+    adam: &mut AdamState,
 ) -> usize {
     let check_size = cfg.prune_scale3d > 0.0 && after_first_reset;
     let check_screen = cfg.prune_scale2d > 0.0;
@@ -259,7 +270,7 @@ fn prune(
         return 0;
     }
     splats.retain(&keep);
-    adam.retain(&keep);
+    adam.retain_rows(&STRIDES, &keep);
     removed
 }
 
@@ -357,7 +368,7 @@ mod tests {
             .iter_mut()
             .for_each(|s| *s = (0.5f32).ln());
         splats.group_mut(Group::OpacityLogits)[2] = logit(0.001);
-        let mut adam = Adam::new(4, 1e-15);
+        let mut adam = AdamState::zeros(&splats.data, 1e-15);
         let mut state = DensifyState::new(4);
         state.accumulate(&[1.0, 1.0, 0.0, 0.0], &[true; 4], &[0.01; 4]);
         let (cfg, schedule) = absolute(GsConfig {
@@ -401,7 +412,7 @@ mod tests {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
         let pts: Vec<[f32; 3]> = (0..10).map(|i| [i as f32 * 0.01, 0.0, 0.0]).collect();
         let mut splats = from_points(&pts, &[], 0.9, &mut rng);
-        let mut adam = Adam::new(10, 1e-15);
+        let mut adam = AdamState::zeros(&splats.data, 1e-15);
         let mut state = DensifyState::new(10);
         state.accumulate(&[1.0; 10], &[true; 10], &[0.01; 10]);
         let (cfg, schedule) = absolute(GsConfig {
@@ -442,7 +453,7 @@ mod tests {
         };
         let run = |prune_scale3d: f32, step: u64| {
             let mut splats = base.clone();
-            let mut adam = Adam::new(3, 1e-15);
+            let mut adam = AdamState::zeros(&splats.data, 1e-15);
             let mut state = DensifyState::new(3);
             let (cfg, schedule) = absolute(GsConfig {
                 refine_start: 0,
@@ -479,7 +490,7 @@ mod tests {
         let run = |prune_scale2d: f32| {
             let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
             let mut splats = base.clone();
-            let mut adam = Adam::new(4, 1e-15);
+            let mut adam = AdamState::zeros(&splats.data, 1e-15);
             let mut state = DensifyState::new(4);
             // Splat 1 covered 40 % of the image in some view; splat 0 will be cloned (high
             // gradient, small) and its clone must inherit its (small) screen size.

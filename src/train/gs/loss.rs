@@ -12,6 +12,8 @@ use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Tensor, TensorData};
 use rayon::prelude::*;
 
+use crate::eval::metrics::psnr_from_mse;
+
 pub(crate) const WINDOW_RADIUS: usize = 5;
 const SIGMA: f32 = 1.5;
 pub(crate) const C1: f32 = 0.01 * 0.01;
@@ -277,15 +279,6 @@ fn separable_blur(x: Tensor<4>, device: &Device) -> Tensor<4> {
     )
 }
 
-/// PSNR in dB of a mean squared error for signals in [0, 1] (capped at 100 dB for identical images).
-pub fn psnr_from_mse(mse: f64) -> f64 {
-    if mse <= 1e-10 {
-        100.0
-    } else {
-        -10.0 * mse.log10()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -301,7 +294,7 @@ mod tests {
         let img = random_image(&mut rng, 20 * 15 * 3);
         let out = photometric_loss(&img, &img, None, 20, 15, 0.2);
         assert!(out.loss.abs() < 1e-5 && (out.ssim - 1.0).abs() < 1e-5);
-        assert_eq!(out.psnr, 100.0);
+        assert_eq!(out.psnr, f32::INFINITY);
     }
 
     #[test]

@@ -506,8 +506,8 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     use crate::compute::tensor_values;
-    use crate::train::loss::{photometric_loss, valid_mask_tensor};
-    use crate::train::loss_op::photometric_loss_fast;
+    use crate::train::gs::loss::{photometric_loss, valid_mask_tensor};
+    use crate::train::gs::loss_op::photometric_loss_fast;
 
     fn gpu() -> burn::tensor::Device {
         crate::compute::test_gpu("photometric loss")

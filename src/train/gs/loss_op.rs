@@ -204,7 +204,7 @@ pub fn photometric_loss_fast(
 mod tests {
     use super::*;
     use crate::compute::tensor_values as values;
-    use crate::train::loss::photometric_loss_tensor;
+    use crate::train::gs::loss::photometric_loss_tensor;
     use burn::tensor::Device;
     use rand::{Rng, SeedableRng};
 

@@ -42,7 +42,9 @@ impl<'a> SplatRenderer<'a> {
     pub fn new(splats: &'a Splats, sh_degree: u32, device: &burn::tensor::Device) -> Self {
         #[cfg(feature = "gpu")]
         let on_gpu = crate::compute::tensors::is_cube(device)
-            .then(|| crate::field::gs::tensors::SplatTensors::from_splats(splats, device, false).ok())
+            .then(|| {
+                crate::field::gs::tensors::SplatTensors::from_splats(splats, device, false).ok()
+            })
             .flatten();
         #[cfg(not(feature = "gpu"))]
         let _ = device;
@@ -77,11 +79,7 @@ impl<'a> SplatRenderer<'a> {
                 sh_degree: self.sh_degree,
                 background,
             });
-            return Ok(to_rgb_image(
-                &crate::compute::tensor_values(image),
-                w,
-                h,
-            ));
+            return Ok(to_rgb_image(&crate::compute::tensor_values(image), w, h));
         }
         render_image(
             self.splats,

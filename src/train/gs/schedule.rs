@@ -22,7 +22,7 @@
 
 use serde::Serialize;
 
-use super::GsConfig;
+use super::config::GsConfig;
 
 /// The schedule actually used by a run (written to the run record).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]

@@ -7,19 +7,21 @@
 //! in place (adding and removing splats between steps is simplest there).
 //!
 //! On a GPU the splat groups stay on the device instead (`resident_loss_and_gradients`, with
-//! the NeRF's `ResidentParams` and its device Adam, and `densify::DeviceStats`): a step reads
+//! the trainers' shared `resident::ResidentParams` and its device Adam, and
+//! `densify::DeviceStats`): a step reads
 //! back only scalars, and the host copy is refreshed when densification edits the set or a
 //! checkpoint is written.
 
 use burn::tensor::{Device, Tensor, TensorData};
 
-use super::loss::{psnr_from_mse, valid_mask_tensor};
+use super::loss::valid_mask_tensor;
 use super::loss_op::photometric_loss_fast;
 use crate::compute::{UnsupportedDevice, tensor_values};
-use crate::field::gs::tensors::{RasterSettings, SplatTensors};
+use crate::eval::metrics::psnr_from_mse;
 use crate::field::gs::raster::{Gradients, RenderCamera};
 use crate::field::gs::splats::{Group, Splats};
-use crate::field::nerf::resident::ResidentParams;
+use crate::field::gs::tensors::{RasterSettings, SplatTensors};
+use crate::train::resident::ResidentParams;
 
 /// Per-pixel "ignore" flags (row-major), shared between calls.
 pub type IgnoreMask = Option<std::sync::Arc<[bool]>>;
@@ -197,8 +199,10 @@ fn masked_psnr(rendered: &[f32], target: &StepTarget) -> f32 {
 mod tests {
     use super::*;
     use crate::field::gs::raster::{self, tests::smooth_scene, tests::test_camera};
+    use crate::field::gs::sh;
     use crate::field::gs::splats::Group;
-    use crate::train::loss::photometric_loss;
+    use crate::train::adam::AdamState;
+    use crate::train::gs::loss::{photometric_loss, photometric_loss_tensor};
     use rand::{Rng, SeedableRng};
 
     #[test]
@@ -261,12 +265,7 @@ mod tests {
         let st = StepTarget::new(camera, target, Some(ignore), &device.clone().autodiff());
         let bg = [0.1, 0.2, 0.3];
         let host = loss_and_gradients(&splats, &st, 3, bg, 0.2, &device).unwrap();
-        let adam = crate::train::adam::Adam::new(splats.len(), 1e-15);
-        let state = crate::field::nerf::model::AdamState {
-            m: adam.m.to_vec(),
-            v: adam.v.to_vec(),
-            t: vec![0; 6],
-        };
+        let state = AdamState::zeros(&splats.data, 1e-15);
         let mut params = ResidentParams::upload(&splats.data, &state, &device);
         let out = resident_loss_and_gradients(&params, splats.len(), &st, 3, bg, 0.2, &device);
         assert!(out.finite);
@@ -309,7 +308,7 @@ mod tests {
             params.step(i, g, lrs[i], 1e-15);
         }
         let mut host_splats = splats.clone();
-        let mut host_adam = adam.clone();
+        let mut host_adam = state.clone();
         host_adam.step(&mut host_splats.data, &device_grads, &lrs);
         let mut moved = splats.clone();
         let mut moved_state = state.clone();
@@ -323,5 +322,72 @@ mod tests {
         {
             assert!((a - b).abs() < 1e-5, "parameter {a} vs {b}");
         }
+    }
+
+    /// The training objective as training builds it: the op, then the burn loss with a mask.
+    fn objective(splats: &Splats, s: &RasterSettings, target: &[f32], valid: &[f32]) -> f64 {
+        let device = Device::flex();
+        let tensors = SplatTensors::from_splats(splats, &device, false).unwrap();
+        let (h, w) = (s.camera.height, s.camera.width);
+        let target = Tensor::<3>::from_data(TensorData::new(target.to_vec(), [h, w, 3]), &device);
+        let valid = Tensor::<3>::from_data(TensorData::new(valid.to_vec(), [h, w, 1]), &device);
+        let loss = photometric_loss_tensor(tensors.render(s), target, Some(valid), 0.2);
+        tensor_values(loss)[0] as f64
+    }
+
+    #[test]
+    fn op_and_loss_chain_matches_finite_differences() {
+        let degree = 3;
+        let splats = smooth_scene(degree);
+        let (cam, pose) = test_camera(24, 20, 20.0);
+        let s = RasterSettings {
+            camera: RenderCamera::new(&cam, &pose).unwrap(),
+            sh_degree: degree,
+            background: [0.3, 0.2, 0.6],
+        };
+        let (h, w) = (s.camera.height, s.camera.width);
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
+        let target: Vec<f32> = (0..h * w * 3).map(|_| rng.random_range(0.1..0.9)).collect();
+        let valid: Vec<f32> = (0..h * w)
+            .map(|p| if p % 11 == 4 { 0.0 } else { 1.0 })
+            .collect();
+        let device = Device::flex();
+        let tensors = SplatTensors::from_splats(&splats, &device, true).unwrap();
+        let ad = device.clone().autodiff();
+        let target_t = Tensor::<3>::from_data(TensorData::new(target.clone(), [h, w, 3]), &ad);
+        let valid_t = Tensor::<3>::from_data(TensorData::new(valid.clone(), [h, w, 1]), &ad);
+        let loss = photometric_loss_tensor(tensors.render(&s), target_t, Some(valid_t), 0.2);
+        let grads = loss.backward();
+        let analytic = tensors.gradients(&grads).data;
+        let eps = 1e-3f32;
+        let mut checked = 0;
+        for (gi, group) in Group::ALL.iter().enumerate() {
+            let used = if *group == Group::ShRest {
+                sh::num_coeffs(degree) * 3 - 3
+            } else {
+                group.stride()
+            };
+            for i in 0..splats.len() {
+                for k in (0..used).step_by(2) {
+                    let idx = i * group.stride() + k;
+                    let mut plus = splats.clone();
+                    plus.group_mut(*group)[idx] += eps;
+                    let mut minus = splats.clone();
+                    minus.group_mut(*group)[idx] -= eps;
+                    let fd = ((objective(&plus, &s, &target, &valid)
+                        - objective(&minus, &s, &target, &valid))
+                        / (2.0 * eps as f64)) as f32;
+                    let an = analytic[gi][idx];
+                    let scale = fd.abs().max(an.abs());
+                    assert!(
+                        (fd - an).abs() <= 2e-4 + 3e-2 * scale,
+                        "{} splat {i} component {k}: analytic {an}, finite difference {fd}",
+                        group.name()
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 100, "{checked}");
     }
 }

@@ -1,0 +1,80 @@
+//! The NeRF trainer's checkpoint: the model and its [`AdamState`], in the NeRF's file container
+//! (`field::nerf::model`) as kind `checkpoint`: the parameters followed by Adam's first and
+//! second moments (`adam.m.<name>`, `adam.v.<name>`), the per-tensor update counts in the
+//! header's `adam_steps`. Written atomically, so a killed run resumes from its last one. ε is
+//! not stored: a run takes it from the configuration it is given.
+
+use std::path::Path;
+
+use crate::field::nerf::model::{ModelError, NerfModel};
+use crate::train::adam::AdamState;
+
+const KIND: &str = "checkpoint";
+
+/// A resumable training state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NerfCheckpoint {
+    pub model: NerfModel,
+    pub adam: AdamState,
+}
+
+impl NerfCheckpoint {
+    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
+        self.model.save_as(
+            path,
+            KIND,
+            self.adam.t.clone(),
+            &[("adam.m.", &self.adam.m), ("adam.v.", &self.adam.v)],
+        )
+    }
+
+    /// Reads a checkpoint; its Adam ε is the one of the configuration it was written with.
+    pub fn load(path: &Path) -> Result<Self, ModelError> {
+        let (model, moments, adam_steps) = NerfModel::load_as(path, KIND, 2)?;
+        if adam_steps.len() != model.params.len() {
+            return Err(ModelError::Format {
+                path: path.to_path_buf(),
+                problem: "Adam step counts do not match the parameters".into(),
+            });
+        }
+        let mut moments = moments.into_iter();
+        let m = moments.next().unwrap_or_default();
+        let v = moments.next().unwrap_or_default();
+        let eps = model.config.adam_eps;
+        Ok(Self {
+            model,
+            adam: AdamState {
+                m,
+                v,
+                t: adam_steps,
+                eps,
+            },
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::field::nerf::model::tests::tiny_model;
+
+    #[test]
+    fn checkpoint_round_trip_and_a_model_is_not_a_checkpoint() {
+        let dir = tempfile::tempdir().unwrap();
+        let model = tiny_model();
+        let path = dir.path().join("model");
+        model.save(&path).unwrap();
+        let mut adam = AdamState::zeros(&model.params, model.config.adam_eps);
+        adam.m[2][1] = 0.5;
+        adam.v[0][3] = 0.25;
+        adam.t[4] = 9;
+        let ck = NerfCheckpoint { model, adam };
+        let cpath = dir.path().join("checkpoint.bin");
+        ck.save(&cpath).unwrap();
+        assert_eq!(NerfCheckpoint::load(&cpath).unwrap(), ck);
+        // A checkpoint is not a model and vice versa.
+        let err = NerfModel::load(&cpath).unwrap_err().to_string();
+        assert!(err.contains("checkpoint"), "{err}");
+        assert!(NerfCheckpoint::load(&path).is_err());
+    }
+}
