@@ -243,4 +243,37 @@ mod tests {
         let err = load(&path).unwrap_err().to_string();
         assert!(err.contains("version 3"), "{err}");
     }
+
+    /// A file written before the splat trainer's Adam state became the shared `AdamState`
+    /// (`tests/fixtures/checkpoints/gs_checkpoint_v2.bin`, by commit 2ba4cdf, from the state
+    /// rebuilt here): it loads as that state and saves back to the same bytes.
+    #[test]
+    fn files_of_the_previous_code_load_and_save_to_the_same_bytes() {
+        let fixture = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/fixtures/checkpoints/gs_checkpoint_v2.bin");
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
+        let pts: Vec<[f32; 3]> = (0..3).map(|i| [i as f32, 1.0, 2.0]).collect();
+        let splats = from_points(&pts, &[[0.2, 0.4, 0.6]; 3], 0.1, &mut rng);
+        let mut adam = AdamState::zeros(&splats.data, 1e-15);
+        adam.t = vec![17; 6];
+        adam.m[0][4] = 0.25;
+        adam.v[5][7] = 0.5;
+        let mut densify = DensifyState::new(3);
+        densify.accumulate(&[0.5; 3], &[true, false, true], &[0.1, 0.0, 0.2]);
+        let want = Checkpoint {
+            step: 321,
+            planned_steps: 7000,
+            splats,
+            adam,
+            densify,
+        };
+        assert_eq!(load(&fixture).unwrap(), want);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("ck.bin");
+        save(&want, &path).unwrap();
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            std::fs::read(&fixture).unwrap()
+        );
+    }
 }

@@ -77,4 +77,62 @@ mod tests {
         assert!(err.contains("checkpoint"), "{err}");
         assert!(NerfCheckpoint::load(&path).is_err());
     }
+
+    /// A file written before the NeRF's Adam state became the shared `AdamState`
+    /// (`tests/fixtures/checkpoints/nerf_checkpoint.bin`, by commit 2ba4cdf, from the state
+    /// rebuilt here): it loads as that state and saves back to the same bytes. (The header
+    /// holds the whole `[nerf]` section: a new configuration field changes the bytes written,
+    /// and the fixture is then rewritten from this state.)
+    #[test]
+    fn files_of_the_previous_code_load_and_save_to_the_same_bytes() {
+        use crate::field::nerf::NerfConfig;
+        use crate::field::nerf::field::Architecture;
+        use crate::field::nerf::sampler::SceneNorm;
+        use rand::SeedableRng;
+
+        let fixture = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/fixtures/checkpoints/nerf_checkpoint.bin");
+        let config = NerfConfig {
+            levels: 2,
+            log2_table: 6,
+            max_res: 32,
+            hidden: 4,
+            color_hidden: 4,
+            appearance_dim: 2,
+            proposal_levels: 2,
+            proposal_log2_table: 4,
+            proposal_max_res: vec![16],
+            proposal_samples: vec![8],
+            proposal_hidden: 4,
+            field_samples: 4,
+            ..NerfConfig::default()
+        };
+        let arch = Architecture::new(&config, 2).unwrap();
+        let params = arch.init(&mut rand_pcg::Pcg64::seed_from_u64(0), 1.0);
+        let model = NerfModel {
+            config,
+            arch,
+            norm: SceneNorm {
+                rotation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                center: [0.5, -1.0, 2.0],
+                scale: 0.25,
+            },
+            num_images: 2,
+            steps: 42,
+            params,
+        };
+        let mut adam = AdamState::zeros(&model.params, model.config.adam_eps);
+        adam.m[2][1] = 0.5;
+        adam.v[0][3] = 0.25;
+        adam.t[4] = 9;
+        let want = NerfCheckpoint { model, adam };
+        assert_eq!(NerfCheckpoint::load(&fixture).unwrap(), want);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("checkpoint.bin");
+        want.save(&path).unwrap();
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            std::fs::read(&fixture).unwrap()
+        );
+    }
 }
