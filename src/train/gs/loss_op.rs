@@ -242,3 +242,98 @@ mod tests {
         }
     }
 }
+
+/// The op on `Cube`, i.e. the kernels of `loss_gpu.rs`, against the hand-written CPU loss
+/// (`loss.rs`, itself checked against finite differences and against burn's autodiff of the
+/// tensor version), on whatever adapter `--device gpu` finds: Mesa's lavapipe on machines
+/// without a GPU. They sit with the op, not the kernels, so the kernels' file does not import
+/// the op that calls them; the name keeps `scripts/gpu_bench.sh`'s `loss_gpu` filter working.
+#[cfg(all(test, feature = "gpu"))]
+mod loss_gpu_tests {
+    use burn::tensor::{Tensor, TensorData};
+    use rand::{Rng, SeedableRng};
+
+    use super::photometric_loss_fast;
+    use crate::compute::tensor_values;
+    use crate::train::gs::loss::{photometric_loss, valid_mask_tensor};
+
+    fn gpu() -> burn::tensor::Device {
+        crate::compute::test_gpu("photometric loss")
+    }
+
+    fn random(n: usize, seed: u64) -> Vec<f32> {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+        (0..n).map(|_| rng.random_range(0.02..0.98)).collect()
+    }
+
+    /// The loss and ∂loss/∂render on the device through the op, against `photometric_loss`,
+    /// with the upstream gradient 2 (so the backward's scaling is checked too).
+    fn check(w: usize, h: usize, ignore: Option<Vec<bool>>, seed: u64) {
+        let x = random(w * h * 3, seed);
+        // A target near the render, as in training, plus a few exact matches (|x − y| = 0).
+        let mut y: Vec<f32> = x
+            .iter()
+            .zip(random(w * h * 3, seed + 1))
+            .map(|(a, r)| (a + 0.3 * (r - 0.5)).clamp(0.0, 1.0))
+            .collect();
+        y[5] = x[5];
+        let reference = photometric_loss(&x, &y, ignore.as_deref(), w, h, 0.2);
+        let device = gpu().autodiff();
+        let render = Tensor::<3>::from_data(TensorData::new(x, [h, w, 3]), &device).require_grad();
+        let target = Tensor::<3>::from_data(TensorData::new(y, [h, w, 3]), &gpu());
+        let valid = ignore
+            .as_deref()
+            .map(|m| valid_mask_tensor(m, w, h, &gpu()));
+        let loss = photometric_loss_fast(render.clone(), target, valid, 0.2);
+        let value = tensor_values(loss.clone().detach())[0];
+        let grad = tensor_values(render.grad(&(loss * 2.0).backward()).unwrap());
+        let rel = (value - reference.loss).abs() / reference.loss.abs();
+        assert!(
+            rel < 2e-5,
+            "{w}×{h}: loss {value} on the device, {} on the CPU",
+            reference.loss
+        );
+        let scale = reference
+            .d_render
+            .iter()
+            .fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(scale > 0.0);
+        let mut worst = 0.0f32;
+        for (i, (a, b)) in grad.iter().zip(&reference.d_render).enumerate() {
+            let b = 2.0 * b;
+            worst = worst.max((a - b).abs());
+            if ignore.as_ref().is_some_and(|m| m[i / 3]) {
+                assert_eq!(*a, 0.0, "ignored pixel {} got a gradient", i / 3);
+            }
+        }
+        eprintln!(
+            "loss {w}×{h}: relative error {rel:.1e}, gradient max |Δ| {worst:.1e} (largest {:.1e})",
+            2.0 * scale
+        );
+        assert!(
+            worst < 1e-4 * 2.0 * scale,
+            "{w}×{h}: gradient off by {worst}"
+        );
+    }
+
+    #[test]
+    fn matches_the_cpu_loss_with_a_mask() {
+        // 1073 pixels: several cubes of 256, the last one partial.
+        let (w, h) = (37, 29);
+        let ignore: Vec<bool> = (0..w * h).map(|p| p % 7 == 3 || p / w == 4).collect();
+        check(w, h, Some(ignore), 11);
+    }
+
+    #[test]
+    fn matches_the_cpu_loss_without_a_mask() {
+        check(23, 9, None, 12);
+    }
+
+    #[test]
+    fn matches_the_cpu_loss_on_a_frame_of_many_cubes() {
+        // 300 × 250 = 75,000 pixels: 293 per-cube sums, more than the totalling cube's threads.
+        let (w, h) = (300, 250);
+        let ignore: Vec<bool> = (0..w * h).map(|p| (p % w) > 250 && (p / w) < 40).collect();
+        check(w, h, Some(ignore), 13);
+    }
+}
