@@ -51,7 +51,7 @@ pub fn render_jobs(
     let splat_renderer;
     let render: RenderFrame = match model {
         Model::Splats(splats, degree, device) => {
-            splat_renderer = crate::train::SplatRenderer::new(splats, *degree, device);
+            splat_renderer = crate::train::gs::SplatRenderer::new(splats, *degree, device);
             Box::new(|camera, pose| Ok(splat_renderer.render(camera, pose, background)?))
         }
         Model::Nerf(nerf, device) => Box::new(move |camera, pose| {
