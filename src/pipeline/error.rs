@@ -89,7 +89,6 @@ from_stage_errors!(
     crate::field::gs::raster::RasterError,
     crate::field::nerf::NerfError,
     crate::field::nerf::model::ModelError,
-    crate::field::nerf::train::NerfTrainError,
     crate::fsutil::WriteError,
     crate::homm::HommError,
     crate::homm::PromptError,
@@ -102,7 +101,9 @@ from_stage_errors!(
     crate::report::html::HtmlError,
     crate::scene::SceneError,
     crate::synth::SynthError,
-    crate::train::TrainError,
+    crate::train::InputError,
+    crate::train::gs::TrainError,
+    crate::train::nerf::NerfTrainError,
 );
 
 /// Adds what the pipeline was doing to a failure (as `anyhow::Context` does in the binary).

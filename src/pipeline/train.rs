@@ -17,7 +17,7 @@ use crate::eval::EvalScores;
 use crate::homm::Prompts;
 use crate::report::RunReport;
 use crate::scene::{LoadOptions, Scene, Split};
-use crate::train::{self, TrainInput, TrainOptions, scene_input};
+use crate::train::{TrainInput, TrainOptions, gs, scene_input};
 
 /// Which radiance field to train.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -158,7 +158,7 @@ fn train_splats(
     report: &mut RunReport,
 ) -> Result<Trained, PipelineError> {
     let trained = report
-        .stage("train", || train::train_gs(input, &config.gs, opts))
+        .stage("train", || gs::train_gs(input, &config.gs, opts))
         .context("training")?;
     let model_path = out.join("model.ply");
     report
@@ -203,9 +203,7 @@ fn train_nerf(
 ) -> Result<Trained, PipelineError> {
     let cfg = &config.nerf;
     let trained = report
-        .stage("train", || {
-            crate::field::nerf::train::train_nerf(input, cfg, opts)
-        })
+        .stage("train", || crate::train::nerf::train_nerf(input, cfg, opts))
         .context("training the NeRF")?;
     let model_path = out.join("model");
     report
