@@ -5,9 +5,11 @@
 # their photographs, are scored against them in both protocols: the full image and the box's mask box
 # (PSNR, SSIM, LPIPS, FID/KID). Prints one row per scene and protocol; every run's files stay under OUT_DIR.
 #
-#   scripts/eval_removal_box.sh [OUT_DIR] [SCENE_DIR ...]
+#   scripts/eval_removal_box.sh [OUT_DIR] [SCENE_DIR[@SIZE] ...]
 #   env: STEPS=2000 MAX_SPLATS=30000 BACKEND=gs SIZE=0.25 EXTRA="--set ..." (e.g. --set inpaint.method=patchmatch)
-# Default scenes: ../shared/data/llff_fern and ../shared/data/dtu_scan24 (only read).
+# SIZE is the box's side as a fraction of its depth (per scene after `@`). Default scenes (only read):
+# ../shared/data/llff_fern@0.25 and ../shared/data/dtu_scan24@0.12 (there the box sits on the building itself,
+# and at 0.25 it hides 43 % of every view: see docs/BENCHMARKS.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-/tmp/homer_removal_box}
@@ -19,16 +21,19 @@ SIZE=${SIZE:-0.25}
 source scripts/env.sh
 DATA="${DATA:-$(cd .. && pwd)/shared/data}"
 scenes=("$@")
-[[ ${#scenes[@]} -gt 0 ]] || scenes=("$DATA/llff_fern" "$DATA/dtu_scan24")
+[[ ${#scenes[@]} -gt 0 ]] || scenes=("$DATA/llff_fern@0.25" "$DATA/dtu_scan24@0.12")
 BIN=${HOMER:-$(homer_bin gpu)}
 [ -x "$BIN" ] || homer_cargo gpu build --locked --bin homer
 homer_cargo gpu build --locked --profile dev --bench phantom_scene
 runs=()
-for scene in "${scenes[@]}"; do
+for entry in "${scenes[@]}"; do
+  scene=${entry%@*}
+  size=$SIZE
+  [ "$scene" = "$entry" ] || size=${entry##*@}
   name=$(basename "$scene")
   run="$OUT/$name"
   if [ ! -f "$run/prompts.json" ]; then
-    homer_cargo gpu bench --locked --profile dev --bench phantom_scene -- "$scene" "$run" --size "$SIZE"
+    homer_cargo gpu bench --locked --profile dev --bench phantom_scene -- "$scene" "$run" --size "$size"
   fi
   start=$(date +%s)
   # shellcheck disable=SC2086 # EXTRA carries several flags
