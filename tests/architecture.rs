@@ -41,7 +41,7 @@ impl Tree {
     }
 
     fn from_files(root: &Path, texts: &BTreeMap<PathBuf, String>) -> Self {
-        let test_only = test_only_files(root, texts);
+        let test_only = test_only_files(texts);
         let mut sources = BTreeMap::new();
         for (path, text) in texts {
             if test_only.contains(path) {
@@ -133,7 +133,7 @@ fn module_of(root: &Path, path: &Path) -> Module {
 }
 
 /// Files declared only for tests (`#[cfg(test)] mod x;`, `#[cfg(all(test, ...))] mod x;`).
-fn test_only_files(root: &Path, texts: &BTreeMap<PathBuf, String>) -> BTreeSet<PathBuf> {
+fn test_only_files(texts: &BTreeMap<PathBuf, String>) -> BTreeSet<PathBuf> {
     let mut out = BTreeSet::new();
     for (path, text) in texts {
         let lines: Vec<&str> = text.lines().map(str::trim).collect();
@@ -156,7 +156,6 @@ fn test_only_files(root: &Path, texts: &BTreeMap<PathBuf, String>) -> BTreeSet<P
             out.insert(dir.join(name).join("mod.rs"));
         }
     }
-    let _ = root;
     out
 }
 

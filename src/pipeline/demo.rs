@@ -5,7 +5,7 @@
 //! (a box and interior points per object, taken from that view's true mask) → remove them from
 //! every training view and train Gaussian splats on the inpainted views in memory (`train`, the
 //! same run as `homer train --prompts`) → score the masks and fills against the truth → render a
-//! camera path from the trained splats in memory → write `report.html` with every stage on one
+//! camera path from the trained splats and the scene in memory → write `report.html` with every stage on one
 //! page. The held-out views are scored once, by the training run (the generated scene's test
 //! views are its ground truth), so each perceptual network is loaded once.
 
@@ -91,10 +91,8 @@ pub fn run(config: &Config, out: &Path) -> Result<DemoOutcome, PipelineError> {
     crate::fsutil::write_json_atomic(&out.join("scores.json"), &render_scores)?;
     let path_dir = gs_dir.join("renders").join("path");
     report
-        .stage("render camera path", || -> Result<(), PipelineError> {
-            let scene =
-                crate::scene::Scene::load(&scene_dir, &crate::scene::LoadOptions::default())?;
-            render_path(&trained.model, &scene, config, &path_dir)
+        .stage("render camera path", || {
+            render_path(&trained.model, &trained.scene, config, &path_dir)
         })
         .context("rendering the camera path")?;
 

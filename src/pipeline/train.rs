@@ -68,6 +68,8 @@ pub struct TrainOutcome {
     pub summary: String,
     /// The device it trained on, as the run record says it.
     pub device: serde_json::Value,
+    /// The scene as loaded for the run (poses, cameras, split), for callers that render more.
+    pub scene: Scene,
 }
 
 /// The whole `homer train` run for a configuration already loaded.
@@ -144,6 +146,7 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
         model,
         summary,
         device,
+        scene,
     })
 }
 

@@ -322,8 +322,13 @@ pub(crate) mod tests {
 
     /// A tiny model for three images, its parameters initialised, 42 steps trained.
     pub(crate) fn tiny_model() -> NerfModel {
-        let config = tiny_config();
-        let arch = Architecture::new(&config, 3).unwrap();
+        model_for(tiny_config(), 3)
+    }
+
+    /// A model of `config` for `num_images` images, its parameters initialised from seed 0, a
+    /// fixed scene normalisation, 42 steps trained.
+    pub(crate) fn model_for(config: NerfConfig, num_images: usize) -> NerfModel {
+        let arch = Architecture::new(&config, num_images).unwrap();
         let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
         let params = arch.init(&mut rng, 1.0);
         NerfModel {
@@ -334,7 +339,7 @@ pub(crate) mod tests {
                 center: [0.5, -1.0, 2.0],
                 scale: 0.25,
             },
-            num_images: 3,
+            num_images,
             steps: 42,
             params,
         }

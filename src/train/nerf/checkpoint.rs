@@ -86,9 +86,6 @@ mod tests {
     #[test]
     fn files_of_the_previous_code_load_and_save_to_the_same_bytes() {
         use crate::field::nerf::NerfConfig;
-        use crate::field::nerf::field::Architecture;
-        use crate::field::nerf::sampler::SceneNorm;
-        use rand::SeedableRng;
 
         let fixture = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("tests/fixtures/checkpoints/nerf_checkpoint.bin");
@@ -107,20 +104,7 @@ mod tests {
             field_samples: 4,
             ..NerfConfig::default()
         };
-        let arch = Architecture::new(&config, 2).unwrap();
-        let params = arch.init(&mut rand_pcg::Pcg64::seed_from_u64(0), 1.0);
-        let model = NerfModel {
-            config,
-            arch,
-            norm: SceneNorm {
-                rotation: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                center: [0.5, -1.0, 2.0],
-                scale: 0.25,
-            },
-            num_images: 2,
-            steps: 42,
-            params,
-        };
+        let model = crate::field::nerf::model::tests::model_for(config, 2);
         let mut adam = AdamState::zeros(&model.params, model.config.adam_eps);
         adam.m[2][1] = 0.5;
         adam.v[0][3] = 0.25;
