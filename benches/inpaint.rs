@@ -69,6 +69,7 @@ fn main() {
             object_masks: &objects,
             union_masks: &scene.masks,
             pair_homographies: &scene.pair_homographies,
+            geometry: None,
         };
         let scores = score_modes(&set, &scene.truth, &inpainter, &config).expect("score");
         let coverage = scene.masks.iter().map(|m| m.coverage()).sum::<f64>() / views as f64;
@@ -135,7 +136,7 @@ fn generated_scene(inpainter: &PatchMatchInpainter, config: &InpaintConfig) {
     )
     .expect("propagate");
     let scores = score_modes(
-        &homer::inpaint::view_set(&images, &masks),
+        &homer::inpaint::view_set(&images, &masks, None),
         &truth,
         inpainter,
         config,
@@ -145,7 +146,7 @@ fn generated_scene(inpainter: &PatchMatchInpainter, config: &InpaintConfig) {
     if let Some(dir) = std::env::var_os("HOMER_BENCH_OUT") {
         // Before/after of one view beside the source, for the README.
         let fill = homer::inpaint::fill_views(
-            &homer::inpaint::view_set(&images, &masks),
+            &homer::inpaint::view_set(&images, &masks, None),
             inpainter,
             config,
         )

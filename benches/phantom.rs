@@ -23,11 +23,14 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use homer::eval::metrics::{psnr_masked, ssim_in_box};
+use homer::geometry::PosedCamera;
 use homer::geometry::{Homography, estimate_homography};
 use homer::homm::HommConfig;
 use homer::image::Mask;
 use homer::inpaint::modes::Mode;
-use homer::inpaint::{InpaintConfig, Inpainter, MiganMode, ViewSet, fill_views};
+use homer::inpaint::{
+    FillGeometry, InpaintConfig, Inpainter, MiganMode, Propagation, ViewSet, fill_views,
+};
 use homer::models::matcher::Matcher;
 use homer::models::matcher_builtin::BuiltinMatcher;
 use homer::scene::{LoadOptions, Scene};
@@ -38,6 +41,8 @@ struct Args {
     scene: PathBuf,
     views: usize,
     size: f64,
+    /// Skip the homography modes' table (the depth rows and the candidates still run).
+    new_only: bool,
 }
 
 fn parse_args() -> Args {
@@ -46,11 +51,13 @@ fn parse_args() -> Args {
         scene: PathBuf::new(),
         views: usize::MAX,
         size: 0.25,
+        new_only: false,
     };
     while let Some(a) = it.next() {
         match a.as_str() {
             "--views" => args.views = it.next().and_then(|v| v.parse().ok()).expect("--views N"),
             "--size" => args.size = it.next().and_then(|v| v.parse().ok()).expect("--size F"),
+            "--new-only" => args.new_only = true,
             _ => args.scene = PathBuf::from(a),
         }
     }
@@ -83,6 +90,7 @@ fn main() {
     let mut truth = Vec::new();
     let mut masks = Vec::new();
     let mut names = Vec::new();
+    let mut cameras = Vec::new();
     for (i, view) in views.iter().enumerate() {
         let photo = scene.load_image(i).expect("loading an image");
         let cam = scene.camera(view).scaled_to(photo.width(), photo.height());
@@ -101,6 +109,10 @@ fn main() {
             continue;
         }
         images.push(paint(&photo, &mask));
+        cameras.push(PosedCamera {
+            camera: cam.clone(),
+            pose: view.cam_to_world,
+        });
         truth.push(photo);
         masks.push(mask);
         names.push(view.name.clone());
@@ -139,6 +151,7 @@ fn main() {
         object_masks: &object_masks,
         union_masks: &masks,
         pair_homographies: &pairs,
+        geometry: None,
     };
 
     let base = InpaintConfig::default();
@@ -176,7 +189,7 @@ fn main() {
         "{:<12} {:<38} {:>10} {:>9} {:>8}",
         "inpainter", "mode", "PSNR mask", "SSIM box", "s/view"
     );
-    for (label, inpainter) in &inpainters {
+    for (label, inpainter) in inpainters.iter().filter(|_| !args.new_only) {
         for mode in Mode::ALL {
             let start = Instant::now();
             let fill = fill_views(&set, inpainter.as_ref(), &mode.config(&base)).expect("fill");
@@ -200,6 +213,39 @@ fn main() {
             );
         }
     }
+    // The same fills carried through the hole depths (inpaint.propagation = "depth").
+    let geometry = FillGeometry {
+        cameras,
+        points: scene
+            .points
+            .iter()
+            .map(|p| [p.xyz.x as f32, p.xyz.y as f32, p.xyz.z as f32])
+            .collect(),
+    };
+    let set_3d = ViewSet {
+        geometry: Some(&geometry),
+        ..set
+    };
+    for (label, inpainter) in &inpainters {
+        let start = Instant::now();
+        let config = InpaintConfig {
+            propagation: Propagation::Depth,
+            ..base.clone()
+        };
+        let fill = fill_views(&set_3d, inpainter.as_ref(), &config).expect("fill");
+        let seconds = start.elapsed().as_secs_f64() / images.len() as f64;
+        let (p, s) = scores(&fill.images, &truth, &masks);
+        let with_depth = fill.depths.iter().flatten().count();
+        println!(
+            "{:<12} {:<38} {:>7.2} dB {:>9.4} {:>8.2}",
+            label,
+            format!("depth + background ({with_depth} depths)"),
+            p,
+            s,
+            seconds
+        );
+    }
+    candidate_rule(&images, &truth, &masks, checked.clone(), &base);
     if let Some(c) = &checked {
         let summary = c.summary();
         let mut foreign = summary.foreign.clone();
@@ -216,4 +262,103 @@ fn main() {
         let shares: Vec<String> = foreign.iter().map(|f| format!("{f:.3}")).collect();
         println!("foreign shares, sorted: {}", shares.join(" "));
     }
+}
+
+/// Mean over views of PSNR inside the mask and SSIM in its box.
+fn scores(
+    images: &[homer::image::RgbImage],
+    truth: &[homer::image::RgbImage],
+    masks: &[Mask],
+) -> (f64, f64) {
+    let (mut p, mut s) = (0.0, 0.0);
+    for (v, out) in images.iter().enumerate() {
+        p += psnr_masked(out, &truth[v], &masks[v])
+            .expect("psnr")
+            .min(99.0);
+        let b = masks[v].bounding_box().expect("non-empty");
+        s += ssim_in_box(out, &truth[v], &b).expect("ssim");
+    }
+    let k = images.len() as f64;
+    (p / k, s / k)
+}
+
+/// The fill candidates (`inpaint::candidates`) view by view: each candidate's PSNR inside the
+/// mask, the ring-validation rule's pick, and how often that pick is the truth-nearest one.
+fn candidate_rule(
+    images: &[homer::image::RgbImage],
+    truth: &[homer::image::RgbImage],
+    masks: &[Mask],
+    learned: Option<std::sync::Arc<homer::inpaint::CheckedInpainter>>,
+    base: &InpaintConfig,
+) {
+    use homer::inpaint::Candidate;
+    let mut candidates = vec![Candidate {
+        label: "patchmatch".into(),
+        inpainter: std::sync::Arc::new(homer::inpaint::PatchMatchInpainter::new(
+            base.patchmatch.clone(),
+        )),
+        flipped: false,
+    }];
+    if let Some(m) = learned {
+        for flipped in [false, true] {
+            candidates.push(Candidate {
+                label: if flipped {
+                    "migan+check mirrored"
+                } else {
+                    "migan+check"
+                }
+                .into(),
+                inpainter: m.clone(),
+                flipped,
+            });
+        }
+    }
+    let k = candidates.len();
+    let (mut sums, mut rule_sum, mut oracle_sum, mut hits) = (vec![0.0; k], 0.0, 0.0, 0usize);
+    for v in 0..images.len() {
+        let psnr: Vec<f64> = candidates
+            .iter()
+            .map(|c| {
+                let fill = c.fill(&images[v], &masks[v]).expect("fill");
+                psnr_masked(&fill, &truth[v], &masks[v])
+                    .expect("psnr")
+                    .min(99.0)
+            })
+            .collect();
+        let errors = homer::inpaint::candidates::ring_errors(&candidates, &images[v], &masks[v])
+            .expect("ring errors")
+            .expect("a ring");
+        let pick = (0..k)
+            .min_by(|&a, &b| errors[a].total_cmp(&errors[b]))
+            .expect("candidates");
+        let best = (0..k)
+            .max_by(|&a, &b| psnr[a].total_cmp(&psnr[b]))
+            .expect("candidates");
+        for (sum, p) in sums.iter_mut().zip(&psnr) {
+            *sum += p;
+        }
+        rule_sum += psnr[pick];
+        oracle_sum += psnr[best];
+        hits += (pick == best) as usize;
+    }
+    let n = images.len() as f64;
+    println!(
+        "fill candidates, per view (PSNR inside the mask, mean over {} views):",
+        images.len()
+    );
+    for (c, sum) in candidates.iter().zip(&sums) {
+        println!("  {:<24} {:>7.2} dB", c.label, sum / n);
+    }
+    println!(
+        "  {:<24} {:>7.2} dB (picked the truth-nearest {hits} of {} times; chance {:.1})",
+        "ring-validation rule",
+        rule_sum / n,
+        images.len(),
+        n / k as f64
+    );
+    println!(
+        "  {:<24} {:>7.2} dB",
+        "truth-nearest (oracle)",
+        oracle_sum / n
+    );
 }

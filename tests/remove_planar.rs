@@ -17,6 +17,7 @@ fn background_from_views_beats_invention_on_a_textured_plane() {
         object_masks: &objects,
         union_masks: &scene.masks,
         pair_homographies: &scene.pair_homographies,
+        geometry: None,
     };
     let config = InpaintConfig::default();
     let inpainter = PatchMatchInpainter::new(config.patchmatch.clone());

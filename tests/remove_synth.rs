@@ -72,12 +72,13 @@ fn fill_modes_on_a_generated_scene() {
         &inpainter,
         &HommConfig::default(),
         &config,
+        None,
     )
     .expect("remove");
     assert_eq!(removal.fill.images.len(), images.len());
     assert_eq!(removal.fill.reports.len(), images.len());
     let scores = score_modes(
-        &view_set(&images, &removal.masks),
+        &view_set(&images, &removal.masks, None),
         &truth,
         &inpainter,
         &config,

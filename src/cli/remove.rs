@@ -26,6 +26,7 @@ pub fn run(common: &super::CommonArgs, args: RemoveArgs) -> anyhow::Result<()> {
         &views.images,
         &views.names,
         &views.prompts,
+        None,
         out,
         &mut report,
     )?;

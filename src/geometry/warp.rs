@@ -1,4 +1,4 @@
-//! Warping images and masks through a homography, by inverse mapping.
+//! Warping images and masks by inverse mapping: through a homography, or any per-pixel map.
 //!
 //! Every destination pixel centre (x + 0.5, y + 0.5) is mapped back through H⁻¹ into the source
 //! and sampled there (bilinear for colour, nearest for masks), so the output has no holes and each
@@ -20,11 +20,35 @@ pub fn warp_rgb(
     width: u32,
     height: u32,
 ) -> (RgbImage, Mask) {
+    let Some(inverse) = h_src_to_dst.inverse() else {
+        return (RgbImage::new(width, height), Mask::new(width, height));
+    };
+    warp_rgb_by(src, width, height, |x, y| {
+        inverse.apply(x as f64 + 0.5, y as f64 + 0.5)
+    })
+}
+
+/// Warps a mask by nearest-neighbour lookup: a destination pixel is set when the source pixel
+/// containing its preimage is set (outside the source counts as unset).
+pub fn warp_mask(src: &Mask, h_src_to_dst: &Homography, width: u32, height: u32) -> Mask {
+    let Some(inverse) = h_src_to_dst.inverse() else {
+        return Mask::new(width, height);
+    };
+    warp_mask_by(src, width, height, |x, y| {
+        inverse.apply(x as f64 + 0.5, y as f64 + 0.5)
+    })
+}
+
+/// The general warp both of the above are: `preimage(x, y)` gives destination pixel (x, y)'s
+/// centre's position in `src` in continuous coordinates (pixel centres at i + 0.5), or `None`.
+/// The depth-based fill (`inpaint::depth`) maps pixels through a depth and two cameras instead
+/// of a homography, and samples through here too.
+pub fn warp_rgb_by<F>(src: &RgbImage, width: u32, height: u32, preimage: F) -> (RgbImage, Mask)
+where
+    F: Fn(usize, usize) -> Option<(f64, f64)> + Sync,
+{
     let mut out = RgbImage::new(width, height);
     let mut valid = vec![false; width as usize * height as usize];
-    let Some(inverse) = h_src_to_dst.inverse() else {
-        return (out, Mask::new(width, height));
-    };
     let (sw, sh) = (src.width(), src.height());
     if sw == 0 || sh == 0 || width == 0 {
         return (out, Mask::new(width, height));
@@ -36,7 +60,7 @@ pub fn warp_rgb(
         .enumerate()
         .for_each(|(y, (row, valid_row))| {
             for x in 0..width as usize {
-                let Some((sx, sy)) = source_point(&inverse, x, y, sw, sh) else {
+                let Some((sx, sy)) = inside(preimage(x, y), sw, sh) else {
                     continue;
                 };
                 let rgb = sample_bilinear(src, sx - 0.5, sy - 0.5);
@@ -48,12 +72,11 @@ pub fn warp_rgb(
     (out, valid)
 }
 
-/// Warps a mask by nearest-neighbour lookup: a destination pixel is set when the source pixel
-/// containing its preimage is set (outside the source counts as unset).
-pub fn warp_mask(src: &Mask, h_src_to_dst: &Homography, width: u32, height: u32) -> Mask {
-    let Some(inverse) = h_src_to_dst.inverse() else {
-        return Mask::new(width, height);
-    };
+/// [`warp_mask`] through an arbitrary preimage map (see [`warp_rgb_by`]).
+pub fn warp_mask_by<F>(src: &Mask, width: u32, height: u32, preimage: F) -> Mask
+where
+    F: Fn(usize, usize) -> Option<(f64, f64)> + Sync,
+{
     let (sw, sh) = src.dimensions();
     let mut data = vec![false; width as usize * height as usize];
     if width > 0 {
@@ -61,7 +84,7 @@ pub fn warp_mask(src: &Mask, h_src_to_dst: &Homography, width: u32, height: u32)
             .enumerate()
             .for_each(|(y, row)| {
                 for (x, out) in row.iter_mut().enumerate() {
-                    if let Some((sx, sy)) = source_point(&inverse, x, y, sw, sh) {
+                    if let Some((sx, sy)) = inside(preimage(x, y), sw, sh) {
                         // Pixel i covers [i, i + 1): its index is the floor.
                         *out = src.get(sx.floor() as i64, sy.floor() as i64);
                     }
@@ -71,9 +94,9 @@ pub fn warp_mask(src: &Mask, h_src_to_dst: &Homography, width: u32, height: u32)
     Mask::from_vec(width, height, data).unwrap_or_else(|| Mask::new(width, height))
 }
 
-/// The preimage of destination pixel (x, y)'s centre when it lies inside the `sw × sh` source.
-fn source_point(inverse: &Homography, x: usize, y: usize, sw: u32, sh: u32) -> Option<(f64, f64)> {
-    let (sx, sy) = inverse.apply(x as f64 + 0.5, y as f64 + 0.5)?;
+/// A preimage when it lies inside the `sw × sh` source.
+fn inside(point: Option<(f64, f64)>, sw: u32, sh: u32) -> Option<(f64, f64)> {
+    let (sx, sy) = point?;
     (sx >= 0.0 && sy >= 0.0 && sx < sw as f64 && sy < sh as f64).then_some((sx, sy))
 }
 

@@ -5,6 +5,9 @@
 //!   ([`patchmatch`], the default, no weights) and LaMa through ONNX ([`lama`]).
 //! - [`remove`]: the whole removal (HoMM masks, then the fill) as one call.
 //! - [`blend`]: seam-free pasting of fills that come from elsewhere.
+//! - [`candidates`]: several fills per hole and the ring-validation rule that picks one.
+//! - [`depth`]: the depth of the surface behind each hole, from the scene's points, for carrying
+//!   fills in 3D (`propagation = "depth"`) and seeding splats with the fill.
 //! - [`views`]: the multi-view fill — source view (sequential per object or merged), real
 //!   background seen in other views, warping-based propagation with key views, the inpainter
 //!   for what is left — and the per-view report of where each pixel came from.
@@ -12,6 +15,8 @@
 //! Pixels outside the masks are never changed by any of them.
 
 pub mod blend;
+pub mod candidates;
+pub mod depth;
 pub mod fill_check;
 pub mod harmonic;
 pub mod lama;
@@ -27,6 +32,8 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use crate::image::{Mask, RgbImage};
+pub use candidates::{Candidate, CandidateChoice, CandidateKind, ChosenInpainter};
+pub use depth::{DepthFillConfig, FillGeometry};
 pub use fill_check::{CheckedInpainter, FillCheckSummary};
 pub use lama::LamaInpainter;
 pub use migan::{MiganConfig, MiganInpainter, MiganMode};
@@ -98,9 +105,14 @@ pub enum SourceMode {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Propagation {
-    /// Warp the previous view's inpainted pixels into this view's mask, inpaint the rest.
+    /// Warp the previous view's inpainted pixels into this view's mask through the pair
+    /// homography, inpaint the rest (the paper's way).
     #[default]
+    #[serde(alias = "homography")]
     Warp,
+    /// Carry the source view's fill (then the previous view's) through the depth of the hidden
+    /// surface, estimated from the scene's points (`inpaint::depth`); needs poses.
+    Depth,
     /// Every view inpainted on its own (the baseline).
     PerView,
 }
@@ -131,6 +143,11 @@ pub struct InpaintConfig {
     /// The masks are dilated by this many pixels before filling, so the objects' anti-aliased
     /// edges and a slightly tight segmentation leave no halo (SPIn-NeRF dilates its masks too).
     pub mask_dilation_px: u32,
+    /// Fill each hole with every one of these and keep the one the ring-validation rule picks
+    /// (`inpaint::candidates`); empty: the method alone.
+    pub candidates: Vec<CandidateKind>,
+    /// The hole depths of `propagation = "depth"` and the splat seeds from the fill.
+    pub depth: DepthFillConfig,
     pub patchmatch: PatchMatchConfig,
     /// MI-GAN (file from `scripts/fetch_models.sh`).
     pub migan: MiganConfig,
@@ -153,6 +170,8 @@ impl Default for InpaintConfig {
             ring_px: 4,
             background_mask_margin_px: 2,
             mask_dilation_px: 2,
+            candidates: Vec::new(),
+            depth: DepthFillConfig::default(),
             patchmatch: PatchMatchConfig::default(),
             migan: MiganConfig::default(),
             learned_max_foreign: DEFAULT_MAX_FOREIGN,

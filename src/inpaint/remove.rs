@@ -4,7 +4,9 @@
 
 use std::time::Instant;
 
-use super::{InpaintConfig, InpaintError, Inpainter, MultiViewFill, ViewSet, fill_views};
+use super::{
+    FillGeometry, InpaintConfig, InpaintError, Inpainter, MultiViewFill, ViewSet, fill_views,
+};
 use crate::homm::{HommConfig, HommError, MaskPropagation, Prompts, propagate_masks};
 use crate::image::RgbImage;
 use crate::models::matcher::Matcher;
@@ -28,9 +30,15 @@ pub enum RemoveError {
     Inpaint(#[from] InpaintError),
 }
 
-/// The multi-view fill's view of HoMM's result.
-pub fn view_set<'a>(images: &'a [RgbImage], masks: &'a MaskPropagation) -> ViewSet<'a> {
+/// The multi-view fill's view of HoMM's result (and of the views' cameras and the scene's
+/// points, when the caller has them).
+pub fn view_set<'a>(
+    images: &'a [RgbImage],
+    masks: &'a MaskPropagation,
+    geometry: Option<&'a FillGeometry>,
+) -> ViewSet<'a> {
     ViewSet {
+        geometry,
         images,
         view_names: &masks.view_names,
         source_index: masks.source_index,
@@ -40,7 +48,8 @@ pub fn view_set<'a>(images: &'a [RgbImage], masks: &'a MaskPropagation) -> ViewS
     }
 }
 
-/// Removes the prompted objects from every view: masks (HoMM), then inpainting.
+/// Removes the prompted objects from every view: masks (HoMM), then inpainting. `geometry`
+/// (cameras in the order of `images`, and points) lets `propagation = "depth"` work.
 #[allow(clippy::too_many_arguments)]
 pub fn remove(
     images: &[RgbImage],
@@ -51,6 +60,7 @@ pub fn remove(
     inpainter: &dyn Inpainter,
     homm: &HommConfig,
     config: &InpaintConfig,
+    geometry: Option<&FillGeometry>,
 ) -> Result<Removal, RemoveError> {
     let start = Instant::now();
     let masks = propagate_masks(images, view_names, prompts, matcher, segmenter, homm)?;
@@ -63,9 +73,9 @@ pub fn remove(
         for objects in &mut grown.object_masks {
             objects.iter_mut().for_each(|m| *m = m.dilated(r));
         }
-        fill_views(&view_set(images, &grown), inpainter, config)?
+        fill_views(&view_set(images, &grown, geometry), inpainter, config)?
     } else {
-        fill_views(&view_set(images, &masks), inpainter, config)?
+        fill_views(&view_set(images, &masks, geometry), inpainter, config)?
     };
     Ok(Removal {
         masks,

@@ -8,11 +8,16 @@
 //!    exposed view disagrees there), the best-agreeing ones fill first. Candidates are the views
 //!    1, 2, 4, 8, … steps away on both sides: near views are best aligned, far ones see behind
 //!    the object from further aside, and the doubling keeps the number of warps logarithmic.
-//! 2. **Warping-based propagation** (the paper, `propagation = "warp"`): the previous view's
-//!    inpainted result, warped through the pair homography, fills what is still empty, so the
-//!    invented content is consistent from view to view. Views go outward from the source view in
-//!    both directions; every `key_view_every` views one is inpainted afresh instead, so warping
-//!    error does not accumulate.
+//! 2. **Warping-based propagation** (the paper, `propagation = "warp"`, alias `"homography"`):
+//!    the previous view's inpainted result, warped through the pair homography, fills what is
+//!    still empty, so the invented content is consistent from view to view. Views go outward
+//!    from the source view in both directions; every `key_view_every` views one is inpainted
+//!    afresh instead, so warping error does not accumulate. With `propagation = "depth"` and the
+//!    views' cameras and the scene's points given ([`FillGeometry`]), every warp (this one and
+//!    step 1's) goes through the depth of the hidden surface instead ([`super::depth`]), and the
+//!    source view's fill is carried to each view directly, then the previous view's: no error
+//!    accumulates, so no key views; a view whose hole has too few points around it keeps the
+//!    homography path.
 //! 3. **The inpainter** invents what is left. In the source view and key views the objects are
 //!    removed one after another (`source_mode = "sequential"`) or in one pass (`"merged"`).
 //!
@@ -24,6 +29,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::blend::seamless_paste;
+use super::depth::{FillGeometry, HoleDepth, hole_depth, warp_mask_by_depth, warp_rgb_by_depth};
 use super::{InpaintConfig, InpaintError, Inpainter, Propagation, SourceMode};
 use crate::geometry::Homography;
 use crate::geometry::warp::{warp_mask, warp_rgb};
@@ -42,6 +48,8 @@ pub struct ViewSet<'a> {
     pub union_masks: &'a [Mask],
     /// `[i]`: view i → view i + 1.
     pub pair_homographies: &'a [Option<Homography>],
+    /// Cameras and points, for `propagation = "depth"`; without them that mode uses homographies.
+    pub geometry: Option<&'a FillGeometry>,
 }
 
 /// How a view's content was produced.
@@ -68,9 +76,15 @@ pub struct ViewFillReport {
     /// Real background from other views, with the views used and how many pixels each gave.
     pub from_background_px: usize,
     pub background_sources: Vec<(String, usize)>,
-    /// Warped from the previous view's result.
+    /// Warped from the previous view's result (with `propagation = "depth"`: the source view's,
+    /// then the previous one's).
     pub from_previous_px: usize,
     pub previous_view: Option<String>,
+    /// How other views' pixels were brought into this one: "homography" or "depth".
+    pub carried_by: &'static str,
+    /// With `propagation = "depth"`: the 4-px cells with a point that the hole's depth rests on
+    /// (`None`: no depth, the view kept the homography path).
+    pub depth_support: Option<usize>,
     /// Invented by the inpainter.
     pub invented_px: usize,
     pub fraction_invented: f64,
@@ -82,6 +96,16 @@ pub struct ViewFillReport {
 pub struct MultiViewFill {
     pub images: Vec<RgbImage>,
     pub reports: Vec<ViewFillReport>,
+    /// With `propagation = "depth"`: each view's hole depth, where it could be estimated.
+    pub depths: Vec<Option<HoleDepth>>,
+}
+
+/// How pixels of one view are carried into another.
+#[derive(Clone, Copy, Debug)]
+enum Carry {
+    Homography(Homography),
+    /// Through the destination view's hole depth and both cameras.
+    Depth,
 }
 
 impl ViewSet<'_> {
@@ -147,6 +171,7 @@ pub fn fill_views(
 ) -> Result<MultiViewFill, InpaintError> {
     set.check()?;
     let n = set.images.len();
+    let depths = hole_depths(set, config);
     let mut images: Vec<Option<RgbImage>> = vec![None; n];
     let mut reports: Vec<Option<ViewFillReport>> = vec![None; n];
     let s = set.source_index;
@@ -158,36 +183,47 @@ pub fn fill_views(
     for (v, previous) in order {
         let start = Instant::now();
         let distance = v.abs_diff(s);
-        let is_key = config.key_view_every > 0 && distance % config.key_view_every == 0;
-        let warp_from = match (config.propagation, previous) {
-            (Propagation::Warp, Some(p)) if !is_key => {
-                let h = set.chain(p, v);
-                if h.is_none() {
+        let by_depth = depths[v].is_some();
+        let is_key =
+            !by_depth && config.key_view_every > 0 && distance % config.key_view_every == 0;
+        let carriers: Vec<(usize, Carry)> = match (config.propagation, previous) {
+            (Propagation::PerView, _) | (_, None) => Vec::new(),
+            // The source's fill directly, then the previous view's for what it does not see.
+            (_, Some(p)) if by_depth => {
+                let mut from = vec![(s, Carry::Depth)];
+                if p != s {
+                    from.push((p, Carry::Depth));
+                }
+                from
+            }
+            (_, Some(_)) if is_key => Vec::new(),
+            (_, Some(p)) => match set.chain(p, v) {
+                Some(h) => vec![(p, Carry::Homography(h))],
+                None => {
                     tracing::warn!(
                         view = %set.view_names[v],
                         "no homography from the previous view; inpainting it afresh"
                     );
+                    Vec::new()
                 }
-                h.map(|h| (p, h))
-            }
-            _ => None,
+            },
         };
-        let role = match (v == s, config.propagation, &warp_from) {
+        let role = match (v == s, config.propagation, carriers.is_empty()) {
             (true, _, _) => FillRole::Source,
             (false, Propagation::PerView, _) => FillRole::Independent,
-            (false, Propagation::Warp, Some(_)) => FillRole::Propagated,
-            (false, Propagation::Warp, None) => FillRole::Key,
+            (false, _, false) => FillRole::Propagated,
+            (false, _, true) => FillRole::Key,
         };
-        let previous_image = warp_from.map(|(p, h)| {
-            (
-                p,
-                h,
-                images[p]
+        let carried: Vec<(usize, Carry, &RgbImage)> = carriers
+            .into_iter()
+            .map(|(p, carry)| {
+                let image = images[p]
                     .as_ref()
-                    .expect("views are filled outward, so the previous one is done"),
-            )
-        });
-        let (image, mut report) = fill_one(set, v, role, previous_image, inpainter, config)?;
+                    .expect("views are filled outward, so the previous one is done");
+                (p, carry, image)
+            })
+            .collect();
+        let (image, mut report) = fill_one(set, &depths, v, role, &carried, inpainter, config)?;
         report.seconds = start.elapsed().as_secs_f64();
         tracing::debug!(view = %report.view, role = ?report.role, invented = report.invented_px, "filled");
         images[v] = Some(image);
@@ -198,19 +234,95 @@ pub fn fill_views(
     Ok(MultiViewFill {
         images: images.into_iter().flatten().collect(),
         reports: reports.into_iter().flatten().collect(),
+        depths,
     })
+}
+
+/// Each view's hole depth when `propagation = "depth"` and the geometry allows it.
+fn hole_depths(set: &ViewSet, config: &InpaintConfig) -> Vec<Option<HoleDepth>> {
+    let n = set.images.len();
+    if config.propagation != Propagation::Depth {
+        return vec![None; n];
+    }
+    let Some(geometry) = set.geometry else {
+        tracing::warn!("propagation = depth needs the views' poses: carrying fills by homography");
+        return vec![None; n];
+    };
+    if let Some(why) = geometry.unusable_because(n) {
+        tracing::warn!("propagation = depth: {why}; carrying fills by homography");
+        return vec![None; n];
+    }
+    use rayon::prelude::*;
+    let depths: Vec<Option<HoleDepth>> = (0..n)
+        .into_par_iter()
+        .map(|v| {
+            let hole = &set.union_masks[v];
+            if hole.is_empty() {
+                return None;
+            }
+            hole_depth(&geometry.cameras[v], hole, &geometry.points, &config.depth)
+        })
+        .collect();
+    let without = (0..n)
+        .filter(|&v| depths[v].is_none() && !set.union_masks[v].is_empty())
+        .count();
+    if without > 0 {
+        tracing::warn!(
+            views = without,
+            "too few points around the hole: those views carry fills by homography"
+        );
+    }
+    depths
+}
+
+/// View `from`'s `image` seen from view `to`, with where it is defined.
+fn carry_rgb(
+    set: &ViewSet,
+    depths: &[Option<HoleDepth>],
+    carry: Carry,
+    from: usize,
+    to: usize,
+    image: &RgbImage,
+) -> (RgbImage, Mask) {
+    let (w, h) = set.images[to].dimensions();
+    match (carry, set.geometry, &depths[to]) {
+        (Carry::Depth, Some(g), Some(depth)) => {
+            warp_rgb_by_depth(image, &g.cameras[from], &g.cameras[to], depth)
+        }
+        (Carry::Homography(hom), _, _) => warp_rgb(image, &hom, w, h),
+        _ => (RgbImage::new(w, h), Mask::new(w, h)),
+    }
+}
+
+/// [`carry_rgb`] for a mask.
+fn carry_mask(
+    set: &ViewSet,
+    depths: &[Option<HoleDepth>],
+    carry: Carry,
+    from: usize,
+    to: usize,
+    mask: &Mask,
+) -> Mask {
+    let (w, h) = set.images[to].dimensions();
+    match (carry, set.geometry, &depths[to]) {
+        (Carry::Depth, Some(g), Some(depth)) => {
+            warp_mask_by_depth(mask, &g.cameras[from], &g.cameras[to], depth)
+        }
+        (Carry::Homography(hom), _, _) => warp_mask(mask, &hom, w, h),
+        _ => Mask::new(w, h),
+    }
 }
 
 fn fill_one(
     set: &ViewSet,
+    depths: &[Option<HoleDepth>],
     v: usize,
     role: FillRole,
-    previous: Option<(usize, Homography, &RgbImage)>,
+    carried: &[(usize, Carry, &RgbImage)],
     inpainter: &dyn Inpainter,
     config: &InpaintConfig,
 ) -> Result<(RgbImage, ViewFillReport), InpaintError> {
     let image = &set.images[v];
-    let (w, h) = image.dimensions();
     let mask = &set.union_masks[v];
     let mut report = ViewFillReport {
         view: set.view_names[v].clone(),
@@ -220,6 +332,12 @@ fn fill_one(
         background_sources: Vec::new(),
         from_previous_px: 0,
         previous_view: None,
+        carried_by: if depths[v].is_some() {
+            "depth"
+        } else {
+            "homography"
+        },
+        depth_support: depths[v].as_ref().map(|d| d.support),
         invented_px: 0,
         fraction_invented: 0.0,
         seconds: 0.0,
@@ -231,7 +349,7 @@ fn fill_one(
     }
 
     if config.background_from_views {
-        for candidate in background_candidates(set, v, config) {
+        for candidate in background_candidates(set, depths, v, config) {
             let region = empty.intersection(&candidate.usable);
             let got = region.count();
             if got == 0 {
@@ -256,15 +374,19 @@ fn fill_one(
         }
     }
 
-    if let Some((p, h_pv, prev_image)) = previous
-        && !empty.is_empty()
-    {
-        let (warped, valid) = warp_rgb(prev_image, &h_pv, w, h);
+    for &(p, carry, prev_image) in carried {
+        if empty.is_empty() {
+            break;
+        }
+        let (warped, valid) = carry_rgb(set, depths, carry, p, v, prev_image);
         let region = empty.intersection(&valid);
         let ring_ok = valid.intersection(&empty.inverted());
-        report.from_previous_px = region.count();
-        report.previous_view = Some(set.view_names[p].clone());
-        if report.from_previous_px > 0 {
+        let got = region.count();
+        report.from_previous_px += got;
+        report
+            .previous_view
+            .get_or_insert_with(|| set.view_names[p].clone());
+        if got > 0 {
             result = seamless_paste(&result, &warped, &region, &ring_ok, config.ring_px);
             empty = empty.difference(&region);
         }
@@ -309,12 +431,12 @@ struct BackgroundCandidate {
 /// first.
 fn background_candidates(
     set: &ViewSet,
+    depths: &[Option<HoleDepth>],
     v: usize,
     config: &InpaintConfig,
 ) -> Vec<BackgroundCandidate> {
     let n = set.images.len();
     let image = &set.images[v];
-    let (w, h) = image.dimensions();
     let mask = &set.union_masks[v];
     let ring = mask.dilated(config.ring_px.max(1)).difference(mask);
     let ring_px = ring.count();
@@ -331,15 +453,22 @@ fn background_candidates(
     }
     let mut found = Vec::new();
     for u in views {
-        let Some(h_uv) = set.chain(u, v) else {
-            continue;
+        let carry = if depths[v].is_some() {
+            Carry::Depth
+        } else {
+            match set.chain(u, v) {
+                Some(h_uv) => Carry::Homography(h_uv),
+                None => continue,
+            }
         };
-        let (warped, valid) = warp_rgb(&set.images[u], &h_uv, w, h);
-        let object = warp_mask(
+        let (warped, valid) = carry_rgb(set, depths, carry, u, v, &set.images[u]);
+        let object = carry_mask(
+            set,
+            depths,
+            carry,
+            u,
+            v,
             &set.union_masks[u].dilated(config.background_mask_margin_px),
-            &h_uv,
-            w,
-            h,
         );
         let usable = valid.difference(&object);
         if usable.intersection(mask).is_empty() {
@@ -399,6 +528,7 @@ mod tests {
             object_masks: &objects,
             union_masks: &scene.masks,
             pair_homographies: &scene.pair_homographies,
+            geometry: None,
         };
         let forward = set.chain(1, 4).unwrap();
         let back = set.chain(4, 1).unwrap();
@@ -428,6 +558,7 @@ mod tests {
             object_masks: &objects,
             union_masks: &scene.masks,
             pair_homographies: &links,
+            geometry: None,
         };
         let inpainter = PatchMatchInpainter::default();
         for source_mode in [SourceMode::Sequential, SourceMode::Merged] {
@@ -461,6 +592,7 @@ mod tests {
             object_masks: &objects,
             union_masks: &scene.masks,
             pair_homographies: &scene.pair_homographies,
+            geometry: None,
         };
         let err = fill_views(
             &set,

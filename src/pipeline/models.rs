@@ -19,8 +19,8 @@ use serde::Serialize;
 
 use crate::homm::{HommConfig, MatcherKind, SegmenterKind};
 use crate::inpaint::{
-    CheckedInpainter, InpaintConfig, InpaintError, Inpainter, InpainterKind, LamaInpainter,
-    MiganInpainter, PatchMatchInpainter,
+    Candidate, CandidateKind, CheckedInpainter, ChosenInpainter, InpaintConfig, InpaintError,
+    Inpainter, InpainterKind, LamaInpainter, MiganInpainter, PatchMatchInpainter,
 };
 use crate::models::matcher::{Matcher, MatcherError};
 use crate::models::onnx::{OnnxError, SessionOptions, locate, runtime_status};
@@ -352,6 +352,8 @@ pub struct BuiltInpainter {
     pub choice: ModelChoice,
     /// The fill check around a learned inpainter (the same object `inpainter` runs).
     pub fill_check: Option<std::sync::Arc<CheckedInpainter>>,
+    /// With `inpaint.candidates`: the rule that picks among them (the object `inpainter` runs).
+    pub chosen: Option<std::sync::Arc<ChosenInpainter>>,
 }
 
 impl BuiltInpainter {
@@ -360,6 +362,7 @@ impl BuiltInpainter {
             inpainter,
             choice,
             fill_check: None,
+            chosen: None,
         }
     }
 
@@ -381,7 +384,44 @@ impl BuiltInpainter {
             inpainter: Box::new(checked.clone()),
             choice,
             fill_check: Some(checked),
+            chosen: None,
         }
+    }
+
+    /// The same inpainter as one of several candidates per hole (`inpaint.candidates`), the
+    /// ring-validation rule picking among them; unchanged when the list is empty.
+    fn with_candidates(mut self, config: &InpaintConfig) -> Result<Self, InpaintError> {
+        if config.candidates.is_empty() {
+            return Ok(self);
+        }
+        let method: std::sync::Arc<dyn Inpainter> = std::sync::Arc::from(self.inpainter);
+        let candidates = config
+            .candidates
+            .iter()
+            .map(|kind| match kind {
+                CandidateKind::Method => Candidate {
+                    label: self.choice.used.clone(),
+                    inpainter: method.clone(),
+                    flipped: false,
+                },
+                CandidateKind::MethodFlipped => Candidate {
+                    label: format!("{} mirrored", self.choice.used),
+                    inpainter: method.clone(),
+                    flipped: true,
+                },
+                CandidateKind::Patchmatch => Candidate {
+                    label: "patchmatch".into(),
+                    inpainter: std::sync::Arc::new(PatchMatchInpainter::new(
+                        config.patchmatch.clone(),
+                    )),
+                    flipped: false,
+                },
+            })
+            .collect();
+        let chosen = std::sync::Arc::new(ChosenInpainter::new(candidates)?);
+        self.inpainter = Box::new(chosen.clone());
+        self.chosen = Some(chosen);
+        Ok(self)
     }
 }
 
@@ -389,6 +429,14 @@ impl BuiltInpainter {
 /// ONNX Runtime loads, else PatchMatch. Naming a model whose file is missing (`migan`, `lama`
 /// without `lama_model`) is an error naming the problem, never a silent fall-back.
 pub fn build_inpainter(
+    config: &InpaintConfig,
+    onnx: &SessionOptions,
+) -> Result<BuiltInpainter, InpaintError> {
+    build_method(config, onnx)?.with_candidates(config)
+}
+
+/// [`build_inpainter`]'s `inpaint.method`, before the candidates.
+fn build_method(
     config: &InpaintConfig,
     onnx: &SessionOptions,
 ) -> Result<BuiltInpainter, InpaintError> {

@@ -13,7 +13,7 @@ use super::views::mask_file_name;
 use crate::config::Config;
 use crate::homm::Prompts;
 use crate::image::RgbImage;
-use crate::inpaint::{self, Removal};
+use crate::inpaint::{self, FillGeometry, Removal};
 use crate::report::{RunReport, StageTiming};
 
 /// A removal and its one-line account.
@@ -39,12 +39,14 @@ impl RemovalOutcome {
 
 /// Builds the matcher, segmenter and inpainter the configuration names, removes the prompted
 /// objects from `images` and writes the inpainted views, the masks and `report.html` under
-/// `out`. Timings and per-view records go into `report`.
+/// `out`. Timings and per-view records go into `report`. `geometry` (the views' cameras and
+/// the scene's points) lets `inpaint.propagation = "depth"` carry fills in 3D.
 pub fn remove_and_write(
     config: &Config,
     images: &[RgbImage],
     names: &[String],
     prompts: &Prompts,
+    geometry: Option<&FillGeometry>,
     out: &Path,
     report: &mut RunReport,
 ) -> Result<RemovalOutcome, PipelineError> {
@@ -73,6 +75,7 @@ pub fn remove_and_write(
         inpainter.as_ref(),
         &config.homm,
         &config.inpaint,
+        geometry,
     )?;
     for (stage, seconds) in [
         ("masks", removal.masks_seconds),
@@ -109,7 +112,11 @@ pub fn remove_and_write(
     if let Some(check) = &built_inpainter.fill_check {
         report.metric("inpaint_fill_check", check.summary());
     }
+    if let Some(chosen) = &built_inpainter.chosen {
+        report.metric("inpaint_candidates", chosen.choices());
+    }
     report.metric("mean_fraction_invented", invented);
+    report.metric("propagation", config.inpaint.propagation);
     report.metric("view_fill", reports);
     report.metric("mask_status", &removal.masks.view_status);
     super::pages::removal_page(out, images, &removal, report)?;

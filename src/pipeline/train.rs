@@ -14,7 +14,9 @@ use super::score::{score_test_renders, test_masks, write_train_metrics};
 use crate::compute::{ComputeDevice, DeviceRequest};
 use crate::config::Config;
 use crate::eval::EvalScores;
+use crate::geometry::PosedCamera;
 use crate::homm::Prompts;
+use crate::inpaint::FillGeometry;
 use crate::report::RunReport;
 use crate::scene::{LoadOptions, Scene, Split};
 use crate::train::{TrainInput, TrainOptions, gs, scene_input};
@@ -311,7 +313,16 @@ pub fn remove_before_training(
     }
     let images: Vec<_> = input.views.iter().map(|v| v.image.clone()).collect();
     let remove_dir = out.join("remove");
-    let mut outcome = remove_and_write(config, &images, &names, prompts, &remove_dir, report)?;
+    let geometry = fill_geometry(input);
+    let mut outcome = remove_and_write(
+        config,
+        &images,
+        &names,
+        prompts,
+        Some(&geometry),
+        &remove_dir,
+        report,
+    )?;
     tracing::info!("{}", outcome.summary_line(&remove_dir));
     // The removal keeps the order it was given, so image v belongs to training view v.
     let dropped = scene_input::drop_points_inside_masks(input, &outcome.removal.masks.union_masks);
@@ -321,6 +332,37 @@ pub fn remove_before_training(
         "sparse points on the removed objects dropped"
     );
     report.metric("points_dropped_on_removed_objects", dropped);
+    let fill = &outcome.removal.fill;
+    let seeds = crate::inpaint::depth::unproject_fill(
+        &fill.images,
+        &outcome.removal.masks.union_masks,
+        &fill.depths,
+        &geometry.cameras,
+        config.inpaint.depth.seed_points,
+    );
+    if !seeds.is_empty() {
+        tracing::info!(
+            seeds = seeds.len(),
+            "points seeded from the fill at its depth"
+        );
+    }
+    report.metric("points_seeded_from_fill", seeds.len());
+    input.points.extend(seeds);
     input.replace_images(std::mem::take(&mut outcome.removal.fill.images))?;
     Ok(outcome)
+}
+
+/// The training views' cameras and the points, as the depth-based fill takes them.
+fn fill_geometry(input: &TrainInput) -> FillGeometry {
+    FillGeometry {
+        cameras: input
+            .views
+            .iter()
+            .map(|v| PosedCamera {
+                camera: v.camera.clone(),
+                pose: v.cam_to_world,
+            })
+            .collect(),
+        points: input.points.iter().map(|(p, _)| *p).collect(),
+    }
 }

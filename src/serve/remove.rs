@@ -32,7 +32,8 @@ impl Remover for PipelineRemover {
             "removing from {} views: masks (HoMM), then inpainting",
             names.len()
         ));
-        let outcome = remove_and_write(&self.config, images, names, prompts, out, &mut report)?;
+        let outcome =
+            remove_and_write(&self.config, images, names, prompts, None, out, &mut report)?;
         progress.phase("writing the report");
         report.write(&out.join("report.json"))?;
         let removal = &outcome.removal;

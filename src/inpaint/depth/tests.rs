@@ -1,0 +1,229 @@
+//! The depth of a hole and the fill carried through it, on a generated scene whose hidden surface
+//! is known: a V-shaped wall (two planes meeting at a vertical ridge, `z = 6 + 0.8 |x|`) seen by
+//! cameras side by side, a hole over the ridge in view 0, and points sampled on the wall.
+
+use super::*;
+use crate::geometry::fit_homography_dlt;
+use crate::scene::{Camera, Pose};
+use nalgebra::Vector3;
+
+const W: u32 = 160;
+const H: u32 = 120;
+const SLOPE: f64 = 0.5;
+
+fn camera(x: f64) -> PosedCamera {
+    PosedCamera {
+        camera: Camera::pinhole(1, W, H, 140.0, 140.0, 80.0, 60.0),
+        pose: Pose::look_at(
+            Point3::new(x, 0.0, 0.0),
+            Point3::new(x, 0.0, 1.0),
+            Vector3::new(0.0, -1.0, 0.0),
+        ),
+    }
+}
+
+/// The wall's depth along the optical axis at pixel centre (u, v) of `cam`.
+fn true_depth(cam: &PosedCamera, u: f64, v: f64) -> f64 {
+    let c = cam.pose.center();
+    let d = cam.camera.ray_direction(&cam.pose, u, v);
+    let mut best = f64::MAX;
+    for s in [-1.0, 1.0] {
+        let t = (6.0 + SLOPE * s * c.x - c.z) / (d.z - SLOPE * s * d.x);
+        if t > 0.0 && s * (c.x + t * d.x) >= -1e-9 {
+            best = best.min(t);
+        }
+    }
+    // The rays' direction has z = 1 in camera space and the cameras look along +z.
+    best
+}
+
+fn texture(p: &Point3<f64>) -> [f32; 3] {
+    [
+        (0.5 + 0.4 * (3.1 * p.x).sin() * (2.3 * p.y).cos()) as f32,
+        (0.5 + 0.4 * (1.7 * p.y + 0.5 * p.x).sin()) as f32,
+        (0.3 + 0.2 * (5.0 * p.x - 2.0 * p.y).cos()) as f32,
+    ]
+}
+
+fn render(cam: &PosedCamera) -> RgbImage {
+    RgbImage::from_fn(W, H, |x, y| {
+        let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
+        ::image::Rgb(texture(&cam.unproject(u, v, true_depth(cam, u, v))))
+    })
+}
+
+/// Points on the wall seen by view 0, one per 3×3 pixels (as a sparse reconstruction gives).
+fn wall_points() -> Vec<[f32; 3]> {
+    let cam = camera(0.0);
+    let mut points = Vec::new();
+    for y in (1..H).step_by(3) {
+        for x in (1..W).step_by(3) {
+            let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
+            let p = cam.unproject(u, v, true_depth(&cam, u, v));
+            points.push([p.x as f32, p.y as f32, p.z as f32]);
+        }
+    }
+    points
+}
+
+fn hole() -> Mask {
+    Mask::from_fn(W, H, |x, y| (56..104).contains(&x) && (36..84).contains(&y))
+}
+
+#[test]
+fn the_depth_behind_a_hole_follows_the_hidden_ridge() {
+    let cam = camera(0.0);
+    let mask = hole();
+    let depth = hole_depth(&cam, &mask, &wall_points(), &DepthFillConfig::default()).unwrap();
+    assert!(depth.support > 100, "support {}", depth.support);
+    let (mut err, mut err_flat, mut n) = (0.0, 0.0, 0usize);
+    // The baseline: one depth for the whole hole (the median of the band's points).
+    let mut band: Vec<f64> = wall_points()
+        .iter()
+        .filter_map(|p| {
+            let (u, v, z) = cam.project(&Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))?;
+            let near = mask.dilated(32).get(u as i64, v as i64) && !mask.get(u as i64, v as i64);
+            near.then_some(z)
+        })
+        .collect();
+    band.sort_by(f64::total_cmp);
+    let flat = band[band.len() / 2];
+    for y in 0..H {
+        for x in 0..W {
+            if !mask.get(x as i64, y as i64) {
+                continue;
+            }
+            let truth = true_depth(&cam, x as f64 + 0.5, y as f64 + 0.5);
+            let got = depth.depth(x, y).expect("every hole pixel has a depth");
+            err += (got - truth).abs() / truth;
+            err_flat += (flat - truth).abs() / truth;
+            n += 1;
+        }
+    }
+    let (err, err_flat) = (err / n as f64, err_flat / n as f64);
+    // The crease itself is rounded off (a quadric cannot bend sharply): about 2 %.
+    assert!(err < 0.03, "mean relative depth error {err:.4}");
+    assert!(
+        err < 0.25 * err_flat,
+        "{err:.4} against one depth's {err_flat:.4}"
+    );
+}
+
+#[test]
+fn a_hole_without_points_around_it_has_no_depth() {
+    let cam = camera(0.0);
+    let few: Vec<[f32; 3]> = wall_points().into_iter().take(5).collect();
+    assert!(hole_depth(&cam, &hole(), &few, &DepthFillConfig::default()).is_none());
+    assert!(
+        hole_depth(
+            &cam,
+            &Mask::new(W, H),
+            &wall_points(),
+            &DepthFillConfig::default()
+        )
+        .is_none()
+    );
+}
+
+/// View 1's hole pixels, carried to view 0 through the estimated depth, land where the wall really
+/// is; the best single homography between the views (fitted to every pixel's true motion, better
+/// than any estimate from matches) cannot, because the wall is two planes.
+#[test]
+fn the_fill_carried_by_depth_lands_where_the_truth_does() {
+    let (a, b) = (camera(0.0), camera(0.5));
+    let mask_b = hole();
+    let depth_b = hole_depth(&b, &mask_b, &wall_points(), &DepthFillConfig::default()).unwrap();
+    let (mut from, mut to) = (Vec::new(), Vec::new());
+    for y in (0..H).step_by(2) {
+        for x in (0..W).step_by(2) {
+            let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
+            if let Some(p) = b.reproject(u, v, true_depth(&b, u, v), &a) {
+                from.push([u, v]);
+                to.push([p.0, p.1]);
+            }
+        }
+    }
+    let h_ba = fit_homography_dlt(&from, &to).unwrap();
+    let (mut err_depth, mut err_h, mut n) = (0.0, 0.0, 0usize);
+    for y in 0..H {
+        for x in 0..W {
+            if !mask_b.get(x as i64, y as i64) {
+                continue;
+            }
+            let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
+            let truth = b.reproject(u, v, true_depth(&b, u, v), &a).unwrap();
+            let by_depth = b.reproject(u, v, depth_b.depth(x, y).unwrap(), &a).unwrap();
+            let by_h = h_ba.apply(u, v).unwrap();
+            err_depth += (by_depth.0 - truth.0).hypot(by_depth.1 - truth.1);
+            err_h += (by_h.0 - truth.0).hypot(by_h.1 - truth.1);
+            n += 1;
+        }
+    }
+    let (err_depth, err_h) = (err_depth / n as f64, err_h / n as f64);
+    assert!(err_depth < 0.3, "depth path off by {err_depth:.3} px");
+    assert!(
+        err_depth < 0.5 * err_h,
+        "depth {err_depth:.3} px, homography {err_h:.3} px"
+    );
+
+    // And the colours: view 0 warped into view 1's hole by depth matches view 1's truth.
+    let (warped, valid) = warp_rgb_by_depth(&render(&a), &a, &b, &depth_b);
+    let truth_b = render(&b);
+    let (mut colour_err, mut m) = (0.0f32, 0usize);
+    for (x, y, p) in warped.enumerate_pixels() {
+        if mask_b.get(x as i64, y as i64) && valid.get(x as i64, y as i64) {
+            let q = truth_b.get_pixel(x, y).0;
+            colour_err += (0..3).map(|c| (p[c] - q[c]).abs()).sum::<f32>() / 3.0;
+            m += 1;
+        }
+    }
+    assert_eq!(
+        m,
+        mask_b.count(),
+        "every hole pixel has a preimage in view 0"
+    );
+    assert!(
+        colour_err / (m as f32) < 0.02,
+        "colour error {}",
+        colour_err / m as f32
+    );
+}
+
+#[test]
+fn seeds_lie_on_the_hidden_surface_and_respect_the_budget() {
+    let cams = [camera(0.0), camera(0.5)];
+    let images: Vec<RgbImage> = cams.iter().map(render).collect();
+    let holes = [hole(), hole()];
+    let depths: Vec<Option<HoleDepth>> = cams
+        .iter()
+        .zip(&holes)
+        .map(|(c, m)| hole_depth(c, m, &wall_points(), &DepthFillConfig::default()))
+        .collect();
+    let seeds = unproject_fill(&images, &holes, &depths, &cams, 500);
+    assert!(
+        seeds.len() <= 500 && seeds.len() > 400,
+        "{} seeds",
+        seeds.len()
+    );
+    let mut off = 0.0;
+    for (p, rgb) in &seeds {
+        let p = Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        let wall_z = 6.0 + SLOPE * p.x.abs();
+        off += (p.z - wall_z).abs();
+        assert!(
+            (p.z - wall_z).abs() < 0.4,
+            "seed {p:?} off the wall by {}",
+            p.z - wall_z
+        );
+        let expected = texture(&p);
+        for c in 0..3 {
+            assert!(
+                (rgb[c] - expected[c]).abs() < 0.1,
+                "{rgb:?} vs {expected:?}"
+            );
+        }
+    }
+    let off = off / seeds.len() as f64;
+    assert!(off < 0.15, "seeds off the wall by {off:.3} on average");
+    assert!(unproject_fill(&images, &holes, &depths, &cams, 0).is_empty());
+}
