@@ -26,6 +26,7 @@ fn write_scene(root: &std::path::Path) {
                     Vector3::new(0.0, -1.0, 0.0),
                 ),
                 mask_path: None,
+                test_mask_path: None,
                 split: Split::Train,
                 near_far: None,
             }
@@ -38,6 +39,7 @@ fn write_scene(root: &std::path::Path) {
         cameras,
         views,
         points: Vec::new(),
+        notes: Default::default(),
     };
     write_colmap_binary(&root.join("sparse/0"), &scene).unwrap();
 }

@@ -33,6 +33,7 @@ fn generated_scene(root: &Path, n: usize) -> Scene {
                     Vector3::new(0.0, -1.0, 0.0),
                 ),
                 mask_path: None,
+                test_mask_path: None,
                 split: if i < 2 { Split::Test } else { Split::Train },
                 near_far: Some((0.5, 5.0)),
             }
@@ -45,6 +46,7 @@ fn generated_scene(root: &Path, n: usize) -> Scene {
         cameras,
         views,
         points: Vec::new(),
+        notes: Default::default(),
     }
 }
 

@@ -17,11 +17,9 @@ pub fn test_masks(scene: &crate::scene::Scene) -> Result<Vec<Option<Mask>>, Pipe
         if v.split != crate::scene::Split::Test {
             continue;
         }
-        let mask = match scene.test_label_path(i)? {
-            Some(p) => Some(crate::image::load_mask(&p, None)?),
-            None => None,
-        };
-        out.push(mask);
+        // Paired at load (by name, else by order for SPIn-NeRF's `out_00001.png` …) and
+        // fitted to the view's size.
+        out.push(scene.load_test_mask(i)?);
     }
     Ok(out)
 }

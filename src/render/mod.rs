@@ -2,14 +2,16 @@
 //!
 //! `camera_path` interpolates a smooth camera path through a scene's poses (positions
 //! linearly, rotations by quaternion slerp, between consecutive views in name order), for
-//! videos of novel views. `evaluate_folders` pairs renders with ground truth (and masks) by file
-//! stem and scores them with `crate::eval::protocol`, full image and inside the mask's box.
+//! videos of novel views. `evaluate_folders` pairs renders with ground truth by file stem, and
+//! with masks as `image::pairing` pairs every mask folder (by name, else by sorted order for
+//! numbered names such as SPIn-NeRF's `out_00001.png`; near sizes resized), and scores them with
+//! `crate::eval::protocol`, full image and inside the mask's box.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::eval::{EvalScores, PerceptualModels, ScoreError, ViewPair, score_views};
-use crate::image::{ImageIoError, load_mask, load_rgb};
+use crate::image::{ImageIoError, MaskTarget, is_image_file, load_mask, load_rgb, pair_masks};
 use crate::scene::Pose;
 use nalgebra::{Rotation3, UnitQuaternion};
 
@@ -56,7 +58,10 @@ pub enum EvalError {
     NoRenders(PathBuf),
     #[error("render {render} has no ground truth with the same name in {gt_dir}")]
     MissingGroundTruth { render: PathBuf, gt_dir: PathBuf },
-    #[error("render {render} has no mask with the same name in {mask_dir}")]
+    #[error(
+        "render {render} has no mask with the same name in {mask_dir} (masks are paired by \
+         name, or by sorted order when all are numbered like out_00001.png, one per render)"
+    )]
     MissingMask { render: PathBuf, mask_dir: PathBuf },
     #[error("render {render} is {rw}×{rh}, its ground truth {gt} is {gw}×{gh}")]
     SizeMismatch {
@@ -84,12 +89,8 @@ fn files_by_stem(dir: &Path) -> Result<BTreeMap<String, PathBuf>, EvalError> {
     let mut out = BTreeMap::new();
     for e in entries.flatten() {
         let p = e.path();
-        let is_image = p
-            .extension()
-            .and_then(|x| x.to_str())
-            .is_some_and(|x| matches!(x.to_ascii_lowercase().as_str(), "png" | "jpg" | "jpeg"));
         if p.is_file()
-            && is_image
+            && is_image_file(&p)
             && let Some(stem) = p.file_stem().and_then(|s| s.to_str())
         {
             out.insert(stem.to_string(), p);
@@ -110,7 +111,8 @@ pub fn evaluate_folders(
 
 /// [`evaluate_folders`] with the perceptual metrics `models` holds (the `eval::protocol`
 /// scores). Every render needs a ground truth of the same name and size, and, when `masks` is
-/// given, a mask of the same name (errors name the files).
+/// given, a mask (paired by `image::pairing`: same name, else sorted order for a numbered folder
+/// of one mask per render; within 2 % of the render's size it is resized). Errors name the files.
 pub fn evaluate_folders_with(
     renders: &Path,
     gt: &Path,
@@ -123,9 +125,32 @@ pub fn evaluate_folders_with(
         return Err(EvalError::NoRenders(renders.to_path_buf()));
     }
     let truth = files_by_stem(gt)?;
-    let mask_files = masks.map(files_by_stem).transpose()?;
+    let mask_files = match masks {
+        Some(dir) => {
+            let names: Vec<String> = rendered
+                .values()
+                .map(|p| {
+                    p.file_name()
+                        .unwrap_or_default()
+                        .to_string_lossy()
+                        .into_owned()
+                })
+                .collect();
+            let sizes = rendered
+                .values()
+                .map(|p| Ok(crate::image::image_info(p)?.size))
+                .collect::<Result<Vec<_>, ImageIoError>>()?;
+            let targets: Vec<MaskTarget<'_>> = names
+                .iter()
+                .zip(sizes)
+                .map(|(name, size)| MaskTarget { name, size })
+                .collect();
+            Some(pair_masks(dir, &targets)?.masks)
+        }
+        None => None,
+    };
     let mut loaded = Vec::with_capacity(rendered.len());
-    for (stem, path) in &rendered {
+    for (k, (stem, path)) in rendered.iter().enumerate() {
         let gt_path = truth
             .get(stem)
             .ok_or_else(|| EvalError::MissingGroundTruth {
@@ -146,7 +171,7 @@ pub fn evaluate_folders_with(
         }
         let mask = match (&mask_files, masks) {
             (Some(files), Some(dir)) => {
-                let mp = files.get(stem).ok_or_else(|| EvalError::MissingMask {
+                let mp = files[k].as_ref().ok_or_else(|| EvalError::MissingMask {
                     render: path.clone(),
                     mask_dir: dir.to_path_buf(),
                 })?;

@@ -52,10 +52,13 @@ pub enum SceneError {
         image_dir: PathBuf,
     },
     #[error(
-        "{path}: image is {actual_w}×{actual_h}, but the other images are {expected_w}×{expected_h}"
+        "{path}: image is {actual_w}×{actual_h}, but {first} (the first view) is \
+         {expected_w}×{expected_h}; homer refuses views of another size rather than guess whether \
+         they were scaled or cropped: resize or remove this view"
     )]
     MixedImageSizes {
         path: PathBuf,
+        first: PathBuf,
         expected_w: u32,
         expected_h: u32,
         actual_w: u32,
@@ -71,14 +74,6 @@ pub enum SceneError {
         image_h: u32,
         camera_w: u64,
         camera_h: u64,
-    },
-    #[error("{path}: mask is {actual_w}×{actual_h}, but the images are {expected_w}×{expected_h}")]
-    MaskSize {
-        path: PathBuf,
-        expected_w: u32,
-        expected_h: u32,
-        actual_w: u32,
-        actual_h: u32,
     },
     #[error("{path}: {poses} poses for {images} images in {image_dir}")]
     PoseCount {

@@ -6,12 +6,15 @@
 //! the resolution SPIn-NeRF and most removal papers evaluate at (1008×567); LLFF's forward-facing
 //! scenes usually ship `images_8` (504×378), the NeRF paper's resolution, next.
 //!
-//! Masks live in `<image folder>/label/` under the image's own file name, or the same stem with
-//! `.png` (JPEG photos usually come with PNG masks).
+//! Masks live in `<image folder>/label/` (the objects to remove) and, in the SPIn-NeRF layout,
+//! `<image folder>/test_label/` (where the object stood in the object-free test views); how a
+//! folder's files are paired with the views (by name, else by sorted order for numbered names) and
+//! how near sizes are fitted is `image::pairing`'s, the one rule for every mask folder.
 
 use std::path::{Path, PathBuf};
 
 use super::SceneError;
+use crate::image::{ImageInfo, MaskPairing, MaskTarget, pair_masks};
 
 /// Image folders tried, in order, when the caller names none.
 pub const IMAGE_FOLDER_PREFERENCE: [&str; 4] = ["images_4", "images_8", "images_2", "images"];
@@ -21,8 +24,6 @@ pub const MASK_FOLDER: &str = "label";
 
 /// Sub-folder whose presence marks the SPIn-NeRF layout (masks of the test views).
 pub const SPINNERF_TEST_MASK_FOLDER: &str = "test_label";
-
-const IMAGE_EXTENSIONS: [&str; 3] = ["png", "jpg", "jpeg"];
 
 /// Picks the image folder under `root`.
 pub fn choose_image_dir(root: &Path, requested: Option<&str>) -> Result<PathBuf, SceneError> {
@@ -51,11 +52,7 @@ pub fn choose_image_dir(root: &Path, requested: Option<&str>) -> Result<PathBuf,
         })
 }
 
-pub fn is_image_file(path: &Path) -> bool {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| IMAGE_EXTENSIONS.iter().any(|x| e.eq_ignore_ascii_case(x)))
-}
+pub use crate::image::is_image_file;
 
 /// The image file names directly in `dir`, sorted (byte order, as LLFF and SPIn-NeRF sort).
 pub fn list_images(dir: &Path) -> Result<Vec<String>, SceneError> {
@@ -80,71 +77,48 @@ pub fn list_images(dir: &Path) -> Result<Vec<String>, SceneError> {
     Ok(names)
 }
 
-/// Width and height of an image file, read from its header only.
+/// Width and height of an image file as loaded (EXIF orientation applied), read from its header
+/// and metadata only.
 pub fn image_size(path: &Path) -> Result<(u32, u32), SceneError> {
-    ::image::image_dimensions(path).map_err(|source| {
-        SceneError::Image(crate::image::ImageIoError::Read {
-            path: path.to_path_buf(),
-            source,
-        })
-    })
+    Ok(crate::image::image_info(path)?.size)
 }
 
-/// The size shared by all `paths`; the first file that differs is named in the error.
-pub fn common_size(paths: &[PathBuf]) -> Result<(u32, u32), SceneError> {
+/// The size shared by all `paths` and each file's header facts; the first file that differs is
+/// named in the error. Views of another size are refused rather than resized: a different size
+/// may as well be a crop as a scale, and resizing a crop would silently break its intrinsics.
+pub fn common_size(paths: &[PathBuf]) -> Result<((u32, u32), Vec<ImageInfo>), SceneError> {
     let Some(first) = paths.first() else {
         return Err(SceneError::invalid(".", "no images to size"));
     };
-    let expected = image_size(first)?;
-    for path in &paths[1..] {
-        let actual = image_size(path)?;
-        if actual != expected {
-            return Err(SceneError::MixedImageSizes {
-                path: path.clone(),
-                expected_w: expected.0,
-                expected_h: expected.1,
-                actual_w: actual.0,
-                actual_h: actual.1,
-            });
-        }
-    }
-    Ok(expected)
-}
-
-/// The mask of image `name` in `image_dir/label/`, if there is one.
-pub fn find_mask(image_dir: &Path, name: &str) -> Option<PathBuf> {
-    find_named(&image_dir.join(MASK_FOLDER), name)
-}
-
-/// SPIn-NeRF's evaluation mask of test image `name` in `image_dir/test_label/`: where the
-/// removed object stood in a photograph taken without it.
-pub fn find_test_label(image_dir: &Path, name: &str) -> Option<PathBuf> {
-    find_named(&image_dir.join(SPINNERF_TEST_MASK_FOLDER), name)
-}
-
-/// `dir/name`, else `dir/<stem>.png`.
-fn find_named(dir: &Path, name: &str) -> Option<PathBuf> {
-    let same_name = dir.join(name);
-    if same_name.is_file() {
-        return Some(same_name);
-    }
-    let png = dir.join(Path::new(name).with_extension("png"));
-    png.is_file().then_some(png)
-}
-
-/// Checks a mask file has the images' size (header only).
-pub fn check_mask_size(path: &Path, expected: (u32, u32)) -> Result<(), SceneError> {
-    let actual = image_size(path)?;
-    if actual != expected {
-        return Err(SceneError::MaskSize {
-            path: path.to_path_buf(),
+    let infos = paths
+        .iter()
+        .map(|p| crate::image::image_info(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    let expected = infos[0].size;
+    if let Some((path, info)) = paths.iter().zip(&infos).find(|(_, i)| i.size != expected) {
+        return Err(SceneError::MixedImageSizes {
+            path: path.clone(),
+            first: first.clone(),
             expected_w: expected.0,
             expected_h: expected.1,
-            actual_w: actual.0,
-            actual_h: actual.1,
+            actual_w: info.size.0,
+            actual_h: info.size.1,
         });
     }
-    Ok(())
+    Ok((expected, infos))
+}
+
+/// Pairs the masks of `image_dir/<folder>` (if that folder exists) with `targets`.
+pub fn pair_mask_folder(
+    image_dir: &Path,
+    folder: &str,
+    targets: &[MaskTarget<'_>],
+) -> Result<Option<MaskPairing>, SceneError> {
+    let dir = image_dir.join(folder);
+    if !dir.is_dir() {
+        return Ok(None);
+    }
+    Ok(Some(pair_masks(&dir, targets)?))
 }
 
 #[cfg(test)]
@@ -159,20 +133,37 @@ mod tests {
         for name in ["b.JPG", "a.jpg", "c.png", "notes.txt"] {
             std::fs::write(images.join(name), b"").unwrap();
         }
-        std::fs::write(images.join(MASK_FOLDER).join("a.png"), b"").unwrap();
-        std::fs::write(images.join(MASK_FOLDER).join("c.png"), b"").unwrap();
         assert_eq!(
             list_images(&images).unwrap(),
             vec!["a.jpg", "b.JPG", "c.png"]
         );
+        let names = ["a.jpg", "b.JPG", "c.png"];
+        let targets: Vec<MaskTarget<'_>> = names
+            .iter()
+            .map(|name| MaskTarget { name, size: (4, 3) })
+            .collect();
+        for name in ["a.png", "c.png"] {
+            crate::image::save_mask(
+                &crate::image::Mask::new(4, 3),
+                &images.join(MASK_FOLDER).join(name),
+            )
+            .unwrap();
+        }
+        let pairing = pair_mask_folder(&images, MASK_FOLDER, &targets)
+            .unwrap()
+            .unwrap();
         assert_eq!(
-            find_mask(&images, "a.jpg"),
-            Some(images.join("label/a.png"))
+            pairing.masks,
+            vec![
+                Some(images.join("label/a.png")),
+                None,
+                Some(images.join("label/c.png"))
+            ]
         );
-        assert_eq!(find_mask(&images, "b.JPG"), None);
-        assert_eq!(
-            find_mask(&images, "c.png"),
-            Some(images.join("label/c.png"))
+        assert!(
+            pair_mask_folder(&images, SPINNERF_TEST_MASK_FOLDER, &targets)
+                .unwrap()
+                .is_none()
         );
     }
 

@@ -15,19 +15,25 @@
 //! 3. nerfstudio / instant-ngp `transforms.json` (see `nerfstudio.rs`).
 //!
 //! Then, whatever the source: intrinsics are scaled to the resolution of the images actually
-//! used (after checking the aspect ratio agrees), all images must share one size, splits come
-//! from `split.rs`, masks from `images.rs`, points from COLMAP `points3D` when present.
+//! used (after checking the aspect ratio agrees), all images must share one size (EXIF
+//! orientation applied; a view of another size is refused by name, not resized), splits come
+//! from `split.rs`, masks from `images.rs` (paired by `image::pairing`: by name, else by sorted
+//! order for numbered names, near sizes resized), points from COLMAP `points3D` when present.
+//! What was decided about masks and orientation is kept in `Scene::notes` for `homer info`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use super::colmap::{self, ColmapFormat, ColmapModel};
-use super::images::{self, check_mask_size, choose_image_dir, common_size, find_mask, list_images};
+use super::images::{self, choose_image_dir, common_size, list_images, pair_mask_folder};
 use super::llff::{self, LlffPose};
 use super::nerfstudio::{self, TRANSFORMS_FILE};
 use super::split::{self, SplitRule};
-use super::{Camera, CameraModel, PoseSource, Scene, SceneError, ScenePoint, Split, View};
-use crate::image::{Mask, RgbImage};
+use super::{
+    Camera, CameraModel, LoadNotes, MaskFolderNote, PoseSource, Scene, SceneError, ScenePoint,
+    Split, View,
+};
+use crate::image::{Mask, MaskPairing, MaskTarget, RgbImage};
 
 pub const POSES_BOUNDS_FILE: &str = "poses_bounds.npy";
 
@@ -202,41 +208,36 @@ impl Scene {
         Ok(crate::image::load_rgb(&view.image_path)?)
     }
 
-    /// Loads view `index`'s mask, `None` when the view has none; its size must match the image.
+    /// Loads view `index`'s mask, `None` when the view has none, at the view's size (see
+    /// `image::load_mask` for near sizes).
     pub fn load_mask(&self, index: usize) -> Result<Option<Mask>, SceneError> {
         let view = self.view_at(index)?;
-        let Some(path) = &view.mask_path else {
+        self.load_view_mask(view, view.mask_path.as_deref())
+    }
+
+    /// Loads view `index`'s SPIn-NeRF evaluation mask (`<image folder>/test_label/`), `None`
+    /// when it has none: the region the bbox metrics are computed in.
+    pub fn load_test_mask(&self, index: usize) -> Result<Option<Mask>, SceneError> {
+        let view = self.view_at(index)?;
+        self.load_view_mask(view, view.test_mask_path.as_deref())
+    }
+
+    fn load_view_mask(&self, view: &View, path: Option<&Path>) -> Result<Option<Mask>, SceneError> {
+        let Some(path) = path else {
             return Ok(None);
         };
         let camera = self.cameras.get(&view.camera_id).ok_or_else(|| {
-            SceneError::invalid(&self.root, format!("view {index} has no camera"))
+            SceneError::invalid(&self.root, format!("view {} has no camera", view.name))
         })?;
-        crate::image::load_mask(path, Some((camera.width, camera.height)))
-            .map(Some)
-            .map_err(|e| match e {
-                crate::image::ImageIoError::SizeMismatch {
-                    path,
-                    expected_w,
-                    expected_h,
-                    actual_w,
-                    actual_h,
-                } => SceneError::MaskSize {
-                    path,
-                    expected_w,
-                    expected_h,
-                    actual_w,
-                    actual_h,
-                },
-                other => SceneError::Image(other),
-            })
+        Ok(Some(crate::image::load_mask(
+            path,
+            Some((camera.width, camera.height)),
+        )?))
     }
 
-    /// The SPIn-NeRF evaluation mask (`<image folder>/test_label/`) of view `index`, if any:
-    /// the region the bbox metrics are computed in. Kept apart from `View::mask_path`, which
-    /// marks objects visible in the image.
+    /// The SPIn-NeRF evaluation mask file of view `index`, if any (as paired at load time).
     pub fn test_label_path(&self, index: usize) -> Result<Option<PathBuf>, SceneError> {
-        let view = self.view_at(index)?;
-        Ok(images::find_test_label(&self.image_dir, &view.name))
+        Ok(self.view_at(index)?.test_mask_path.clone())
     }
 
     fn view_at(&self, index: usize) -> Result<&View, SceneError> {
@@ -599,7 +600,20 @@ fn finish(root: &Path, mut posed: Posed) -> Result<Scene, SceneError> {
         ));
     }
     let paths: Vec<PathBuf> = posed.images.iter().map(|i| i.image_path.clone()).collect();
-    let size = common_size(&paths)?;
+    let (size, infos) = common_size(&paths)?;
+    let mut notes = LoadNotes::default();
+    for (image, info) in posed.images.iter().zip(&infos) {
+        if let Some(what) = crate::image::orientation_name(info.orientation) {
+            notes.oriented.push((image.name.clone(), what.to_string()));
+        }
+    }
+    if let Some((name, what)) = notes.oriented.first() {
+        tracing::info!(
+            "{}: {} views are turned upright by their EXIF orientation (e.g. {name}: {what})",
+            posed.image_dir.display(),
+            notes.oriented.len()
+        );
+    }
     let mut cameras = BTreeMap::new();
     for (id, camera) in &posed.cameras {
         if !posed.images.iter().any(|i| i.camera_id == *id) {
@@ -619,18 +633,43 @@ fn finish(root: &Path, mut posed: Posed) -> Result<Scene, SceneError> {
     }
     let names: Vec<String> = posed.images.iter().map(|i| i.name.clone()).collect();
     let (_, splits) = split::assign_splits(root, &posed.image_dir, &names)?;
+    let all: Vec<usize> = (0..names.len()).collect();
+    let test: Vec<usize> = all
+        .iter()
+        .copied()
+        .filter(|&i| splits[i] == Split::Test)
+        .collect();
+    let mask_paths = pair_scene_masks(
+        &posed.image_dir,
+        (images::MASK_FOLDER, "removal masks"),
+        &names,
+        &all,
+        size,
+        &mut notes,
+    )?;
+    let test_mask_paths = pair_scene_masks(
+        &posed.image_dir,
+        (images::SPINNERF_TEST_MASK_FOLDER, "test-view masks"),
+        &names,
+        &test,
+        size,
+        &mut notes,
+    )?;
     let mut views = Vec::with_capacity(posed.images.len());
-    for (image, split) in posed.images.into_iter().zip(splits) {
-        let mask_path = find_mask(&posed.image_dir, &image.name);
-        if let Some(mask) = &mask_path {
-            check_mask_size(mask, size)?;
-        }
+    for (((image, split), mask_path), test_mask_path) in posed
+        .images
+        .into_iter()
+        .zip(splits)
+        .zip(mask_paths)
+        .zip(test_mask_paths)
+    {
         views.push(View {
             name: image.name,
             image_path: image.image_path,
             camera_id: image.camera_id,
             cam_to_world: image.cam_to_world,
             mask_path,
+            test_mask_path,
             split,
             near_far: image.near_far,
         });
@@ -642,7 +681,50 @@ fn finish(root: &Path, mut posed: Posed) -> Result<Scene, SceneError> {
         cameras,
         views,
         points: posed.points,
+        notes,
     })
+}
+
+/// The masks of `image_dir/<folder>`, one entry per view (`None` where a view has none), paired
+/// with the views at `indices` (see `image::pairing`); how is noted in `notes` as `role`.
+/// `label/` is paired with every view, `test_label/` with the test views in order, as SPIn-NeRF
+/// numbers its test masks.
+fn pair_scene_masks(
+    image_dir: &Path,
+    (folder, role): (&str, &str),
+    names: &[String],
+    indices: &[usize],
+    size: (u32, u32),
+    notes: &mut LoadNotes,
+) -> Result<Vec<Option<PathBuf>>, SceneError> {
+    let targets: Vec<MaskTarget<'_>> = indices
+        .iter()
+        .map(|&i| MaskTarget {
+            name: &names[i],
+            size,
+        })
+        .collect();
+    let mut per_view = vec![None; names.len()];
+    if let Some(pairing) = pair_mask_folder(image_dir, folder, &targets)? {
+        notes.masks.push(folder_note(&pairing, role));
+        for (&i, mask) in indices.iter().zip(pairing.masks) {
+            per_view[i] = mask;
+        }
+    }
+    Ok(per_view)
+}
+
+fn folder_note(pairing: &MaskPairing, role: &str) -> MaskFolderNote {
+    MaskFolderNote {
+        folder: pairing.dir.clone(),
+        role: role.to_string(),
+        paired_by: pairing.by,
+        found: pairing.found(),
+        views: pairing.masks.len(),
+        resized: pairing.resized,
+        unpaired: pairing.unpaired,
+        description: pairing.describe(),
+    }
 }
 
 /// `Split` counts, for summaries.

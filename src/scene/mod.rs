@@ -53,6 +53,11 @@ pub struct View {
     pub cam_to_world: Pose,
     /// Mask of the objects to remove, when the scene ships one (1/255 = remove).
     pub mask_path: Option<PathBuf>,
+    /// Where the removed objects stood in an object-free test view (SPIn-NeRF's `test_label/`):
+    /// the region the bbox scores are computed in. Kept apart from `mask_path`, which marks
+    /// objects visible in the image.
+    #[serde(default)]
+    pub test_mask_path: Option<PathBuf>,
     pub split: Split,
     /// Near/far depth bounds when the source gives them (LLFF).
     pub near_far: Option<(f64, f64)>,
@@ -89,6 +94,36 @@ pub struct Scene {
     /// Views sorted by name.
     pub views: Vec<View>,
     pub points: Vec<ScenePoint>,
+    /// What the loader decided about the input files, for `homer info` and the run records.
+    #[serde(default)]
+    pub notes: LoadNotes,
+}
+
+/// What the loader found and decided about a scene's files beyond poses and cameras.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LoadNotes {
+    /// One entry per mask folder found (`label/`, `test_label/`).
+    pub masks: Vec<MaskFolderNote>,
+    /// Views turned upright by their EXIF orientation: (view name, what was done).
+    pub oriented: Vec<(String, String)>,
+}
+
+/// How one mask folder was paired with the views.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MaskFolderNote {
+    pub folder: PathBuf,
+    /// `removal masks` (`label/`) or `test-view masks` (`test_label/`).
+    pub role: String,
+    pub paired_by: crate::image::PairedBy,
+    /// Views given a mask, of `views` the folder was paired with.
+    pub found: usize,
+    pub views: usize,
+    /// Masks resized to their view (within 2 % of its size).
+    pub resized: usize,
+    /// Files in the folder no view took.
+    pub unpaired: usize,
+    /// One line, as `homer info` prints it.
+    pub description: String,
 }
 
 impl Scene {

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use serde::Serialize;
 
 use super::split::SplitRule;
-use super::{PoseSource, Scene};
+use super::{MaskFolderNote, PoseSource, Scene};
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CameraSummary {
@@ -35,6 +35,10 @@ pub struct SceneSummary {
     pub resolution: Option<(u32, u32)>,
     pub cameras: Vec<CameraSummary>,
     pub views_with_masks: usize,
+    /// How each mask folder found (`label/`, `test_label/`) was paired with the views.
+    pub mask_folders: Vec<MaskFolderNote>,
+    /// Views turned upright by their EXIF orientation: (name, what was done).
+    pub oriented_views: Vec<(String, String)>,
     pub points: usize,
     /// Where splat training's initial points come from under the default `gs.init = "auto"`.
     pub points_source: String,
@@ -77,6 +81,8 @@ impl Scene {
             resolution: cameras.first().map(|c| (c.width, c.height)),
             cameras,
             views_with_masks: self.views.iter().filter(|v| v.mask_path.is_some()).count(),
+            mask_folders: self.notes.masks.clone(),
+            oriented_views: self.notes.oriented.clone(),
             points: self.points.len(),
             points_source: if self.points.is_empty() {
                 "none in the scene: splat training triangulates its own from matches between \
@@ -122,6 +128,20 @@ impl fmt::Display for SceneSummary {
             "masks        {} of {} views",
             self.views_with_masks, self.views
         )?;
+        for m in &self.mask_folders {
+            let folder = m.folder.file_name().map_or_else(
+                || m.folder.display().to_string(),
+                |n| n.to_string_lossy().into(),
+            );
+            writeln!(f, "  {folder}/  {}: {}", m.role, m.description)?;
+        }
+        if let Some((name, what)) = self.oriented_views.first() {
+            writeln!(
+                f,
+                "orientation  {} views turned upright by their EXIF orientation (e.g. {name}: {what})",
+                self.oriented_views.len()
+            )?;
+        }
         write!(f, "points       {} ({})", self.points, self.points_source)
     }
 }

@@ -90,6 +90,7 @@ pub fn sample_scene(n: usize) -> Scene {
             camera_id: 1,
             cam_to_world: ring_pose(i, n),
             mask_path: None,
+            test_mask_path: None,
             split: if i % 8 == 0 {
                 Split::Test
             } else {
@@ -113,5 +114,6 @@ pub fn sample_scene(n: usize) -> Scene {
         cameras,
         views,
         points,
+        notes: Default::default(),
     }
 }

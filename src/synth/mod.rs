@@ -208,6 +208,11 @@ pub fn generate_with_progress(
             cam_to_world: *pose,
             mask_path: (*split == Split::Train)
                 .then(|| PathBuf::from(write::IMAGE_DIR).join("label").join(name)),
+            test_mask_path: (*split == Split::Test).then(|| {
+                PathBuf::from(write::IMAGE_DIR)
+                    .join("test_label")
+                    .join(name)
+            }),
             split: *split,
             near_far: Some((0.9 * near, 1.1 * far)),
         });
@@ -235,6 +240,7 @@ pub fn generate_with_progress(
         cameras: BTreeMap::from([(camera.id, camera)]),
         views: scene_views,
         points,
+        notes: Default::default(),
     };
     Ok(SynthScene {
         config: config.clone(),

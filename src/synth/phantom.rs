@@ -186,6 +186,7 @@ mod tests {
                     cam_to_world: Pose::look_at(eye, Point3::origin(), Vector3::y()),
                     image_path: Default::default(),
                     mask_path: None,
+                    test_mask_path: None,
                     split: Split::Train,
                     near_far: None,
                 }

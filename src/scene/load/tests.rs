@@ -226,7 +226,13 @@ fn mixed_sizes_masks_and_folder_choice() {
     assert_eq!(loaded.summary().views_with_masks, 1);
     write_png(&label.join("view_001.png"), 4, 3);
     let err = Scene::load(dir.path(), &LoadOptions::default()).unwrap_err();
-    assert!(matches!(err, SceneError::MaskSize { .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            SceneError::Image(crate::image::ImageIoError::MaskSize { .. })
+        ),
+        "{err}"
+    );
     assert!(err.to_string().contains("view_001.png"), "{err}");
     std::fs::remove_file(label.join("view_001.png")).unwrap();
 
