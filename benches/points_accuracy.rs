@@ -45,7 +45,7 @@ fn main() -> anyhow::Result<()> {
             image_folder: Some(images),
         },
     )?;
-    let input = scene_input::train_input(&scene, false)?;
+    let input = scene_input::train_input(&scene, Default::default())?;
     anyhow::ensure!(
         !input.points.is_empty(),
         "{root} has no sparse points to compare with"

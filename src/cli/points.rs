@@ -37,8 +37,8 @@ pub fn run(common: &CommonArgs, args: PointsArgs) -> anyhow::Result<()> {
         },
     )
     .with_context(|| format!("loading the scene {}", args.scene.display()))?;
-    let mut input =
-        scene_input::train_input(&scene, false).context("reading the training views")?;
+    let mut input = scene_input::train_input(&scene, Default::default())
+        .context("reading the training views")?;
     let origin = choose_points(&config, &mut input, None, &mut report)?;
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         homer::fsutil::ensure_dir(parent)?;

@@ -32,6 +32,10 @@ pub struct TrainArgs {
     /// Ignore the pixels of each training view's mask (e.g. the objects to remove).
     #[arg(long)]
     pub ignore_masks: bool,
+    /// Images with an alpha channel: leave their transparent pixels (alpha < 0.5) out of the
+    /// loss, as Brush's masked alpha mode does, instead of training on them composited on black.
+    #[arg(long)]
+    pub alpha_mask: bool,
     /// Remove the prompted objects first (`homer remove`) and train on the inpainted views.
     #[arg(long)]
     pub prompts: Option<PathBuf>,
@@ -56,6 +60,7 @@ pub fn run(common: &super::CommonArgs, args: TrainArgs) -> anyhow::Result<()> {
         out: args.out,
         resume: args.resume,
         ignore_masks: args.ignore_masks,
+        alpha_mask: args.alpha_mask,
         prompts: args.prompts,
         device: args.device,
     };

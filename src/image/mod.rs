@@ -10,7 +10,7 @@ pub mod mask;
 pub mod pairing;
 pub mod sample;
 #[cfg(test)]
-mod test_files;
+pub(crate) mod test_files;
 
 pub use io::{
     ImageInfo, ImageIoError, image_info, is_image_file, load_mask, load_rgb, load_rgba,

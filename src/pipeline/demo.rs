@@ -79,6 +79,7 @@ pub fn run(config: &Config, out: &Path) -> Result<DemoOutcome, PipelineError> {
         out: gs_dir.clone(),
         resume: false,
         ignore_masks: false,
+        alpha_mask: false,
         prompts: Some(prompts_path),
         device: DeviceRequest::Auto,
     };

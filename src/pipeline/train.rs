@@ -51,6 +51,9 @@ pub struct TrainRequest {
     pub resume: bool,
     /// Ignore the pixels of each training view's mask.
     pub ignore_masks: bool,
+    /// Ignore the transparent pixels of training views with an alpha channel (else composited
+    /// on black).
+    pub alpha_mask: bool,
     /// Remove the prompted objects first and train on the inpainted views.
     pub prompts: Option<PathBuf>,
     pub device: DeviceRequest,
@@ -86,7 +89,7 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
         .context("choosing the initial points")?;
     }
     remove_if_prompted(config, request, &mut input, &mut report)?;
-    let test_views = scene_input::views_from_scene(&scene, Split::Test, false)
+    let test_views = scene_input::views_from_scene(&scene, Split::Test, Default::default())
         .context("reading the test views")?;
     // SPIn-NeRF's test_label/ masks, when the scene has them, give the bbox scores.
     let test_masks = test_masks(&scene)?;
@@ -269,7 +272,13 @@ fn load_training_input(
         .with_context(|| format!("loading the scene {}", request.scene.display()))?;
     let input = report
         .stage("load views", || {
-            scene_input::train_input(&scene, request.ignore_masks)
+            scene_input::train_input(
+                &scene,
+                scene_input::IgnoreMasks {
+                    scene_masks: request.ignore_masks,
+                    alpha: request.alpha_mask,
+                },
+            )
         })
         .context("reading the training views")?;
     Ok((scene, input))

@@ -208,6 +208,16 @@ impl Scene {
         Ok(crate::image::load_rgb(&view.image_path)?)
     }
 
+    /// Loads view `index`'s image and, when the file has an alpha channel, the mask of its
+    /// transparent pixels (the image is composited on black either way).
+    pub fn load_image_and_alpha(
+        &self,
+        index: usize,
+    ) -> Result<(RgbImage, Option<Mask>), SceneError> {
+        let view = self.view_at(index)?;
+        Ok(crate::image::load_rgba(&view.image_path)?)
+    }
+
     /// Loads view `index`'s mask, `None` when the view has none, at the view's size (see
     /// `image::load_mask` for near sizes).
     pub fn load_mask(&self, index: usize) -> Result<Option<Mask>, SceneError> {

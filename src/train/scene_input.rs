@@ -1,5 +1,6 @@
 //! Turning a loaded `Scene` into the trainer's in-memory views: images read once, masks
-//! optionally used as ignore masks, sparse points converted for initialisation.
+//! optionally used as ignore masks (the scene's own, and, where the user asks, the transparent
+//! pixels of images with an alpha channel), sparse points converted for initialisation.
 
 use nalgebra::Point3;
 
@@ -8,22 +9,38 @@ use crate::scene::{Scene, SceneError, Split};
 
 use super::{TrainInput, TrainView};
 
-/// Loads the views of `split` (images, and masks as ignore masks when `ignore_masks`).
+/// Which pixels of the training views the loss leaves out.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct IgnoreMasks {
+    /// Each view's mask in the scene (`label/`), e.g. the objects to remove.
+    pub scene_masks: bool,
+    /// Each view's transparent pixels (alpha below one half), for captures whose background was
+    /// cut away: unknown there rather than black (Brush's "masked" alpha mode). Without it an
+    /// alpha channel is composited on black, and the field learns black there.
+    pub alpha: bool,
+}
+
+/// Loads the views of `split` (images, and the ignore masks `ignore` asks for, united).
 pub fn views_from_scene(
     scene: &Scene,
     split: Split,
-    ignore_masks: bool,
+    ignore: IgnoreMasks,
 ) -> Result<Vec<TrainView>, SceneError> {
     let mut out = Vec::new();
     for (index, view) in scene.views.iter().enumerate() {
         if view.split != split {
             continue;
         }
-        let image = scene.load_image(index)?;
-        let ignore = if ignore_masks {
+        let (image, transparent) = scene.load_image_and_alpha(index)?;
+        let scene_mask = if ignore.scene_masks {
             scene.load_mask(index)?
         } else {
             None
+        };
+        let transparent = transparent.filter(|_| ignore.alpha);
+        let ignore = match (scene_mask, transparent) {
+            (Some(a), Some(b)) => Some(a.union(&b)),
+            (a, b) => a.or(b),
         };
         out.push(TrainView {
             name: view.name.clone(),
@@ -38,9 +55,9 @@ pub fn views_from_scene(
 }
 
 /// The training input of a scene: its training views and sparse points.
-pub fn train_input(scene: &Scene, ignore_masks: bool) -> Result<TrainInput, SceneError> {
+pub fn train_input(scene: &Scene, ignore: IgnoreMasks) -> Result<TrainInput, SceneError> {
     Ok(TrainInput {
-        views: views_from_scene(scene, Split::Train, ignore_masks)?,
+        views: views_from_scene(scene, Split::Train, ignore)?,
         points: scene
             .points
             .iter()
@@ -130,5 +147,54 @@ mod tests {
         assert_eq!(dropped, 1);
         assert_eq!(input.points.len(), 2);
         assert_eq!(input.points[0].1, [0.0, 1.0, 0.0]);
+    }
+
+    #[test]
+    fn alpha_becomes_an_ignore_mask_only_when_asked() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("cutout.png");
+        // Left column transparent, the rest opaque grey.
+        ::image::RgbaImage::from_fn(4, 2, |x, _| {
+            ::image::Rgba([90, 90, 90, if x == 0 { 0 } else { 255 }])
+        })
+        .save(&path)
+        .unwrap();
+        let camera = Camera::pinhole(1, 4, 2, 4.0, 4.0, 2.0, 1.0);
+        let scene = Scene {
+            root: dir.path().to_path_buf(),
+            image_dir: dir.path().to_path_buf(),
+            pose_source: crate::scene::PoseSource::InMemory,
+            cameras: [(1, camera)].into_iter().collect(),
+            views: vec![crate::scene::View {
+                name: "cutout.png".into(),
+                image_path: path,
+                camera_id: 1,
+                cam_to_world: Pose::look_at(
+                    Point3::new(0.0, 0.0, -3.0),
+                    Point3::origin(),
+                    Vector3::new(0.0, -1.0, 0.0),
+                ),
+                mask_path: None,
+                test_mask_path: None,
+                split: Split::Train,
+                near_far: None,
+            }],
+            points: Vec::new(),
+            notes: Default::default(),
+        };
+        let plain = views_from_scene(&scene, Split::Train, IgnoreMasks::default()).unwrap();
+        assert_eq!(plain[0].ignore, None);
+        // Composited on black where transparent.
+        assert_eq!(plain[0].image.get_pixel(0, 1).0, [0.0; 3]);
+        let masked = views_from_scene(
+            &scene,
+            Split::Train,
+            IgnoreMasks {
+                alpha: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(masked[0].ignore, Some(Mask::from_fn(4, 2, |x, _| x == 0)));
     }
 }

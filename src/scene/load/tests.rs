@@ -303,3 +303,38 @@ fn a_folder_without_poses_is_a_clear_error() {
         "{err}"
     );
 }
+
+#[test]
+fn exif_orientation_is_applied_before_sizing_and_noted() {
+    // Phone photographs stored 6×8 with orientation 6 are 8×6 upright, the cameras' aspect.
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene = sample_scene(3);
+    scene
+        .cameras
+        .insert(1, Camera::pinhole(1, 16, 12, 20.0, 21.0, 8.0, 6.0));
+    for view in &mut scene.views {
+        view.name = view.name.replace(".png", ".jpg");
+        let stored = ::image::RgbImage::from_pixel(6, 8, ::image::Rgb([200, 100, 50]));
+        let path = dir.path().join("images").join(&view.name);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(
+            &path,
+            crate::image::test_files::jpeg_with_orientation(&stored, 6),
+        )
+        .unwrap();
+    }
+    write_colmap_text(&dir.path().join("sparse/0"), &scene).unwrap();
+    let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
+    assert_eq!(
+        (loaded.cameras[&1].width, loaded.cameras[&1].height),
+        (8, 6)
+    );
+    assert_eq!(loaded.load_image(0).unwrap().dimensions(), (8, 6));
+    assert_eq!(loaded.notes.oriented.len(), 3);
+    assert_eq!(loaded.notes.oriented[0].1, "rotated 90° clockwise");
+    let text = loaded.summary().to_string();
+    assert!(
+        text.contains("orientation  3 views turned upright by their EXIF orientation"),
+        "{text}"
+    );
+}
