@@ -137,5 +137,7 @@ fn spinnerf_layout_splits_first_forty_and_finds_masks() {
         &test_label,
     )
     .unwrap();
+    // Test masks are paired when the scene is loaded.
+    let loaded = Scene::load(dir.path(), &LoadOptions::default()).unwrap();
     assert_eq!(loaded.test_label_path(0).unwrap(), Some(test_label));
 }

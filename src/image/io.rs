@@ -12,7 +12,6 @@ use std::path::{Path, PathBuf};
 use ::image::metadata::Orientation;
 use ::image::{DynamicImage, ImageDecoder, ImageReader};
 
-use super::pairing::{MASK_SIZE_TOLERANCE, SizeFit, size_fit};
 use super::{Mask, RgbImage};
 use crate::fsutil::{self, WriteError};
 
@@ -52,6 +51,33 @@ pub enum ImageIoError {
     },
     #[error(transparent)]
     Write(#[from] WriteError),
+}
+
+/// Largest relative difference per axis between a mask and its view that is resized rather than
+/// refused: 2 % covers the few rows some datasets add (SPIn-NeRF: 576 for 567, 1.6 %) while any
+/// real mismatch (another downscale factor, a crop, a rotated photo) stays an error.
+pub const MASK_SIZE_TOLERANCE: f64 = 0.02;
+
+/// How a mask's size relates to its view's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SizeFit {
+    Same,
+    /// Within [`MASK_SIZE_TOLERANCE`] per axis: resized (nearest) when loaded.
+    Resize,
+    TooFar,
+}
+
+/// Compares a mask's size `actual` with its view's `expected`.
+pub fn size_fit(actual: (u32, u32), expected: (u32, u32)) -> SizeFit {
+    if actual == expected {
+        return SizeFit::Same;
+    }
+    let close = |a: u32, e: u32| f64::from(a.abs_diff(e)) <= MASK_SIZE_TOLERANCE * f64::from(e);
+    if close(actual.0, expected.0) && close(actual.1, expected.1) {
+        SizeFit::Resize
+    } else {
+        SizeFit::TooFar
+    }
 }
 
 const IMAGE_EXTENSIONS: [&str; 3] = ["png", "jpg", "jpeg"];
