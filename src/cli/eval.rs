@@ -16,7 +16,9 @@ pub struct EvalArgs {
     pub renders: PathBuf,
     #[arg(long)]
     pub gt: PathBuf,
-    /// Masks named like the renders (one for every render); their bounding boxes give the bbox scores.
+    /// Masks, one for every render: named like it, or numbered (`out_00001.png` …) in the renders'
+    /// sorted order as SPIn-NeRF's test_label/; within 2 % of the render's size they are resized.
+    /// Their bounding boxes give the bbox scores.
     #[arg(long)]
     pub masks: Option<PathBuf>,
     /// JSON file to write (e.g. metrics.json).
