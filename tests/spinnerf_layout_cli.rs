@@ -199,7 +199,21 @@ fn spinnerf_test_masks_pair_by_order_and_resize_everywhere() {
     };
     let args = eval(&test_label);
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    stdout_of(&args);
+    let out = homer(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // One line says how they were paired, one that they were resized.
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        log.matches("paired with the 40 views by sorted order")
+            .count(),
+        1,
+        "{log}"
+    );
+    assert_eq!(log.matches("resized (nearest)").count(), 1, "{log}");
     let scores: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&metrics).unwrap()).unwrap();
     assert_eq!(scores["images"].as_array().unwrap().len(), TEST);

@@ -6,8 +6,8 @@
 //!    photographs usually come with PNG masks). Used whenever at least one view finds its mask so.
 //! 2. By sorted order: when no view finds a mask by name, the folder's files all follow one
 //!    numbered pattern (`out_00001.png` … as SPIn-NeRF names its test masks) and there are as many
-//!    of them as views, mask k (by number) goes with view k (in the order given). One log line says
-//!    so. A numbered folder with another count is an error: pairing by order would shift every
+//!    of them as views, mask k (by number) goes with view k (in the order given). One warning says
+//!    so (the default log level shows warnings only). A numbered folder with another count is an error: pairing by order would shift every
 //!    mask after a missing one onto the wrong view.
 //!
 //! Sizes are checked here too, from the files' headers: a mask within [`MASK_SIZE_TOLERANCE`] of
@@ -160,7 +160,9 @@ pub fn pair_masks(dir: &Path, targets: &[MaskTarget<'_>]) -> Result<MaskPairing,
                 views: targets.len(),
             });
         }
-        tracing::info!(
+        // A warning, not an info line: the default log level shows it, and pairing by order is
+        // a guess the user should be able to check.
+        tracing::warn!(
             "{}: no mask is named like a view; the {} masks named {pattern} are paired with \
              the {} views by sorted order",
             dir.display(),
