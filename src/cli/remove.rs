@@ -21,12 +21,13 @@ pub fn run(common: &super::CommonArgs, args: RemoveArgs) -> anyhow::Result<()> {
     let mut report = RunReport::new("remove", &config);
     let views = load_views(&args.views.request()?, &mut report)?;
     let out = &args.views.out;
+    let geometry = views.fill_geometry();
     let outcome = homer::pipeline::remove::remove_and_write(
         &config,
         &views.images,
         &views.names,
         &views.prompts,
-        None,
+        Some(&geometry),
         out,
         &mut report,
     )?;

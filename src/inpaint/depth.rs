@@ -51,7 +51,7 @@ impl Default for DepthFillConfig {
             band_px: 32,
             exclusion_px: 3,
             min_support: 12,
-            seed_points: 8000,
+            seed_points: 1000,
         }
     }
 }

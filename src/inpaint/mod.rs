@@ -191,3 +191,38 @@ impl<T: Inpainter + ?Sized> Inpainter for Arc<T> {
         (**self).inpaint(image, mask)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `configs/default.toml` documents every inpainting option; it must say what the code does.
+    #[test]
+    fn shipped_default_preset_spells_out_the_inpaint_defaults() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/default.toml");
+        let cfg: crate::config::Config = crate::config::load(Some(&path), &[]).unwrap();
+        assert_eq!(cfg.inpaint, InpaintConfig::default());
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains("[inpaint.depth]") && text.contains("candidates = "));
+    }
+
+    #[test]
+    fn homography_names_the_papers_propagation() {
+        let cfg: crate::config::Config =
+            crate::config::load(None, &["inpaint.propagation=\"homography\"".into()]).unwrap();
+        assert_eq!(cfg.inpaint.propagation, Propagation::Warp);
+        let cfg: crate::config::Config = crate::config::load(
+            None,
+            &[
+                "inpaint.propagation=\"depth\"".into(),
+                "inpaint.candidates=[\"method\", \"patchmatch\"]".into(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(cfg.inpaint.propagation, Propagation::Depth);
+        assert_eq!(
+            cfg.inpaint.candidates,
+            [CandidateKind::Method, CandidateKind::Patchmatch]
+        );
+    }
+}

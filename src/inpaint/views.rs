@@ -245,7 +245,9 @@ fn hole_depths(set: &ViewSet, config: &InpaintConfig) -> Vec<Option<HoleDepth>> 
         return vec![None; n];
     }
     let Some(geometry) = set.geometry else {
-        tracing::warn!("propagation = depth needs the views' poses: carrying fills by homography");
+        tracing::info!(
+            "propagation = depth without the views' poses: carrying fills by homography"
+        );
         return vec![None; n];
     };
     if let Some(why) = geometry.unusable_because(n) {

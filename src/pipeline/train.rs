@@ -341,12 +341,17 @@ pub fn remove_before_training(
         "sparse points on the removed objects dropped"
     );
     report.metric("points_dropped_on_removed_objects", dropped);
+    // From the prompted view only, as InFusion seeds from its one reference fill: every other
+    // view's fill is a reprojection of it or invented afresh, and on a 360° capture the holes
+    // of the far views straddle depth edges whose interpolated depths would float seeds in
+    // front of the surface (dtu_scan24: white floaters; docs/BENCHMARKS.md).
     let fill = &outcome.removal.fill;
+    let s = outcome.removal.masks.source_index;
     let seeds = crate::inpaint::depth::unproject_fill(
-        &fill.images,
-        &outcome.removal.masks.union_masks,
-        &fill.depths,
-        &geometry.cameras,
+        &fill.images[s..=s],
+        &outcome.removal.masks.union_masks[s..=s],
+        &fill.depths[s..=s],
+        &geometry.cameras[s..=s],
         config.inpaint.depth.seed_points,
     );
     if !seeds.is_empty() {

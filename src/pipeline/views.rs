@@ -3,6 +3,8 @@
 //! `homer remove` and the evaluations all start here; file names of the outputs are decided here
 //! too, so masks and inpainted images line up with the views by name whatever the image format.
 
+use crate::geometry::PosedCamera;
+use crate::inpaint::FillGeometry;
 use std::path::{Path, PathBuf};
 
 use super::error::{Context, PipelineError, bail};
@@ -39,6 +41,36 @@ pub struct LoadedViews {
     pub names: Vec<String>,
     pub images: Vec<RgbImage>,
     pub prompts: Prompts,
+}
+
+impl LoadedViews {
+    /// The views' cameras (scaled to the images as loaded) and the scene's points, for the
+    /// depth-based fill (`inpaint.propagation = "depth"`).
+    pub fn fill_geometry(&self) -> FillGeometry {
+        FillGeometry {
+            cameras: self
+                .indices
+                .iter()
+                .zip(&self.images)
+                .map(|(&i, image)| {
+                    let view = &self.scene.views[i];
+                    PosedCamera {
+                        camera: self
+                            .scene
+                            .camera(view)
+                            .scaled_to(image.width(), image.height()),
+                        pose: view.cam_to_world,
+                    }
+                })
+                .collect(),
+            points: self
+                .scene
+                .points
+                .iter()
+                .map(|p| [p.xyz.x as f32, p.xyz.y as f32, p.xyz.z as f32])
+                .collect(),
+        }
+    }
 }
 
 /// `<image name>.png`: the view's file name with its extension replaced.
