@@ -8,6 +8,7 @@
 //! lists, forward and backward as CubeCL kernels (`raster_gpu`, sorting with `sort_gpu`).
 
 pub mod constants;
+pub mod export;
 pub mod op;
 pub mod ply;
 #[cfg(feature = "gpu")]
