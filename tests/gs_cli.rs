@@ -63,9 +63,15 @@ fn train_render_eval_write_their_outputs() {
         ok(&args);
     };
     train_gs(&out, "20", &[]);
-    for f in ["model.ply", "metrics.json", "run.json", "checkpoint.bin"] {
+    for f in ["model.ply", "model.spz", "metrics.json", "run.json", "checkpoint.bin"] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    // model.spz is the same model as model.ply, for the viewers.
+    let (ply_model, _) = homer::field::gs::ply::load(&out.join("model.ply")).unwrap();
+    let (spz_model, _) = homer::field::gs::export::load_model(&out.join("model.spz")).unwrap();
+    assert_eq!(spz_model.len(), ply_model.len());
+    let (a, b) = (ply_model.mean(0), spz_model.mean(0));
+    assert!((0..3).all(|k| (a[k] - b[k]).abs() < 1e-3), "{a:?} vs {b:?}");
     let metrics: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(metrics["steps"], 20);

@@ -8,6 +8,7 @@ use clap::{Args, Parser, Subcommand};
 
 mod demo;
 mod eval;
+mod export;
 mod info;
 mod masks;
 mod points;
@@ -95,6 +96,8 @@ enum Command {
     Render(render::RenderArgs),
     /// Write the sparse points a splat run starts from (the scene's, or triangulated) as PLY.
     Points(points::PointsArgs),
+    /// Write a trained splat model as a viewer file: .splat, .spz or compressed PLY.
+    Export(export::ExportArgs),
     /// Score renders against ground truth (PSNR, SSIM, LPIPS, FID; full image and mask bbox).
     Eval(eval::EvalArgs),
 }
@@ -113,6 +116,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Render(args) => render::run(&cli.common, args),
         Command::Eval(args) => eval::run(&cli.common, args),
         Command::Points(args) => points::run(&cli.common, args),
+        Command::Export(args) => export::run(&cli.common, args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

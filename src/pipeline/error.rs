@@ -85,6 +85,7 @@ from_stage_errors!(
     crate::eval::metrics::MetricError,
     crate::eval::nn::ModelError,
     crate::eval::protocol::ScoreError,
+    crate::field::gs::export::ExportError,
     crate::field::gs::ply::PlyError,
     crate::field::gs::raster::RasterError,
     crate::field::nerf::NerfError,

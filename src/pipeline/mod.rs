@@ -6,12 +6,14 @@
 //! Each stage is one module, in the order data flows: [`views`] (the scene, the views taking
 //! part, the prompts) → [`masks`] (HoMM) → [`remove`] (masks + fills, written) → [`points`] (what
 //! a splat run starts from) → [`train`] (either trainer, renders, [`score`]s, pages) → [`demo`]
-//! (all of it on a generated scene). [`models`] builds the learned parts a configuration names,
+//! (all of it on a generated scene); [`export`] turns a trained model into the viewers' splat
+//! files. [`models`] builds the learned parts a configuration names,
 //! here rather than beside the models, so the models never read the stages' configurations.
 //! Errors are one typed [`PipelineError`] carrying what the pipeline was doing.
 
 pub mod demo;
 pub mod error;
+pub mod export;
 pub mod masks;
 pub mod models;
 pub mod pages;

@@ -1,7 +1,7 @@
 //! Training as a pipeline stage, for both backends: the scene's training views (with ignore masks
 //! when asked), the points a splat run starts from, the removal of prompted objects in memory,
 //! the trainer on the chosen device, the held-out views rendered and scored, and every output
-//! written (`model.ply` or `model`, `renders/test/`, `metrics.json`, `run.json`, `report.html`,
+//! written (`model.ply` and `model.spz`, or `model`, `renders/test/`, `metrics.json`, `run.json`, `report.html`,
 //! `checkpoint.bin`). `homer train` and `homer demo` call [`train`]; the two backends differ only
 //! in their trainer, model file and metrics, so the rest is written once.
 
@@ -14,6 +14,7 @@ use super::score::{score_test_renders, test_masks, write_train_metrics};
 use crate::compute::{ComputeDevice, DeviceRequest};
 use crate::config::Config;
 use crate::eval::EvalScores;
+use crate::field::gs::export;
 use crate::geometry::PosedCamera;
 use crate::homm::Prompts;
 use crate::inpaint::FillGeometry;
@@ -174,6 +175,19 @@ fn train_splats(
             crate::field::gs::ply::save(&trained.splats, &model_path)
         })
         .with_context(|| format!("writing {}", model_path.display()))?;
+    // The same model as the viewers' compact file (about a tenth of the PLY), so a run's result
+    // opens in SuperSplat or Spark without a `homer export` step.
+    let spz_path = out.join("model.spz");
+    report
+        .stage("write model.spz", || {
+            export::save(
+                export::Format::Spz,
+                &trained.splats,
+                trained.sh_degree,
+                &spz_path,
+            )
+        })
+        .with_context(|| format!("writing {}", spz_path.display()))?;
     let metrics = serde_json::json!({
         "steps": trained.steps_done,
         "splats": trained.splats.len(),
