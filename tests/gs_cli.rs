@@ -63,7 +63,13 @@ fn train_render_eval_write_their_outputs() {
         ok(&args);
     };
     train_gs(&out, "20", &[]);
-    for f in ["model.ply", "model.spz", "metrics.json", "run.json", "checkpoint.bin"] {
+    for f in [
+        "model.ply",
+        "model.spz",
+        "metrics.json",
+        "run.json",
+        "checkpoint.bin",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     // model.spz is the same model as model.ply, for the viewers.

@@ -193,13 +193,13 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<(Splats, u32), PlyError> 
         offsets.insert(name.as_str(), (row, *scalar));
         row += scalar.size();
     }
-    if body.len() < count * row {
+    // Checked: a header claiming an absurd count must be refused, not overflow.
+    let need = count.checked_mul(row).unwrap_or(usize::MAX);
+    if body.len() < need {
         return Err(PlyError::Body {
             path: path.to_path_buf(),
             problem: format!(
-                "{} vertices of {row} bytes need {} bytes, the file has {}",
-                count,
-                count * row,
+                "{count} vertices of {row} bytes need {need} bytes, the file has {} (truncated?)",
                 body.len()
             ),
         });
@@ -315,5 +315,15 @@ mod tests {
             .to_string();
         assert!(err.contains("ascii"), "{err}");
         assert!(from_bytes(b"not a ply", Path::new("b.ply")).is_err());
+        // A count whose byte size overflows is a truncation error, not a panic.
+        let huge = String::from_utf8_lossy(&to_bytes(&Splats::default()))
+            .replace("element vertex 0", "element vertex 100000000000000000");
+        let err = from_bytes(huge.as_bytes(), Path::new("huge.ply"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("huge.ply") && err.contains("truncated"),
+            "{err}"
+        );
     }
 }
