@@ -179,8 +179,8 @@ fn every_format_reads_back_in_splat_transform() {
                 .unwrap_or_else(|| panic!("{format}: splat {j} at {p:?} is off the grid"));
             assert!(!seen[i], "{format}: splat {i} read twice");
             seen[i] = true;
-            for k in 0..3 {
-                worst_p = worst_p.max((p[k] - s.get(Group::Means, i)[k]).abs());
+            for (k, pk) in p.iter().enumerate() {
+                worst_p = worst_p.max((pk - s.get(Group::Means, i)[k]).abs());
                 let c = |x: &Splats, n: usize| 0.5 + SH_C0 * x.get(Group::ShDc, n)[k];
                 let expect = c(&s, i);
                 // .splat stores colour in a byte, so out-of-range colours are clipped there.

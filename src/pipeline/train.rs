@@ -1,8 +1,8 @@
 //! Training as a pipeline stage, for both backends: the scene's training views (with ignore masks
 //! when asked), the points a splat run starts from, the removal of prompted objects in memory,
 //! the trainer on the chosen device, the held-out views rendered and scored, and every output
-//! written (`model.ply` and `model.spz`, or `model`, `renders/test/`, `metrics.json`, `run.json`, `report.html`,
-//! `checkpoint.bin`). `homer train` and `homer demo` call [`train`]; the two backends differ only
+//! written (`model.ply` and `model.spz`, or `model`, `renders/test/`, `metrics.json`, `run.json`,
+//! `report.html`, `checkpoint.bin`). `homer train` and `homer demo` call [`train`]; the two backends differ only
 //! in their trainer, model file and metrics, so the rest is written once.
 
 use std::path::{Path, PathBuf};
@@ -176,18 +176,21 @@ fn train_splats(
         })
         .with_context(|| format!("writing {}", model_path.display()))?;
     // The same model as the viewers' compact file (about a tenth of the PLY), so a run's result
-    // opens in SuperSplat or Spark without a `homer export` step.
+    // opens in SuperSplat or Spark without a `homer export` step. A run pruned to no splats has
+    // no .spz (the format's readers refuse an empty file); its empty model.ply says so.
     let spz_path = out.join("model.spz");
-    report
-        .stage("write model.spz", || {
-            export::save(
-                export::Format::Spz,
-                &trained.splats,
-                trained.sh_degree,
-                &spz_path,
-            )
-        })
-        .with_context(|| format!("writing {}", spz_path.display()))?;
+    if !trained.splats.is_empty() {
+        report
+            .stage("write model.spz", || {
+                export::save(
+                    export::Format::Spz,
+                    &trained.splats,
+                    trained.sh_degree,
+                    &spz_path,
+                )
+            })
+            .with_context(|| format!("writing {}", spz_path.display()))?;
+    }
     let metrics = serde_json::json!({
         "steps": trained.steps_done,
         "splats": trained.splats.len(),

@@ -193,8 +193,8 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<(Splats, u32), PlyError> 
         offsets.insert(name.as_str(), (row, *scalar));
         row += scalar.size();
     }
-    // Checked: a header claiming an absurd count must be refused, not overflow.
-    let need = count.checked_mul(row).unwrap_or(usize::MAX);
+    // Saturating: a header claiming an absurd count must be refused, not overflow.
+    let need = count.saturating_mul(row);
     if body.len() < need {
         return Err(PlyError::Body {
             path: path.to_path_buf(),

@@ -68,7 +68,8 @@ fn morton_order(splats: &Splats) -> Vec<usize> {
     }
     let cell = |k: usize, v: f32| -> u32 {
         let len = hi[k] - lo[k];
-        if !(len > 0.0) || !v.is_finite() {
+        // A flat or empty (NaN/inf) extent puts every splat in cell 0 on that axis.
+        if len.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) || !v.is_finite() {
             return 0;
         }
         ((v - lo[k]) * 1024.0 / len).clamp(0.0, 1023.0) as u32

@@ -58,7 +58,7 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Splats, ExportError> {
         format: ".splat",
         problem,
     };
-    if bytes.is_empty() || bytes.len() % BYTES_PER_SPLAT != 0 {
+    if bytes.is_empty() || !bytes.len().is_multiple_of(BYTES_PER_SPLAT) {
         return Err(bad(format!(
             "{} bytes is not a whole number of {BYTES_PER_SPLAT}-byte splats (truncated?)",
             bytes.len()
