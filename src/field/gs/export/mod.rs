@@ -241,7 +241,8 @@ mod tests {
         let err = save(Format::Spz, &test_util::random_splats(3, 2), 0, &out)
             .unwrap_err()
             .to_string();
-        assert!(err.contains("model.spz") || err.contains("file"), "{err}");
+        // The directory that cannot be made is the one named.
+        assert!(err.contains(blocker.to_str().unwrap()), "{err}");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
         let err = save(
             Format::Splat,
