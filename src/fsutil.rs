@@ -35,6 +35,60 @@ pub fn temp_path_for(dest: &Path) -> PathBuf {
     dest.with_file_name(name)
 }
 
+/// Whether `name` is a temporary name of [`temp_path_for`] (`<name>.tmp-<pid>`).
+fn is_temp_name(name: &str) -> bool {
+    name.rsplit_once(".tmp-").is_some_and(|(stem, pid)| {
+        !stem.is_empty() && !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit())
+    })
+}
+
+/// How deep [`remove_stale_temps`] looks below the output folder: deep enough for every layout
+/// homer writes (`OUT/remove/masks/object_0/x.png`), shallow enough that a mistaken `--out` of a
+/// large tree is not walked.
+const STALE_TEMP_DEPTH: usize = 4;
+
+/// Removes the temporary files a killed run (`kill -9`, power loss) left under `out`, so a rerun
+/// into the same folder ends with exactly the files an uninterrupted run writes. Only names of
+/// [`temp_path_for`]'s form from other processes are touched; returns how many were removed.
+/// A folder that cannot be listed is skipped: this is tidying, the run's own writes still report
+/// their errors.
+pub fn remove_stale_temps(out: &Path) -> usize {
+    let own = format!(".tmp-{}", std::process::id());
+    let mut removed = 0;
+    let mut stack = vec![(out.to_path_buf(), 0)];
+    while let Some((dir, depth)) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for entry in entries.flatten() {
+            let path = entry.path();
+            // Not followed through links: only what this folder itself holds.
+            let Ok(kind) = entry.file_type() else {
+                continue;
+            };
+            if kind.is_dir() {
+                if depth < STALE_TEMP_DEPTH {
+                    stack.push((path, depth + 1));
+                }
+                continue;
+            }
+            let name = entry.file_name();
+            let Some(name) = name.to_str() else {
+                continue;
+            };
+            if kind.is_file()
+                && is_temp_name(name)
+                && !name.ends_with(&own)
+                && std::fs::remove_file(&path).is_ok()
+            {
+                tracing::info!("removed {} left by an interrupted run", path.display());
+                removed += 1;
+            }
+        }
+    }
+    removed
+}
+
 /// Creates `dir` and its parents.
 pub fn ensure_dir(dir: &Path) -> Result<(), WriteError> {
     std::fs::create_dir_all(dir).map_err(|source| WriteError::CreateDir {
@@ -104,6 +158,33 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names.len(), 1, "only the final file remains: {names:?}");
+    }
+
+    #[test]
+    fn stale_temporaries_are_removed_and_outputs_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let sub = dir.path().join("renders/test");
+        std::fs::create_dir_all(&sub).unwrap();
+        let keep = ["a.png", "b.png.tmp-x", "c.tmp-", "report.json"];
+        for name in keep {
+            std::fs::write(sub.join(name), b"k").unwrap();
+        }
+        std::fs::write(sub.join("a.png.tmp-999999"), b"half").unwrap();
+        std::fs::write(dir.path().join("model.ply.tmp-12"), b"half").unwrap();
+        // This process's own temporaries may be in use by a writer of this run.
+        let own = temp_path_for(&sub.join("d.png"));
+        std::fs::write(&own, b"mine").unwrap();
+        assert_eq!(remove_stale_temps(dir.path()), 2);
+        let mut left: Vec<_> = std::fs::read_dir(&sub)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        left.sort();
+        let mut want: Vec<String> = keep.iter().map(|s| s.to_string()).collect();
+        want.push(own.file_name().unwrap().to_str().unwrap().to_string());
+        want.sort();
+        assert_eq!(left, want);
+        assert!(!dir.path().join("model.ply.tmp-12").exists());
     }
 
     #[test]

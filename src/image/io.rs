@@ -4,8 +4,8 @@
 //! is applied, so pixels are upright as every viewer shows them; 8- and 16-bit, grey, grey+alpha,
 //! RGB and RGBA PNG and JPEG (CMYK JPEG included: the decoder converts it to RGB) all come out as
 //! RGB `f32`, an alpha channel composited on black ([`load_rgba`] keeps it for callers that use it
-//! as a mask). Writes go through `fsutil::write_atomic_with`, so a crash never leaves a truncated
-//! PNG under its final name.
+//! as a mask). Writes are encoded in memory and go through `fsutil::write_atomic`, so a crash or a
+//! full disk never leaves a truncated PNG under its final name.
 
 use std::path::{Path, PathBuf};
 
@@ -246,13 +246,16 @@ pub fn save_mask(mask: &Mask, path: &Path) -> Result<(), ImageIoError> {
 
 fn save_dynamic(img: &::image::DynamicImage, path: &Path) -> Result<(), ImageIoError> {
     let format = ::image::ImageFormat::from_path(path).unwrap_or(::image::ImageFormat::Png);
-    fsutil::write_atomic_with(path, |tmp| {
-        img.save_with_format(tmp, format)
-            .map_err(|source| WriteError::Encode {
-                path: path.to_path_buf(),
-                source,
-            })
-    })?;
+    // Encoded in memory first: `save_with_format` writes through a `BufWriter` that it drops
+    // without flushing, so a full disk at the last buffer went unreported and the truncated file
+    // was renamed into place. `write_atomic` reports every write error and syncs before renaming.
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut bytes, format)
+        .map_err(|source| WriteError::Encode {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    fsutil::write_atomic(path, bytes.get_ref())?;
     Ok(())
 }
 

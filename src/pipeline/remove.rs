@@ -50,6 +50,9 @@ pub fn remove_and_write(
     out: &Path,
     report: &mut RunReport,
 ) -> Result<RemovalOutcome, PipelineError> {
+    // A killed earlier run into `out` may have left temporaries; its complete files are simply
+    // rewritten below (the removal is deterministic), so the folder ends as a clean run's.
+    crate::fsutil::remove_stale_temps(out);
     let session = session_options(&config.homm);
     let matcher = homm_matcher(&config.homm, &session)?;
     let built = segmenter(&config.homm, &session)?;

@@ -80,6 +80,9 @@ pub struct TrainOutcome {
 /// The whole `homer train` run for a configuration already loaded.
 pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, PipelineError> {
     let mut report = RunReport::new("train", config);
+    // What a killed earlier run left half-written (never under a final name) goes first; see
+    // "Interrupted runs" in docs/DEVELOPMENT.md for what a rerun redoes.
+    crate::fsutil::remove_stale_temps(&request.out);
     let (scene, mut input) = load_training_input(request, &mut report)?;
     if request.backend == Backend::Gs {
         super::points::choose_points(
