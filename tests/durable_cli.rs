@@ -310,52 +310,58 @@ impl Drop for SmallDisk {
 fn full_disk_under_out_is_a_clear_error_and_leaves_no_partial_file() {
     let dir = tempfile::tempdir().unwrap();
     let (scene, prompts) = scene_and_prompts(dir.path(), 1);
-    // Sized from a clean run: room for about half of its outputs, so the disk fills midway.
     let clean = dir.path().join("clean");
     run_ok(&remove_args(&scene, &prompts, &clean));
-    let total: usize = files(&clean).values().map(Vec::len).sum();
-    let kib = (total / 2 / 1024).max(16) as u64;
-    let mount_point = dir.path().join("small");
-    let Some(disk) = SmallDisk::mount(&mount_point, kib) else {
-        return;
-    };
+    let clean_files = files(&clean);
+    let total: usize = clean_files.values().map(Vec::len).sum();
     let before = files(&scene);
     let prompts_before = std::fs::read(&prompts).unwrap();
-
-    let run = homer()
-        .args(remove_args(&scene, &prompts, &disk.0))
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(!run.status.success(), "a full disk fails the run");
-    assert!(
-        stderr.contains("No space left on device") && stderr.contains(disk.0.to_str().unwrap()),
-        "the error says the disk is full and names the file: {stderr}"
-    );
-    assert!(!stderr.contains("panicked"), "{stderr}");
-
-    assert!(files(&scene) == before, "the scene is untouched");
-    assert_eq!(std::fs::read(&prompts).unwrap(), prompts_before);
-    let written = files(&disk.0);
-    assert!(
-        !written.is_empty(),
-        "the disk filled midway, not before the first file"
-    );
-    let clean_files = files(&clean);
-    for (name, bytes) in &written {
+    // Disks that fill at many points of the run: page by page through the small mask PNGs
+    // (written whole from a buffer on close, where a buffered writer used to swallow the error
+    // and rename an empty file into place), then at eighths of all the outputs.
+    let eighths = (2..8).map(|k| (total * k / 8 / 1024) as u64);
+    for kib in (8..=48).step_by(4).chain(eighths) {
+        let mount_point = dir.path().join(format!("small_{kib}"));
+        let Some(disk) = SmallDisk::mount(&mount_point, kib) else {
+            return;
+        };
+        let run = homer()
+            .args(remove_args(&scene, &prompts, &disk.0))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(!run.status.success(), "a {kib} KiB disk fails the run");
         assert!(
-            !name.contains(".tmp-"),
-            "a temporary was left behind: {name}"
+            stderr.contains("No space left on device") && stderr.contains(disk.0.to_str().unwrap()),
+            "the error says the disk is full and names the file: {stderr}"
         );
-        // Every file under a final name is whole: the same bytes a clean run writes, and for
-        // the deterministic image outputs exactly those.
-        let want = clean_files
-            .get(name)
-            .unwrap_or_else(|| panic!("{name} is not an output of a clean run"));
-        if name.ends_with(".png") {
-            assert!(bytes == want, "{name} is not the complete image");
-        } else {
-            assert_eq!(bytes.len() > 0, !want.is_empty(), "{name} is empty");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert!(files(&scene) == before, "the scene is untouched");
+        assert_eq!(std::fs::read(&prompts).unwrap(), prompts_before);
+        let written = files(&disk.0);
+        for (name, bytes) in &written {
+            assert!(
+                !name.contains(".tmp-"),
+                "a temporary was left behind: {name}"
+            );
+            let want = clean_files
+                .get(name)
+                .unwrap_or_else(|| panic!("{name} is not an output of a clean run"));
+            // Every file under a final name is whole: the removal is deterministic, so the
+            // images are exactly a clean run's, and the records parse.
+            if name.ends_with(".json") {
+                assert!(
+                    serde_json::from_slice::<serde_json::Value>(bytes).is_ok(),
+                    "{name} is cut short"
+                );
+            } else {
+                assert!(
+                    bytes == want,
+                    "{name} under a {kib} KiB disk is not the complete file ({} of {} bytes)",
+                    bytes.len(),
+                    want.len()
+                );
+            }
         }
     }
 }
