@@ -64,6 +64,32 @@ pub fn load_with_preset<T: Serialize + DeserializeOwned + Default>(
     file: Option<&Path>,
     overrides: &[String],
 ) -> Result<T, ConfigError> {
+    let text = match file {
+        Some(path) => Some(
+            std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                path: path.to_path_buf(),
+                source,
+            })?,
+        ),
+        None => None,
+    };
+    layered(preset, file.zip(text.as_deref()), overrides)
+}
+
+/// Like [`load`] with the file's text already read (`path` names it in errors).
+pub fn from_text<T: Serialize + DeserializeOwned + Default>(
+    path: &Path,
+    text: &str,
+    overrides: &[String],
+) -> Result<T, ConfigError> {
+    layered(None, Some((path, text)), overrides)
+}
+
+fn layered<T: Serialize + DeserializeOwned + Default>(
+    preset: Option<Preset<'_>>,
+    file: Option<(&Path, &str)>,
+    overrides: &[String],
+) -> Result<T, ConfigError> {
     let mut value = toml::Value::try_from(T::default()).map_err(|e| ConfigError::Invalid {
         origin: "defaults".into(),
         message: e.to_string(),
@@ -78,13 +104,9 @@ pub fn load_with_preset<T: Serialize + DeserializeOwned + Default>(
         merge(&mut value, preset_value);
         origin = format!("preset {}", preset.name);
     }
-    if let Some(path) = file {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
+    if let Some((path, text)) = file {
         let file_value: toml::Value =
-            toml::from_str(&text).map_err(|source| ConfigError::Parse {
+            toml::from_str(text).map_err(|source| ConfigError::Parse {
                 path: path.to_path_buf(),
                 source: Box::new(source),
             })?;

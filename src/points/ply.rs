@@ -50,6 +50,11 @@ pub fn load(path: &Path) -> Result<Vec<ColouredPoint>, PointsPlyError> {
         path: path.to_path_buf(),
         source,
     })?;
+    from_bytes(&bytes, path)
+}
+
+/// [`load`] on the file's bytes (`path` names it in errors).
+pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Vec<ColouredPoint>, PointsPlyError> {
     let bad = |problem: String| PointsPlyError::Format {
         path: path.to_path_buf(),
         problem,

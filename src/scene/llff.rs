@@ -72,6 +72,11 @@ pub fn read_poses_bounds(path: &Path) -> Result<Vec<LlffPose>, SceneError> {
     decode_array(path, &array)
 }
 
+/// [`read_poses_bounds`] on the file's bytes (`path` names it in errors).
+pub fn parse_poses_bounds(path: &Path, bytes: &[u8]) -> Result<Vec<LlffPose>, SceneError> {
+    decode_array(path, &npy::parse_f64_2d(path, bytes)?)
+}
+
 pub(crate) fn decode_array(path: &Path, array: &npy::Array2) -> Result<Vec<LlffPose>, SceneError> {
     if array.cols != ROW_LEN {
         return Err(SceneError::invalid(

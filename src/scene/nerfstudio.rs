@@ -107,7 +107,12 @@ pub fn pose_from_opengl(m: &[[f64; 4]; 4]) -> Pose {
 /// does not give them.
 pub fn read_transforms(path: &Path) -> Result<Vec<NerfstudioFrame>, SceneError> {
     let text = std::fs::read_to_string(path).map_err(|e| SceneError::read(path, e))?;
-    let transforms: Transforms = serde_json::from_str(&text).map_err(|e| SceneError::Parse {
+    parse_transforms(path, &text)
+}
+
+/// [`read_transforms`] on the file's text; images are looked up beside `path`.
+pub fn parse_transforms(path: &Path, text: &str) -> Result<Vec<NerfstudioFrame>, SceneError> {
+    let transforms: Transforms = serde_json::from_str(text).map_err(|e| SceneError::Parse {
         path: path.to_path_buf(),
         line: e.line(),
         message: e.to_string(),

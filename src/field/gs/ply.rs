@@ -193,13 +193,14 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<(Splats, u32), PlyError> 
         offsets.insert(name.as_str(), (row, *scalar));
         row += scalar.size();
     }
-    if body.len() < count * row {
+    // The count comes from the header: a product past usize is as short a body as any.
+    let need = count.checked_mul(row);
+    if need.is_none_or(|need| body.len() < need) {
         return Err(PlyError::Body {
             path: path.to_path_buf(),
             problem: format!(
-                "{} vertices of {row} bytes need {} bytes, the file has {}",
-                count,
-                count * row,
+                "{count} vertices of {row} bytes need {} bytes, the file has {}",
+                need.map_or_else(|| "more than 2^64".to_string(), |n| n.to_string()),
                 body.len()
             ),
         });
@@ -315,5 +316,22 @@ mod tests {
             .to_string();
         assert!(err.contains("ascii"), "{err}");
         assert!(from_bytes(b"not a ply", Path::new("b.ply")).is_err());
+    }
+
+    /// Fuzz regression: a vertex count near 2^64 made `count * row` overflow (a panic).
+    #[test]
+    fn a_huge_vertex_count_is_an_error_not_a_panic() {
+        let bytes = to_bytes(&Splats::default());
+        let text = String::from_utf8_lossy(&bytes).replace(
+            "element vertex 0",
+            &format!("element vertex {}", usize::MAX / 3),
+        );
+        let err = from_bytes(text.as_bytes(), Path::new("big.ply"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("more than 2^64") && err.contains("big.ply"),
+            "{err}"
+        );
     }
 }

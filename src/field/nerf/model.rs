@@ -113,11 +113,7 @@ fn encode(header: &Header, tensors: &[&[f32]]) -> Vec<u8> {
     out
 }
 
-fn decode(path: &Path) -> Result<(Header, Vec<Vec<f32>>), ModelError> {
-    let bytes = std::fs::read(path).map_err(|source| ModelError::Read {
-        path: path.to_path_buf(),
-        source,
-    })?;
+fn decode(path: &Path, bytes: &[u8]) -> Result<(Header, Vec<Vec<f32>>), ModelError> {
     let bad = |problem: String| ModelError::Format {
         path: path.to_path_buf(),
         problem,
@@ -143,11 +139,19 @@ fn decode(path: &Path) -> Result<(Header, Vec<Vec<f32>>), ModelError> {
     let header: Header = serde_json::from_slice(&body[..hlen])
         .map_err(|e| bad(format!("header is not valid: {e}")))?;
     let mut data = &body[hlen..];
-    let need: usize = header
+    // The shapes come from the file: a product or sum past usize is a corrupt header, not a panic.
+    let sizes: Option<Vec<usize>> = header
         .tensors
         .iter()
-        .map(|t| t.shape.iter().product::<usize>() * 4)
-        .sum();
+        .map(|t| {
+            t.shape
+                .iter()
+                .try_fold(4usize, |acc, &d| acc.checked_mul(d))
+        })
+        .collect();
+    let need = sizes
+        .and_then(|s| s.into_iter().try_fold(0usize, |acc, n| acc.checked_add(n)))
+        .ok_or_else(|| bad("the header's tensor shapes overflow".into()))?;
     if data.len() < need {
         return Err(bad(format!(
             "tensor data is {} bytes, the header lists {need} (truncated?)",
@@ -285,7 +289,21 @@ impl NerfModel {
         kind: &str,
         groups: usize,
     ) -> Result<(Self, Vec<Tensors>, Vec<u64>), ModelError> {
-        let (header, tensors) = decode(path)?;
+        let bytes = std::fs::read(path).map_err(|source| ModelError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_bytes_as(path, &bytes, kind, groups)
+    }
+
+    /// [`Self::load_as`] on the file's bytes (`path` names it in errors).
+    pub fn from_bytes_as(
+        path: &Path,
+        bytes: &[u8],
+        kind: &str,
+        groups: usize,
+    ) -> Result<(Self, Vec<Tensors>, Vec<u64>), ModelError> {
+        let (header, tensors) = decode(path, bytes)?;
         if header.kind != kind {
             return Err(ModelError::Format {
                 path: path.to_path_buf(),
@@ -397,5 +415,23 @@ pub(crate) mod tests {
         check(&v2, "version 2");
         check(b"ply\nformat binary_little_endian 1.0\n", "magic");
         assert!(!is_nerf_file(&dir.path().join("missing")));
+    }
+
+    /// Fuzz regression: tensor shapes whose product (or whose sizes' sum) passes usize made
+    /// the size computation overflow (a panic) before the length check.
+    #[test]
+    fn overflowing_tensor_shapes_are_an_error_not_a_panic() {
+        let model = tiny_model();
+        for shapes in [vec![vec![usize::MAX / 2, 3]], vec![vec![usize::MAX / 5]; 2]] {
+            let mut header = header_for(&model, "model", Vec::new(), &[]);
+            for (t, shape) in header.tensors.iter_mut().zip(shapes) {
+                t.shape = shape;
+            }
+            let bytes = encode(&header, &[]);
+            let err = NerfModel::from_bytes_as(Path::new("model"), &bytes, "model", 0)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("overflow") && err.contains("model"), "{err}");
+        }
     }
 }

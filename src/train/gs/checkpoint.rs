@@ -78,7 +78,8 @@ struct Reader<'a> {
 
 impl Reader<'_> {
     fn take(&mut self, n: usize) -> Result<&[u8], CheckpointError> {
-        if self.pos + n > self.bytes.len() {
+        // `n` comes from the file: compare without overflowing.
+        if n > self.bytes.len() - self.pos {
             return Err(CheckpointError::Format {
                 path: self.path.to_path_buf(),
                 problem: "file ends early (truncated?)".into(),
@@ -108,12 +109,17 @@ pub fn load(path: &Path) -> Result<Checkpoint, CheckpointError> {
         path: path.to_path_buf(),
         source,
     })?;
+    from_bytes(&bytes, path)
+}
+
+/// [`load`] on the file's bytes (`path` names it in errors).
+pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> {
     let bad = |problem: &str| CheckpointError::Format {
         path: path.to_path_buf(),
         problem: problem.to_string(),
     };
     let mut r = Reader {
-        bytes: &bytes,
+        bytes,
         pos: 0,
         path,
     };
@@ -275,5 +281,24 @@ mod tests {
             std::fs::read(&path).unwrap(),
             std::fs::read(&fixture).unwrap()
         );
+    }
+
+    /// Fuzz regression: a length of 2^64 − 1 made `pos + n` overflow (a panic) before the
+    /// bounds check.
+    #[test]
+    fn a_huge_length_is_an_error_not_a_panic() {
+        let mut bytes = MAGIC.to_vec();
+        bytes.extend_from_slice(&VERSION.to_le_bytes());
+        for v in [1u64, 2, 3] {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        bytes.extend_from_slice(&1e-15f32.to_le_bytes());
+        for count in [u64::MAX, u64::MAX / 4 + 1, 1 << 40] {
+            let mut b = bytes.clone();
+            b.extend_from_slice(&count.to_le_bytes());
+            b.extend_from_slice(&[0; 64]);
+            let err = from_bytes(&b, Path::new("ck.bin")).unwrap_err().to_string();
+            assert!(err.contains("truncated") && err.contains("ck.bin"), "{err}");
+        }
     }
 }

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use crate::field::nerf::model::{ModelError, NerfModel};
+use crate::field::nerf::model::{ModelError, NerfModel, Tensors};
 use crate::train::adam::AdamState;
 
 const KIND: &str = "checkpoint";
@@ -30,7 +30,18 @@ impl NerfCheckpoint {
 
     /// Reads a checkpoint; its Adam ε is the one of the configuration it was written with.
     pub fn load(path: &Path) -> Result<Self, ModelError> {
-        let (model, moments, adam_steps) = NerfModel::load_as(path, KIND, 2)?;
+        Self::from_parts(path, NerfModel::load_as(path, KIND, 2)?)
+    }
+
+    /// [`Self::load`] on the file's bytes (`path` names it in errors).
+    pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Self, ModelError> {
+        Self::from_parts(path, NerfModel::from_bytes_as(path, bytes, KIND, 2)?)
+    }
+
+    fn from_parts(
+        path: &Path,
+        (model, moments, adam_steps): (NerfModel, Vec<Tensors>, Vec<u64>),
+    ) -> Result<Self, ModelError> {
         if adam_steps.len() != model.params.len() {
             return Err(ModelError::Format {
                 path: path.to_path_buf(),
