@@ -146,3 +146,31 @@ fn bad_setups_fail_before_serving() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+/// Another address than the loopback only when `--host` asks, and then with a warning that the
+/// page has no login (issue 28).
+#[test]
+fn another_host_is_served_only_when_asked_and_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene_dir = dir.path().join("scene");
+    prompt_util::scene(&scene_dir, 64, 48);
+    let out = dir.path().join("out");
+    let server = PromptProcess::start(
+        &[
+            OsStr::new("--scene"),
+            scene_dir.as_os_str(),
+            OsStr::new("--out"),
+            out.as_os_str(),
+            OsStr::new("--host"),
+            OsStr::new("0.0.0.0"),
+        ],
+        &dir.path().join("prompt.log"),
+    );
+    assert!(server.addr.ip().is_unspecified(), "{}", server.addr);
+    // The warning is logged before the address is printed.
+    let log = server.log_text();
+    assert!(
+        log.contains("anyone who can reach this address can use the page"),
+        "{log}"
+    );
+}

@@ -1,7 +1,8 @@
 //! `homer::serve` over real HTTP on 127.0.0.1 (port 0) with a generated scene: every endpoint's
 //! contract, bad input answered with a clear 4xx and a message (never a panic, never a file from
 //! outside the output folder), the overlay equal to HoMM's own source-view masks, and jobs run
-//! off the request threads, one at a time.
+//! off the request threads, one at a time; and the server under load and abuse (the short form
+//! of `scripts/load_prompt_server.sh`).
 
 mod prompt_util;
 
@@ -99,6 +100,10 @@ impl Drop for Running {
 }
 
 fn start() -> Running {
+    start_with(ServeOptions::default())
+}
+
+fn start_with(options: ServeOptions) -> Running {
     let dir = tempfile::tempdir().unwrap();
     let scene_dir = dir.path().join("scene");
     let synth = prompt_util::scene(&scene_dir, 256, 192);
@@ -120,9 +125,8 @@ fn start() -> Running {
     assert!(addr.ip().is_loopback() && addr.port() != 0);
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
-    let thread = std::thread::spawn(move || {
-        homer::serve::serve(&listener, &ws, &models, &ServeOptions::default(), &s)
-    });
+    let thread =
+        std::thread::spawn(move || homer::serve::serve(&listener, &ws, &models, &options, &s));
     Running {
         addr,
         stop,
@@ -595,5 +599,128 @@ fn jobs_run_off_the_request_threads_one_at_a_time() {
         assert_eq!(job["state"], "failed");
         assert!(job["error"].as_str().unwrap().contains(needle), "{job}");
     }
+    assert_eq!(get(a, "/api/scene").status, 200);
+}
+
+/// Issue 28's short form of `scripts/load_prompt_server.sh`: 50 clients for 3 s on the
+/// thumbnail and overlay (`/api/segment`) endpoints get only 200s (or a clear 503), while a
+/// client sending a byte a second is cut off with 408 at the deadline without delaying them, a
+/// body over the limit is refused with 413 before it is sent, and clients that disconnect before
+/// or during their reply leave the server answering.
+#[test]
+fn load_slow_clients_oversize_bodies_and_disconnects() {
+    use std::io::{Read, Write};
+    let options = ServeOptions {
+        request_deadline: Duration::from_secs(3),
+        ..ServeOptions::default()
+    };
+    let max_body = options.max_body;
+    let r = start_with(options);
+    let a = r.addr;
+    let body = serde_json::to_string(&prompt_util::prompts_for(&r.synth)).unwrap();
+    assert_eq!(post_json(a, "/api/segment", &body).status, 200);
+    let thumb = format!("/api/thumb?view={}", q(&r.names[0]));
+
+    // The slow client: a request head at one byte a second.
+    let slow = std::thread::spawn(move || {
+        let mut s = std::net::TcpStream::connect(a).unwrap();
+        // Waiting a second for a reply between bytes is the client's pace.
+        s.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
+        let t0 = std::time::Instant::now();
+        let mut reply = Vec::new();
+        let mut buf = [0u8; 4096];
+        for b in format!("GET /api/scene HTTP/1.1\r\nHost: {a}\r\n\r\n").bytes() {
+            if s.write_all(&[b]).is_err() || t0.elapsed() > Duration::from_secs(8) {
+                break;
+            }
+            match s.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => {
+                    reply.extend_from_slice(&buf[..n]);
+                    break;
+                }
+                Err(_) => {} // nothing yet
+            }
+        }
+        let took = t0.elapsed();
+        let _ = s.read_to_end(&mut reply);
+        (String::from_utf8_lossy(&reply).into_owned(), took)
+    });
+
+    let until = std::time::Instant::now() + Duration::from_secs(3);
+    let clients: Vec<_> = (0..50)
+        .map(|i| {
+            let (thumb, body) = (thumb.clone(), body.clone());
+            std::thread::spawn(move || {
+                let (mut ok, mut busy, mut slowest) = (0u32, 0u32, Duration::ZERO);
+                while std::time::Instant::now() < until {
+                    let t = std::time::Instant::now();
+                    let resp = if i % 2 == 0 {
+                        get(a, &thumb)
+                    } else {
+                        post_json(a, "/api/segment", &body)
+                    };
+                    slowest = slowest.max(t.elapsed());
+                    match resp.status {
+                        200 => ok += 1,
+                        503 => {
+                            assert!(resp.error().contains("busy"), "{}", resp.text());
+                            busy += 1;
+                        }
+                        other => panic!("status {other}: {}", resp.text()),
+                    }
+                }
+                (ok, busy, slowest)
+            })
+        })
+        .collect();
+
+    // Abuse beside the load: a body over the limit (refused before it is sent), a client that
+    // closes before sending anything, one that reads a few bytes of a full-size image and goes.
+    let mut s = std::net::TcpStream::connect(a).unwrap();
+    s.write_all(
+        format!(
+            "POST /api/segment HTTP/1.1\r\nHost: {a}\r\nContent-Type: application/json\r\n\
+             Content-Length: {}\r\n\r\n",
+            max_body + 1
+        )
+        .as_bytes(),
+    )
+    .unwrap();
+    let mut head = String::new();
+    s.read_to_string(&mut head).unwrap();
+    assert!(head.starts_with("HTTP/1.1 413"), "{head}");
+    assert!(
+        head.contains(&format!("limit of {max_body} bytes")),
+        "{head}"
+    );
+    drop(std::net::TcpStream::connect(a).unwrap());
+    for _ in 0..5 {
+        let mut s = std::net::TcpStream::connect(a).unwrap();
+        let path = format!("/api/image?view={}", q(&r.names[1]));
+        s.write_all(format!("GET {path} HTTP/1.1\r\nHost: {a}\r\n\r\n").as_bytes())
+            .unwrap();
+        let mut few = [0u8; 16];
+        s.read_exact(&mut few).unwrap();
+        drop(s);
+    }
+
+    let (mut ok, mut busy, mut slowest) = (0, 0, Duration::ZERO);
+    for c in clients {
+        let (o, b, s) = c.join().expect("a load client failed a request");
+        ok += o;
+        busy += b;
+        slowest = slowest.max(s);
+    }
+    println!("load: {ok} requests served, {busy} answered 503, slowest {slowest:?}");
+    assert!(ok >= 50, "only {ok} requests served in 3 s");
+    // The slow client held one thread, not the others: no request waited for it.
+    assert!(
+        slowest < Duration::from_secs(3),
+        "slowest request {slowest:?}"
+    );
+    let (reply, took) = slow.join().unwrap();
+    assert!(reply.starts_with("HTTP/1.1 408"), "{reply}");
+    assert!(took < Duration::from_secs(6), "cut off after {took:?}");
     assert_eq!(get(a, "/api/scene").status, 200);
 }

@@ -8,11 +8,18 @@
 //! queue a new connection behind threads that a browser's idle keep-alive sockets hold open, so
 //! that connection is never read. A thread per connection and no keep-alive has no such state:
 //! every accepted socket is read at once, and loopback connections cost nothing to reopen.
+//!
+//! Under load and abuse (issue 28): at most [`MAX_CONNECTIONS`] are served at once and the rest
+//! answered 503 by one rejecting thread (so a client that never reads its 503 cannot stall the
+//! accept loop); a request must arrive whole within [`REQUEST_DEADLINE`] (a client sending a byte
+//! a second is answered 408 and its thread freed, so slow clients cannot hold every slot);
+//! bodies over the server's limit are answered 413 before they are read; a client that goes
+//! away mid-reply only ends its own thread.
 
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use super::http::{ApiError, Reply};
 
@@ -20,6 +27,10 @@ use super::http::{ApiError, Reply};
 const MAX_HEAD: usize = 32 * 1024;
 /// Connections served at once; more are answered 503 at once.
 const MAX_CONNECTIONS: usize = 64;
+/// Rejected connections waiting for their 503; beyond this they are closed unanswered.
+const MAX_REJECTS_QUEUED: usize = 256;
+/// The longest a client may take to send its whole request (head and body), by default.
+pub const REQUEST_DEADLINE: Duration = Duration::from_secs(10);
 
 /// One parsed request.
 pub struct Request {
@@ -62,26 +73,47 @@ pub fn accept_loop<'scope, 'env, H>(
     scope: &'scope std::thread::Scope<'scope, 'env>,
     bound: &'env Bound,
     max_body: usize,
+    deadline: Duration,
     stop: &'env AtomicBool,
     live: &'env AtomicUsize,
     handle: &'env H,
 ) where
     H: Fn(Request) -> Reply + Sync,
 {
+    let (reject, rejected) = std::sync::mpsc::sync_channel::<TcpStream>(MAX_REJECTS_QUEUED);
+    scope.spawn(move || {
+        // Ends when the accept loop drops `reject`.
+        for stream in rejected {
+            // A short drain: this thread answers every rejected client in turn.
+            let _ = stream
+                .set_nonblocking(false)
+                .and_then(|()| stream.set_write_timeout(Some(Duration::from_millis(500))));
+            let busy = Reply::error(&ApiError::new(
+                503,
+                format!("busy: {MAX_CONNECTIONS} requests in progress; try again"),
+            ));
+            if let Ok(stream) = write_reply(stream, &busy) {
+                drain(stream, Duration::from_millis(100));
+            }
+        }
+    });
     while !stop.load(Ordering::Relaxed) {
         match bound.listener.accept() {
             Ok((stream, _)) => {
                 if live.fetch_add(1, Ordering::SeqCst) >= MAX_CONNECTIONS {
                     live.fetch_sub(1, Ordering::SeqCst);
-                    let _ = write_reply(
-                        stream,
-                        &Reply::error(&ApiError::new(503, "too many connections; try again")),
-                    );
+                    // A full queue: closing unanswered is all that is left to do.
+                    let _ = reject.try_send(stream);
                     continue;
                 }
                 scope.spawn(move || {
-                    serve_connection(stream, max_body, handle);
+                    let answered = serve_connection(stream, max_body, deadline, handle);
+                    // The slot is free once the reply is out: a client that opens its next
+                    // connection before it closes this one must not find the server full.
                     live.fetch_sub(1, Ordering::SeqCst);
+                    if let Some(stream) = answered {
+                        drain(stream, Duration::from_secs(2));
+                    }
                 });
             }
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
@@ -95,7 +127,12 @@ pub fn accept_loop<'scope, 'env, H>(
     }
 }
 
-fn serve_connection<H: Fn(Request) -> Reply>(stream: TcpStream, max_body: usize, handle: &H) {
+fn serve_connection<H: Fn(Request) -> Reply>(
+    stream: TcpStream,
+    max_body: usize,
+    deadline: Duration,
+    handle: &H,
+) -> Option<TcpStream> {
     // Accepted sockets can inherit non-blocking mode on some platforms.
     let setup = stream
         .set_nonblocking(false)
@@ -105,22 +142,55 @@ fn serve_connection<H: Fn(Request) -> Reply>(stream: TcpStream, max_body: usize,
         .and_then(|()| stream.set_nodelay(true));
     if let Err(e) = setup {
         tracing::debug!("setting up a connection: {e}");
-        return;
+        return None;
     }
     let mut stream = stream;
-    let reply = match read_request(&mut stream, max_body) {
+    let reply = match read_request(&mut stream, max_body, deadline) {
         Ok(request) => handle(request),
         Err(e) => Reply::error(&e),
     };
-    if let Err(e) = write_reply(stream, &reply) {
-        tracing::debug!("writing a reply: {e}");
-    }
+    write_reply(stream, &reply)
+        .map_err(|e| tracing::debug!("writing a reply: {e}"))
+        .ok()
 }
 
 /// Reads and parses one request: head up to [`MAX_HEAD`], body by `Content-Length` up to
-/// `max_body`.
-fn read_request(stream: &mut TcpStream, max_body: usize) -> Result<Request, ApiError> {
-    let io = |e: std::io::Error| ApiError::bad_request(format!("reading the request: {e}"));
+/// `max_body`, the whole within `allowed`.
+fn read_request(
+    stream: &mut TcpStream,
+    max_body: usize,
+    allowed: Duration,
+) -> Result<Request, ApiError> {
+    let deadline = Instant::now() + allowed;
+    let late = || {
+        ApiError::new(
+            408,
+            format!(
+                "the request did not arrive within {:.1} s",
+                allowed.as_secs_f64()
+            ),
+        )
+    };
+    let io = |e: std::io::Error| {
+        if matches!(
+            e.kind(),
+            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+        ) && Instant::now() >= deadline
+        {
+            late()
+        } else {
+            ApiError::bad_request(format!("reading the request: {e}"))
+        }
+    };
+    // Each read may wait only for what is left of the deadline (a per-read timeout alone lets
+    // a byte a second go on for ever).
+    let time_left = |stream: &TcpStream| -> Result<(), ApiError> {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return Err(late());
+        }
+        stream.set_read_timeout(Some(left)).map_err(io)
+    };
     let mut buf = Vec::with_capacity(4096);
     let mut chunk = [0u8; 4096];
     let head_end = loop {
@@ -130,6 +200,7 @@ fn read_request(stream: &mut TcpStream, max_body: usize) -> Result<Request, ApiE
         if buf.len() > MAX_HEAD {
             return Err(ApiError::new(431, "request headers too large"));
         }
+        time_left(stream)?;
         let n = stream.read(&mut chunk).map_err(io)?;
         if n == 0 {
             return Err(ApiError::bad_request(
@@ -184,7 +255,18 @@ fn read_request(stream: &mut TcpStream, max_body: usize) -> Result<Request, ApiE
     let mut body = buf[head_end..].to_vec();
     if body.len() < length {
         let mut rest = vec![0u8; length - body.len()];
-        stream.read_exact(&mut rest).map_err(io)?;
+        let mut got = 0;
+        while got < rest.len() {
+            time_left(stream)?;
+            match stream.read(&mut rest[got..]).map_err(io)? {
+                0 => {
+                    return Err(ApiError::bad_request(
+                        "connection closed before the request body ended",
+                    ));
+                }
+                n => got += n,
+            }
+        }
         body.extend_from_slice(&rest);
     }
     body.truncate(length);
@@ -204,6 +286,7 @@ fn reason(status: u16) -> &'static str {
         403 => "Forbidden",
         404 => "Not Found",
         405 => "Method Not Allowed",
+        408 => "Request Timeout",
         409 => "Conflict",
         411 => "Length Required",
         413 => "Payload Too Large",
@@ -215,7 +298,8 @@ fn reason(status: u16) -> &'static str {
     }
 }
 
-fn write_reply(mut stream: TcpStream, reply: &Reply) -> std::io::Result<()> {
+/// Writes `reply` and half-closes; the caller then [`drain`]s what the client still sends.
+fn write_reply(mut stream: TcpStream, reply: &Reply) -> std::io::Result<TcpStream> {
     let mut out = format!(
         "HTTP/1.1 {} {}\r\nContent-Type: {}\r\nContent-Length: {}\r\nConnection: close\r\n\
          Cache-Control: no-store\r\nX-Content-Type-Options: nosniff\r\n\r\n",
@@ -228,11 +312,15 @@ fn write_reply(mut stream: TcpStream, reply: &Reply) -> std::io::Result<()> {
     out.extend_from_slice(&reply.body);
     stream.write_all(&out)?;
     stream.flush()?;
-    // Half-close, then let the client finish: closing with unread input would reset the
-    // connection and could lose the reply.
     let _ = stream.shutdown(std::net::Shutdown::Write);
+    Ok(stream)
+}
+
+/// Lets the client finish for up to `time`: closing with unread input would reset the
+/// connection and could lose the reply.
+fn drain(mut stream: TcpStream, time: Duration) {
     let mut sink = [0u8; 1024];
-    let _ = stream.set_read_timeout(Some(Duration::from_secs(2)));
-    while matches!(stream.read(&mut sink), Ok(n) if n > 0) {}
-    Ok(())
+    let _ = stream.set_read_timeout(Some(time));
+    let until = Instant::now() + time;
+    while Instant::now() < until && matches!(stream.read(&mut sink), Ok(n) if n > 0) {}
 }

@@ -18,6 +18,10 @@
 //! * Every request's failure is a typed `http::ApiError` turned into a 4xx/5xx JSON message;
 //!   files are served only from the output folder (by relative path, checked) and views only by
 //!   name from the loaded scene, never by a path the client gives.
+//! * Load and abuse are bounded (`conn`, `gate`): 64 requests in progress, a whole request
+//!   within [`ServeOptions::request_deadline`] (408), bodies up to [`ServeOptions::max_body`]
+//!   (413), one overlay segmentation per core with a short queue; beyond that a clear 503
+//!   "busy". `scripts/load_prompt_server.sh` measures it.
 //!
 //! The page (`assets/`) is plain HTML, CSS and JavaScript compiled into the binary.
 
@@ -25,6 +29,7 @@ mod assets;
 mod cache;
 mod conn;
 mod encode;
+mod gate;
 mod http;
 mod jobs;
 mod remove;
@@ -273,8 +278,10 @@ impl Models {
 pub struct ServeOptions {
     /// Views whose prepared image is kept (least recently used dropped first).
     pub cached_views: usize,
-    /// Largest request body accepted, bytes.
+    /// Largest request body accepted, bytes; a larger one is answered 413 unread.
     pub max_body: usize,
+    /// The longest a client may take to send a whole request (then 408).
+    pub request_deadline: std::time::Duration,
 }
 
 impl Default for ServeOptions {
@@ -282,6 +289,7 @@ impl Default for ServeOptions {
         Self {
             cached_views: 8,
             max_body: 1 << 20,
+            request_deadline: conn::REQUEST_DEADLINE,
         }
     }
 }
@@ -335,6 +343,7 @@ pub fn serve(
             scope,
             &listener.bound,
             options.max_body,
+            options.request_deadline,
             stop,
             &live,
             &handle,

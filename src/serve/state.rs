@@ -50,6 +50,8 @@ pub struct State<'a> {
     current: std::sync::Mutex<Option<Prompts>>,
     /// Host names the page may be reached by (DNS-rebinding guard); empty: any.
     pub hosts: Vec<String>,
+    /// Overlay segmentations running at once (one per core) and waiting (four per core).
+    segmenting: super::gate::Gate,
 }
 
 impl<'a> State<'a> {
@@ -78,6 +80,10 @@ impl<'a> State<'a> {
             thumbs: ws.images.iter().map(|_| OnceLock::new()).collect(),
             current: std::sync::Mutex::new(ws.initial_prompts.clone()),
             hosts,
+            segmenting: {
+                let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+                super::gate::Gate::new(cores, 4 * cores)
+            },
         }
     }
 
@@ -119,6 +125,18 @@ impl<'a> State<'a> {
         v: usize,
         prompts: &Prompts,
     ) -> Result<(Vec<SourceMask>, SegmentTiming), ApiError> {
+        let _pass = self
+            .segmenting
+            .enter(Duration::from_secs(20))
+            .ok_or_else(|| {
+                ApiError::new(
+                    503,
+                    format!(
+                        "busy: {} overlays are being computed and more wait; try again",
+                        self.segmenting.slots()
+                    ),
+                )
+            })?;
         let lookup = self
             .cache
             .get(v)
