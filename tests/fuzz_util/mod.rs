@@ -78,13 +78,16 @@ unsafe impl GlobalAlloc for CountingAlloc {
     }
 }
 
+/// A reader under test: whether it accepted the bytes.
+pub type Parse = Box<dyn Fn(&[u8]) -> bool + Send + Sync>;
+
 /// One valid file and the reader for it.
 pub struct Target {
     pub name: &'static str,
     pub seed: Vec<u8>,
     /// Parses the bytes: whether the reader accepted them (counted, to show how deep the
     /// inputs reach; an error is as good an outcome as a value, a panic is not).
-    pub parse: Box<dyn Fn(&[u8]) -> bool + Send + Sync>,
+    pub parse: Parse,
 }
 
 /// The readers of one file format.
