@@ -422,6 +422,23 @@ const EXTREME_TEXT: [&str; 16] = [
     "-0",
 ];
 
+/// Replaces one decimal number in `bytes` by an extreme one.
+fn replace_number(bytes: &mut Vec<u8>, d: &mut Draw) {
+    let len = bytes.len();
+    let starts: Vec<usize> = (0..len)
+        .filter(|&i| bytes[i].is_ascii_digit() && (i == 0 || !bytes[i - 1].is_ascii_digit()))
+        .collect();
+    if !starts.is_empty() {
+        let s = starts[d.below(starts.len())];
+        let mut e = s;
+        while e < len && (bytes[e].is_ascii_digit() || bytes[e] == b'.') {
+            e += 1;
+        }
+        let with = EXTREME_TEXT[d.below(EXTREME_TEXT.len())].as_bytes();
+        bytes.splice(s..e, with.iter().copied());
+    }
+}
+
 /// One input for `family`: the target whose reader takes it, and the bytes.
 fn mutate(family: &Family, d: &mut Draw) -> (usize, Vec<u8>) {
     let which = d.below(family.targets.len());
@@ -440,7 +457,7 @@ fn mutate(family: &Family, d: &mut Draw) -> (usize, Vec<u8>) {
     let mut bytes = seed.clone();
     for _ in 0..1 + d.below(4) {
         let len = bytes.len();
-        match d.below(7) {
+        match d.below(8) {
             // Truncation.
             0 => bytes.truncate(d.below(len + 1)),
             // A byte overwritten, inserted or dropped.
@@ -466,20 +483,19 @@ fn mutate(family: &Family, d: &mut Draw) -> (usize, Vec<u8>) {
             }
             // A number in a text file replaced by an extreme one.
             // (Binary formats too: PLY, .npy and the NeRF file have text headers.)
-            3 => {
-                let starts: Vec<usize> = (0..len)
-                    .filter(|&i| {
-                        bytes[i].is_ascii_digit() && (i == 0 || !bytes[i - 1].is_ascii_digit())
-                    })
-                    .collect();
-                if !starts.is_empty() {
-                    let s = starts[d.below(starts.len())];
-                    let mut e = s;
-                    while e < len && (bytes[e].is_ascii_digit() || bytes[e] == b'.') {
-                        e += 1;
-                    }
-                    let with = EXTREME_TEXT[d.below(EXTREME_TEXT.len())].as_bytes();
-                    bytes.splice(s..e, with.iter().copied());
+            3 => replace_number(&mut bytes, d),
+            // The NeRF file's JSON header changed as text, its length field rewritten to match
+            // (a change of length alone would only ever reach the JSON parser's error).
+            7 if family.name.starts_with("nerf") && len > 20 => {
+                let hlen = u64::from_le_bytes(bytes[12..20].try_into().unwrap_or([0; 8])) as usize;
+                if 20 + hlen <= len {
+                    let mut json = bytes[20..20 + hlen].to_vec();
+                    replace_number(&mut json, d);
+                    let data = bytes.split_off(20 + hlen);
+                    bytes.truncate(12);
+                    bytes.extend_from_slice(&(json.len() as u64).to_le_bytes());
+                    bytes.extend_from_slice(&json);
+                    bytes.extend_from_slice(&data);
                 }
             }
             // A region duplicated (a repeated line, record or tensor) or removed.

@@ -59,11 +59,27 @@ pub enum GridError {
     Invalid(String),
 }
 
+/// The largest grids [`GridLayout::new`] accepts (see there).
+pub const MAX_LEVELS: usize = 64;
+pub const MAX_FEATURES: usize = 64;
+pub const MAX_RES: u32 = 1 << 20;
+
 impl GridLayout {
     pub fn new(spec: &GridSpec) -> Result<Self, GridError> {
         let bad = |m: &str| Err(GridError::Invalid(m.to_string()));
         if spec.levels == 0 || spec.features == 0 {
             return bad("levels and features per level must be positive");
+        }
+        // Upper bounds far past any real grid (Instant-NGP uses 16 levels, 2 features, a few
+        // thousand cells a side): a configuration read from a corrupt file must not allocate a
+        // level table of billions of entries or overflow res³ below.
+        if spec.levels > MAX_LEVELS || spec.features > MAX_FEATURES {
+            return bad(&format!(
+                "at most {MAX_LEVELS} levels and {MAX_FEATURES} features per level"
+            ));
+        }
+        if spec.max_res > MAX_RES {
+            return bad(&format!("resolutions above {MAX_RES} are not supported"));
         }
         if !(4..=24).contains(&spec.log2_table) {
             return bad("log2 table size must be between 4 and 24");
@@ -387,6 +403,37 @@ mod tests {
                 checked += (grad[i] != 0.0) as usize;
             }
             assert!(checked > 5, "some entries carry gradient");
+        }
+    }
+
+    /// Fuzz regression (`scripts/fuzz.sh`, nerf-model): a NeRF file whose header claimed
+    /// 2^32 levels made this allocate a 137 GB level table and abort.
+    #[test]
+    fn absurd_grids_are_refused_before_allocating() {
+        let ok = GridSpec {
+            levels: 2,
+            features: 2,
+            log2_table: 8,
+            base_res: 4,
+            max_res: 32,
+        };
+        assert!(GridLayout::new(&ok).is_ok());
+        for spec in [
+            GridSpec {
+                levels: 1 << 32,
+                ..ok.clone()
+            },
+            GridSpec {
+                features: 1 << 40,
+                ..ok.clone()
+            },
+            GridSpec {
+                max_res: u32::MAX,
+                ..ok.clone()
+            },
+        ] {
+            let err = GridLayout::new(&spec).err().expect("refused").to_string();
+            assert!(err.contains("at most") || err.contains("above"), "{err}");
         }
     }
 }
