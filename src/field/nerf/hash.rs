@@ -432,7 +432,10 @@ mod tests {
                 ..ok.clone()
             },
         ] {
-            let err = GridLayout::new(&spec).err().expect("refused").to_string();
+            let Err(err) = GridLayout::new(&spec) else {
+                panic!("{spec:?} was accepted");
+            };
+            let err = err.to_string();
             assert!(err.contains("at most") || err.contains("above"), "{err}");
         }
     }
