@@ -66,9 +66,32 @@ fn spec(name: &str, shape: &[usize]) -> ParamSpec {
     }
 }
 
+/// The widest layer and the most images (appearance codes) an architecture may have.
+pub const MAX_WIDTH: usize = 1 << 16;
+pub const MAX_IMAGES: usize = 1 << 24;
+
 impl Architecture {
     pub fn new(cfg: &NerfConfig, num_images: usize) -> Result<Self, super::NerfError> {
         cfg.validate()?;
+        // The widths may come from a file's header: bound them far past any real network so
+        // the shapes below cannot overflow (found by `scripts/fuzz.sh`).
+        let widths = [
+            ("hidden", cfg.hidden),
+            ("color_hidden", cfg.color_hidden),
+            ("geo_features", cfg.geo_features),
+            ("appearance_dim", cfg.appearance_dim),
+            ("proposal_hidden", cfg.proposal_hidden),
+        ];
+        if let Some((name, w)) = widths.iter().find(|(_, w)| *w > MAX_WIDTH) {
+            return Err(super::NerfError::Config(format!(
+                "nerf.{name} = {w} is over the limit of {MAX_WIDTH}"
+            )));
+        }
+        if num_images > MAX_IMAGES {
+            return Err(super::NerfError::Config(format!(
+                "{num_images} images is over the limit of {MAX_IMAGES}"
+            )));
+        }
         let grid = Arc::new(GridLayout::new(&GridSpec {
             levels: cfg.levels,
             features: cfg.features_per_level,

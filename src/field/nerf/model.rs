@@ -434,4 +434,32 @@ pub(crate) mod tests {
             assert!(err.contains("overflow") && err.contains("model"), "{err}");
         }
     }
+
+    /// Fuzz regression (`scripts/fuzz.sh`, nerf-model and nerf-checkpoint): a header whose
+    /// configuration claimed a width near 2^64 overflowed `Architecture::new`'s shapes (a panic).
+    #[test]
+    fn absurd_widths_in_the_header_are_an_error_not_a_panic() {
+        let model = tiny_model();
+        for (field, set) in [
+            (
+                "geo_features",
+                (|c: &mut NerfConfig| c.geo_features = usize::MAX) as fn(&mut _),
+            ),
+            ("appearance_dim", |c| c.appearance_dim = usize::MAX - 2),
+            ("hidden", |c| c.hidden = usize::MAX),
+        ] {
+            let mut header = header_for(&model, "model", Vec::new(), &[]);
+            set(&mut header.config);
+            // The parameters as listed, so the file passes the length checks.
+            let tensors: Vec<&[f32]> = model.params.iter().map(|p| p.as_slice()).collect();
+            let bytes = encode(&header, &tensors);
+            let err = NerfModel::from_bytes_as(Path::new("model"), &bytes, "model", 0)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains(field) && err.contains("over the limit"),
+                "{err}"
+            );
+        }
+    }
 }
