@@ -19,11 +19,12 @@ fn readers_survive_mutated_and_random_inputs() {
         .unwrap_or(3_000);
     let mut failed = Vec::new();
     for family in fuzz_util::families(dir.path()) {
-        // A different seed each day keeps the suite's short run exploring; the line printed
-        // says which, to replay it.
-        let seed = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs() / 86_400);
+        // A fixed seed: the suite must give the same verdict on the same code (CI lands or not on
+        // it); exploring is `scripts/fuzz.sh`'s job, and HOMER_FUZZ_SEED replays any of its seeds.
+        let seed: u64 = std::env::var("HOMER_FUZZ_SEED")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(1);
         let out = fuzz_util::run(
             &family,
             count,
