@@ -107,11 +107,13 @@ pub enum SourceMode {
 pub enum Propagation {
     /// Warp the previous view's inpainted pixels into this view's mask through the pair
     /// homography, inpaint the rest (the paper's way).
-    #[default]
     #[serde(alias = "homography")]
     Warp,
     /// Carry the source view's fill (then the previous view's) through the depth of the hidden
-    /// surface, estimated from the scene's points (`inpaint::depth`); needs poses.
+    /// surface, estimated from the scene's points (`inpaint::depth`); needs poses, and falls back
+    /// to `Warp` per view without them. The default: it lowered the box LPIPS of both phantom
+    /// scenes (docs/BENCHMARKS.md, the box benchmark).
+    #[default]
     Depth,
     /// Every view inpainted on its own (the baseline).
     PerView,
