@@ -194,21 +194,13 @@ fn main() {
             let start = Instant::now();
             let fill = fill_views(&set, inpainter.as_ref(), &mode.config(&base)).expect("fill");
             let seconds = start.elapsed().as_secs_f64() / images.len() as f64;
-            let (mut p, mut s) = (0.0, 0.0);
-            for (v, out) in fill.images.iter().enumerate() {
-                p += psnr_masked(out, &truth[v], &masks[v])
-                    .expect("psnr")
-                    .min(99.0);
-                let b = masks[v].bounding_box().expect("non-empty");
-                s += ssim_in_box(out, &truth[v], &b).expect("ssim");
-            }
-            let k = fill.images.len() as f64;
+            let (p, s) = scores(&fill.images, &truth, &masks);
             println!(
                 "{:<12} {:<38} {:>7.2} dB {:>9.4} {:>8.2}",
                 label,
                 mode.label(),
-                p / k,
-                s / k,
+                p,
+                s,
                 seconds
             );
         }

@@ -542,6 +542,58 @@ pub fn segmenter(
 mod tests {
     use super::*;
 
+    /// `inpaint.candidates` reaches the inpainter the pipeline runs: every fill goes through the
+    /// rule, which records one choice per hole among exactly the configured candidates.
+    #[test]
+    fn configured_candidates_wrap_the_method_and_record_each_choice() {
+        let config = InpaintConfig {
+            method: InpainterKind::Patchmatch,
+            candidates: vec![CandidateKind::Method, CandidateKind::MethodFlipped],
+            ..Default::default()
+        };
+        let built = build_inpainter(&config, &SessionOptions::default()).unwrap();
+        assert_eq!(
+            built.inpainter.name(),
+            "best of patchmatch, patchmatch mirrored"
+        );
+        let image = crate::image::RgbImage::from_fn(48, 40, |x, y| {
+            ::image::Rgb([x as f32 / 48.0, y as f32 / 40.0, ((x + y) % 7) as f32 / 7.0])
+        });
+        let mask = crate::image::Mask::from_fn(48, 40, |x, y| {
+            (16..28).contains(&x) && (12..24).contains(&y)
+        });
+        let filled = built.inpainter.inpaint(&image, &mask).unwrap();
+        for (x, y, p) in filled.enumerate_pixels() {
+            if !mask.get(x as i64, y as i64) {
+                assert_eq!(
+                    p,
+                    image.get_pixel(x, y),
+                    "changed outside the hole at {x},{y}"
+                );
+            }
+        }
+        let choices = built.chosen.expect("the rule is recorded").choices();
+        assert_eq!(choices.len(), 1);
+        let labels: Vec<&str> = choices[0]
+            .ring_errors
+            .iter()
+            .map(|(l, _)| l.as_str())
+            .collect();
+        assert_eq!(labels, ["patchmatch", "patchmatch mirrored"]);
+        assert!(labels.contains(&choices[0].chosen.as_str()));
+        // Without candidates nothing wraps the method.
+        let plain = build_inpainter(
+            &InpaintConfig {
+                method: InpainterKind::Patchmatch,
+                ..Default::default()
+            },
+            &SessionOptions::default(),
+        )
+        .unwrap();
+        assert!(plain.chosen.is_none());
+        assert_eq!(plain.inpainter.name(), "patchmatch");
+    }
+
     #[test]
     fn auto_falls_back_to_builtin_when_the_files_are_missing_and_sam_is_an_error() {
         let mut cfg = HommConfig::default();
