@@ -37,6 +37,7 @@ fn input() -> TrainInput {
                 camera: camera.clone(),
                 cam_to_world: Pose::look_at(eye, Point3::origin(), Vector3::new(0.0, -1.0, 0.0)),
                 ignore: None,
+                filled: None,
                 near_far: None,
             }
         })

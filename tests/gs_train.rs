@@ -46,6 +46,7 @@ fn views(gt: &Splats, count: usize, phase: f64) -> Vec<TrainView> {
                 camera: camera.clone(),
                 cam_to_world: pose,
                 ignore: None,
+                filled: None,
                 near_far: Some((2.5, 5.5)),
             }
         })

@@ -60,16 +60,28 @@ impl LpipsNet {
 /// Where `scripts/fetch_metric_weights.sh` puts the LPIPS checkpoints.
 pub const DEFAULT_WEIGHTS_DIR: &str = ".cache/models/lpips";
 
-const SHIFT: [f32; 3] = [-0.030, -0.088, -0.188];
-const SCALE: [f32; 3] = [0.458, 0.448, 0.450];
-const NORM_EPS: f32 = 1e-10;
+pub(crate) const SHIFT: [f32; 3] = [-0.030, -0.088, -0.188];
+pub(crate) const SCALE: [f32; 3] = [0.458, 0.448, 0.450];
+pub(crate) const NORM_EPS: f32 = 1e-10;
 
-enum Stage {
-    Conv(Box<Conv>),
+pub(crate) enum Stage {
+    Conv(Box<ConvLayer>),
     /// Max pool (kernel, stride), no padding.
     Pool(usize, usize),
     /// The previous stage's output is one of the five compared features.
     Tap,
+}
+
+/// One convolution (ReLU after it), as the CPU engine runs it and as its weights were read:
+/// the differentiable copy (`super::lpips_tensors`) is built from the latter.
+pub(crate) struct ConvLayer {
+    pub(crate) conv: Conv,
+    /// OIHW.
+    pub(crate) weight: Vec<f32>,
+    pub(crate) shape: [usize; 4],
+    pub(crate) bias: Vec<f32>,
+    pub(crate) stride: usize,
+    pub(crate) padding: usize,
 }
 
 /// A loaded LPIPS network (its layers are `crate::cnn`'s, on the CPU).
@@ -108,7 +120,7 @@ fn flax_conv(
     index: usize,
     (cin, cout, k): (usize, usize, usize),
     (stride, padding): (usize, usize),
-) -> Result<Box<Conv>, ModelError> {
+) -> Result<Box<ConvLayer>, ModelError> {
     let name = format!("Conv_{index}");
     let kernel = array(path, root, &[group, &name, "kernel"])?;
     let shape = [k, k, cin, cout];
@@ -128,14 +140,23 @@ fn flax_conv(
             format!("{group}/{name}/bias has shape {:?}", bias.shape),
         ));
     }
-    Ok(Box::new(Conv::new(
-        hwio_to_oihw(&kernel.data, shape),
+    let weight = hwio_to_oihw(&kernel.data, shape);
+    let conv = Conv::new(
+        weight.clone(),
         [cout, cin, k, k],
-        Some(bias.data),
+        Some(bias.data.clone()),
         [stride; 2],
         [padding; 2],
         true,
-    )))
+    );
+    Ok(Box::new(ConvLayer {
+        conv,
+        weight,
+        shape: [cout, cin, k, k],
+        bias: bias.data,
+        stride,
+        padding,
+    }))
 }
 
 impl Lpips {
@@ -231,12 +252,79 @@ impl Lpips {
         self.net
     }
 
+    /// The layers in order, for the differentiable copy (`super::lpips_tensors`).
+    pub(crate) fn stages(&self) -> &[Stage] {
+        &self.stages
+    }
+
+    /// Per tapped layer, the lin layer's channel weights.
+    pub(crate) fn lins(&self) -> &[Vec<f32>] {
+        &self.lins
+    }
+
+    /// An AlexNet-shaped LPIPS with seeded random weights (lin weights positive, as trained
+    /// ones are), for tests that need the network's shape but not its training: the loss's
+    /// finite-difference check runs where the real weights were not fetched.
+    #[cfg(test)]
+    pub(crate) fn random_alex(seed: u64) -> Self {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+        let mut conv = |cin: usize, cout: usize, k: usize, stride: usize, padding: usize| {
+            let fan_in = (cin * k * k) as f32;
+            let bound = (6.0 / fan_in).sqrt();
+            let weight: Vec<f32> = (0..cout * cin * k * k)
+                .map(|_| rng.random_range(-bound..bound))
+                .collect();
+            let bias: Vec<f32> = (0..cout).map(|_| rng.random_range(-0.05..0.05)).collect();
+            let shape = [cout, cin, k, k];
+            Stage::Conv(Box::new(ConvLayer {
+                conv: Conv::new(
+                    weight.clone(),
+                    shape,
+                    Some(bias.clone()),
+                    [stride; 2],
+                    [padding; 2],
+                    true,
+                ),
+                weight,
+                shape,
+                bias,
+                stride,
+                padding,
+            }))
+        };
+        let stages = vec![
+            conv(3, 64, 11, 4, 2),
+            Stage::Tap,
+            Stage::Pool(3, 2),
+            conv(64, 192, 5, 1, 2),
+            Stage::Tap,
+            Stage::Pool(3, 2),
+            conv(192, 384, 3, 1, 1),
+            Stage::Tap,
+            conv(384, 256, 3, 1, 1),
+            Stage::Tap,
+            conv(256, 256, 3, 1, 1),
+            Stage::Tap,
+        ];
+        let lins = [64, 192, 384, 256, 256]
+            .iter()
+            .map(|&c| (0..c).map(|_| rng.random_range(0.0..0.2)).collect())
+            .collect();
+        Self {
+            net: LpipsNet::Alex,
+            stages,
+            lins,
+            path: PathBuf::from("(random test weights)"),
+        }
+    }
+
     /// The five compared feature maps of a batch already in the network's input scale.
     fn features(&self, mut x: FeatureMap) -> Vec<FeatureMap> {
         let mut taps = Vec::with_capacity(5);
         for stage in &self.stages {
             match stage {
-                Stage::Conv(c) => x = c.apply(&x),
+                Stage::Conv(c) => x = c.conv.apply(&x),
                 Stage::Pool(k, s) => x = x.pool(PoolKind::Max, *k, *s, 0),
                 Stage::Tap => taps.push(x.clone()),
             }

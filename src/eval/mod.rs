@@ -9,6 +9,8 @@
 pub mod fid;
 pub mod inception;
 pub mod lpips;
+pub mod lpips_loss;
+pub mod lpips_tensors;
 pub mod metrics;
 pub mod nn;
 pub mod pickle;

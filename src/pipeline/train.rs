@@ -110,7 +110,7 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
         Backend::Gs => "splat trainer",
         Backend::Nerf => "NeRF trainer",
     };
-    let opts = training_options(request, what, &mut report)?;
+    let opts = training_options(config, request, what, &mut report)?;
     let device = opts.device.record(request.device);
     let (model, mut metrics, history, summary) = match request.backend {
         Backend::Gs => train_splats(config, &input, &opts, &request.out, &mut report)?,
@@ -262,6 +262,7 @@ fn train_nerf(
 /// The run options: `out/checkpoint.bin`, `--resume`, a progress bar, and the device the request
 /// resolves to, which goes into the run record.
 fn training_options(
+    config: &Config,
     request: &TrainRequest,
     what: &str,
     report: &mut RunReport,
@@ -269,11 +270,32 @@ fn training_options(
     let device: ComputeDevice = crate::compute::select(request.device)?;
     tracing::info!("{what} on {}", device.description);
     report.metric("device", device.record(request.device));
+    let (mask_loss, lpips) = match request.backend {
+        Backend::Gs => (config.gs.mask_loss, &config.gs.mask_lpips),
+        Backend::Nerf => (config.nerf.mask_loss, &config.nerf.mask_lpips),
+    };
+    report.metric("mask_loss", mask_loss.name());
+    // Loaded here, where the weights' folder is known; a missing file is an error naming it
+    // (the loss was asked for), not a silent fallback to L1.
+    let perceptual = if mask_loss.uses_lpips() {
+        let dir = crate::eval::protocol::resolve_weights(&config.eval.lpips_weights_dir);
+        let net = crate::eval::lpips::Lpips::load(&dir, lpips.net).with_context(|| {
+            format!(
+                "{}.mask_loss = {} needs the LPIPS weights",
+                request.backend.section(),
+                mask_loss.name()
+            )
+        })?;
+        Some(std::sync::Arc::new(net))
+    } else {
+        None
+    };
     Ok(TrainOptions {
         checkpoint: Some(request.out.join("checkpoint.bin")),
         resume: request.resume,
         show_progress: true,
         device,
+        perceptual,
     })
 }
 
@@ -382,7 +404,16 @@ pub fn remove_before_training(
     }
     report.metric("points_seeded_from_fill", seeds.len());
     input.points.extend(seeds);
-    input.replace_images(std::mem::take(&mut outcome.removal.fill.images))?;
+    // The pixels the fill replaced (the masks as the inpainter was given them), for a
+    // trainer's `mask_loss`.
+    let filled = outcome
+        .removal
+        .masks
+        .union_masks
+        .iter()
+        .map(|m| m.dilated(config.inpaint.mask_dilation_px))
+        .collect();
+    input.replace_with_fills(std::mem::take(&mut outcome.removal.fill.images), filled)?;
     Ok(outcome)
 }
 

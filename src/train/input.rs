@@ -16,6 +16,9 @@ pub struct TrainView {
     pub cam_to_world: Pose,
     /// Pixels to ignore (set = ignored), e.g. the removed objects' masks.
     pub ignore: Option<Mask>,
+    /// Pixels whose target is a fill rather than a photograph (the removal's inpainted
+    /// region), which a trainer's `mask_loss` may train differently (`eval::lpips_loss`).
+    pub filled: Option<Mask>,
     pub near_far: Option<(f64, f64)>,
 }
 
@@ -64,9 +67,10 @@ impl TrainView {
                 camera_h: self.camera.height,
             });
         }
-        if let Some(m) = &self.ignore
-            && m.dimensions() != (w, h)
-        {
+        for m in self.ignore.iter().chain(&self.filled) {
+            if m.dimensions() == (w, h) {
+                continue;
+            }
             return Err(InputError::MaskSize {
                 view: self.name.clone(),
                 mask_w: m.width(),
@@ -103,6 +107,25 @@ impl TrainInput {
         }
         Ok(())
     }
+
+    /// [`Self::replace_images`] with fills: `filled[v]` marks the pixels of `images[v]` that
+    /// are a fill, not a photograph.
+    pub fn replace_with_fills(
+        &mut self,
+        images: Vec<RgbImage>,
+        filled: Vec<Mask>,
+    ) -> Result<(), InputError> {
+        if filled.len() != self.views.len() {
+            return Err(InputError::ImageCount {
+                views: self.views.len(),
+                images: filled.len(),
+            });
+        }
+        for (view, mask) in self.views.iter_mut().zip(filled) {
+            view.filled = Some(mask);
+        }
+        self.replace_images(images)
+    }
 }
 
 #[cfg(test)]
@@ -117,6 +140,7 @@ pub(crate) mod tests {
             camera: Camera::pinhole(1, w, h, 10.0, 10.0, w as f64 / 2.0, h as f64 / 2.0),
             cam_to_world: Pose::identity(),
             ignore: None,
+            filled: None,
             near_far: None,
         }
     }

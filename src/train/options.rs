@@ -18,6 +18,9 @@ pub struct TrainOptions {
     pub show_progress: bool,
     /// Where each step's tensors live (flex, or the GPU with `--features gpu`).
     pub device: crate::compute::ComputeDevice,
+    /// The LPIPS network a `mask_loss` with LPIPS trains through (loaded by the caller, which
+    /// knows where the weights are); `None` with such a loss is an error at the start.
+    pub perceptual: Option<std::sync::Arc<crate::eval::lpips::Lpips>>,
 }
 
 /// `--resume` without a checkpoint to resume from.

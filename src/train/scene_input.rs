@@ -48,6 +48,7 @@ pub fn views_from_scene(
             camera: scene.camera(view).clone(),
             cam_to_world: view.cam_to_world,
             ignore,
+            filled: None,
             near_far: view.near_far,
         });
     }
@@ -130,6 +131,7 @@ mod tests {
                 Vector3::new(0.0, -1.0, 0.0),
             ),
             ignore: None,
+            filled: None,
             near_far: None,
         };
         let mut input = TrainInput {

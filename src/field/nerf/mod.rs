@@ -30,6 +30,8 @@ pub mod volume;
 
 use serde::{Deserialize, Serialize};
 
+use crate::eval::lpips_loss::{MaskLoss, MaskLpipsConfig};
+
 /// Configuration section `[nerf]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -39,6 +41,17 @@ pub struct NerfConfig {
     pub time_limit_s: f64,
     pub seed: u64,
     pub rays_per_batch: usize,
+    /// What trains the filled pixels of a removal (`l1`: the batch's squared error, as
+    /// everywhere; `lpips`, `l1+lpips`: see `eval::lpips_loss`): with LPIPS, every
+    /// `mask_lpips_every` steps a view's fill crop is rendered whole, at the pooled resolution,
+    /// and its LPIPS added to the step's loss. Left out of a model file at their defaults, so
+    /// files written before they existed read and write back byte for byte.
+    #[serde(skip_serializing_if = "MaskLoss::is_l1")]
+    pub mask_loss: MaskLoss,
+    #[serde(skip_serializing_if = "MaskLpipsConfig::is_default")]
+    pub mask_lpips: MaskLpipsConfig,
+    #[serde(skip_serializing_if = "is_default_lpips_every")]
+    pub mask_lpips_every: u64,
     /// Rays rendered at once when rendering whole images.
     pub render_chunk: usize,
     /// Main hash grid.
@@ -83,6 +96,12 @@ pub struct NerfConfig {
     pub checkpoint_every: u64,
 }
 
+const DEFAULT_LPIPS_EVERY: u64 = 4;
+
+fn is_default_lpips_every(every: &u64) -> bool {
+    *every == DEFAULT_LPIPS_EVERY
+}
+
 impl Default for NerfConfig {
     fn default() -> Self {
         Self {
@@ -90,6 +109,9 @@ impl Default for NerfConfig {
             time_limit_s: 0.0,
             seed: 0,
             rays_per_batch: 4096,
+            mask_loss: MaskLoss::L1,
+            mask_lpips: MaskLpipsConfig::default(),
+            mask_lpips_every: DEFAULT_LPIPS_EVERY,
             render_chunk: 4096,
             levels: 16,
             features_per_level: 2,

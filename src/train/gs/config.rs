@@ -6,6 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::eval::lpips_loss::{MaskLoss, MaskLpipsConfig};
+
 /// Configuration section `[gs]`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -23,6 +25,11 @@ pub struct GsConfig {
     /// A new SH band is switched on every this many steps (of the reference schedule).
     pub sh_degree_interval: u64,
     pub ssim_lambda: f32,
+    /// What trains the filled pixels of a removal: `l1` (the photometric loss, as everywhere),
+    /// `lpips` (LPIPS on a crop around them, the photometric loss only outside) or `l1+lpips`;
+    /// see `eval::lpips_loss`. Needs the LPIPS weights (`eval.lpips_weights_dir`).
+    pub mask_loss: MaskLoss,
+    pub mask_lpips: MaskLpipsConfig,
     /// Means' learning rate, multiplied by the scene scale; decays to `lr_means_final` × itself.
     pub lr_means: f32,
     pub lr_means_final: f32,
@@ -94,6 +101,8 @@ impl Default for GsConfig {
             sh_degree: 3,
             sh_degree_interval: 1000,
             ssim_lambda: 0.2,
+            mask_loss: MaskLoss::L1,
+            mask_lpips: MaskLpipsConfig::default(),
             lr_means: 1.6e-4,
             lr_means_final: 0.01,
             lr_scales: 5e-3,

@@ -96,6 +96,8 @@ pub enum TrainError {
     Checkpoint(#[from] CheckpointError),
     #[error(transparent)]
     Device(#[from] UnsupportedDevice),
+    #[error(transparent)]
+    NoPerceptualNetwork(#[from] crate::eval::lpips_loss::NoPerceptualNetwork),
 }
 
 fn resume_hint(checkpoint: &Option<(PathBuf, u64)>) -> String {

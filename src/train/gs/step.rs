@@ -17,6 +17,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use super::loss::valid_mask_tensor;
 use super::loss_op::photometric_loss_fast;
 use crate::compute::{UnsupportedDevice, tensor_values};
+use crate::eval::lpips_loss::PerceptualTarget;
+use crate::eval::lpips_tensors::LpipsTensors;
 use crate::eval::metrics::psnr_from_mse;
 use crate::field::gs::raster::{Gradients, RenderCamera};
 use crate::field::gs::splats::{Group, Splats};
@@ -35,6 +37,9 @@ pub struct StepTarget {
     pub ignore: IgnoreMask,
     /// `[H, W, 1]` 1 where a pixel counts: the mask as the loss op takes it.
     pub valid: Option<Tensor<3>>,
+    /// The crop around the view's fill and its LPIPS features, when the fill is trained
+    /// perceptually (`gs.mask_loss`).
+    pub perceptual: Option<PerceptualTarget>,
     target_values: Vec<f32>,
 }
 
@@ -56,7 +61,40 @@ impl StepTarget {
             image,
             ignore: ignore.map(Into::into),
             valid,
+            perceptual: None,
             target_values: target,
+        }
+    }
+}
+
+/// The loss's terms: the photometric loss's SSIM weight, and the LPIPS network with the weight
+/// of its term on the views that have a perceptual target.
+#[derive(Clone, Copy, Debug)]
+pub struct LossTerms<'a> {
+    pub ssim_lambda: f32,
+    pub perceptual: Option<(&'a LpipsTensors, f32)>,
+}
+
+impl LossTerms<'_> {
+    /// The photometric loss alone.
+    pub fn photometric(ssim_lambda: f32) -> Self {
+        Self {
+            ssim_lambda,
+            perceptual: None,
+        }
+    }
+
+    /// The photometric loss of `render` against `target`, plus the LPIPS term where it applies.
+    fn loss(&self, render: Tensor<3>, target: &StepTarget) -> Tensor<1> {
+        let photometric = photometric_loss_fast(
+            render.clone(),
+            target.image.clone(),
+            target.valid.clone(),
+            self.ssim_lambda,
+        );
+        match (self.perceptual, &target.perceptual) {
+            (Some((net, weight)), Some(pt)) => photometric + pt.loss(net, render) * weight,
+            _ => photometric,
         }
     }
 }
@@ -76,7 +114,7 @@ pub fn loss_and_gradients(
     target: &StepTarget,
     sh_degree: u32,
     background: [f32; 3],
-    ssim_lambda: f32,
+    terms: LossTerms<'_>,
     device: &Device,
 ) -> Result<StepOutput, UnsupportedDevice> {
     let leaves = SplatTensors::from_splats(splats, device, true)?;
@@ -87,12 +125,7 @@ pub fn loss_and_gradients(
     };
     let render = leaves.render(&settings);
     let rendered = tensor_values(render.clone().detach());
-    let loss = photometric_loss_fast(
-        render,
-        target.image.clone(),
-        target.valid.clone(),
-        ssim_lambda,
-    );
+    let loss = terms.loss(render, target);
     let loss_value = tensor_values(loss.clone().detach())[0];
     let grads = leaves.gradients(&loss.backward());
     Ok(StepOutput {
@@ -124,7 +157,7 @@ pub fn resident_loss_and_gradients(
     target: &StepTarget,
     sh_degree: u32,
     background: [f32; 3],
-    ssim_lambda: f32,
+    terms: LossTerms<'_>,
     device: &Device,
 ) -> ResidentStep {
     let leaves = params.leaves(|_| true);
@@ -153,12 +186,7 @@ pub fn resident_loss_and_gradients(
         Some(v) => (squared * v.clone()).sum() / (v.clone().sum() * 3.0).clamp_min(1.0),
         None => squared.mean(),
     };
-    let loss = photometric_loss_fast(
-        render,
-        target.image.clone(),
-        target.valid.clone(),
-        ssim_lambda,
-    );
+    let loss = terms.loss(render, target);
     let loss_value = loss.clone().detach().inner();
     let grads = loss.backward();
     let group_grads: Vec<Option<Tensor<1>>> = leaves.iter().map(|l| l.grad(&grads)).collect();
@@ -223,7 +251,8 @@ mod tests {
             &device.clone().autodiff(),
         );
         let bg = [0.1, 0.2, 0.3];
-        let out = loss_and_gradients(&splats, &st, 3, bg, 0.2, &device).unwrap();
+        let out =
+            loss_and_gradients(&splats, &st, 3, bg, LossTerms::photometric(0.2), &device).unwrap();
         let fwd = raster::render(&splats, &camera, 3, bg);
         let reference = photometric_loss(&fwd.image, &target, Some(&ignore), 24, 20, 0.2);
         assert!(
@@ -264,10 +293,19 @@ mod tests {
         let device = Device::flex();
         let st = StepTarget::new(camera, target, Some(ignore), &device.clone().autodiff());
         let bg = [0.1, 0.2, 0.3];
-        let host = loss_and_gradients(&splats, &st, 3, bg, 0.2, &device).unwrap();
+        let host =
+            loss_and_gradients(&splats, &st, 3, bg, LossTerms::photometric(0.2), &device).unwrap();
         let state = AdamState::zeros(&splats.data, 1e-15);
         let mut params = ResidentParams::upload(&splats.data, &state, &device);
-        let out = resident_loss_and_gradients(&params, splats.len(), &st, 3, bg, 0.2, &device);
+        let out = resident_loss_and_gradients(
+            &params,
+            splats.len(),
+            &st,
+            3,
+            bg,
+            LossTerms::photometric(0.2),
+            &device,
+        );
         assert!(out.finite);
         assert!(
             (out.loss - host.loss).abs() < 1e-5,

@@ -21,8 +21,10 @@ use super::config::GsConfig;
 use super::densify::{self, DensifyState, DeviceStats, RefineReport};
 use super::init;
 use super::schedule::Schedule;
-use super::step::{self, StepOutput, StepTarget};
+use super::step::{self, LossTerms, StepOutput, StepTarget};
 use super::{TrainError, Trained};
+use crate::eval::lpips_loss::{PerceptualTarget, mask_loss_network, photometric_ignore};
+use crate::eval::lpips_tensors::LpipsTensors;
 use crate::field::gs::raster::RenderCamera;
 use crate::field::gs::sh;
 use crate::field::gs::splats::{Group, Splats};
@@ -40,6 +42,8 @@ pub struct GsTrainer<'a> {
     /// Where each step renders and differentiates (flex, or Cube with `--features gpu`).
     device: Device,
     views: Vec<StepTarget>,
+    /// The LPIPS network of `cfg.mask_loss`, on the step's (autodiff) device.
+    perceptual: Option<LpipsTensors>,
     scale: f32,
     schedule: Schedule,
     splats: Splats,
@@ -74,11 +78,25 @@ impl<'a> GsTrainer<'a> {
     ) -> Result<Self, TrainError> {
         input.check_views()?;
         let device = opts.device.device.clone();
+        let perceptual = mask_loss_network(
+            cfg.mask_loss,
+            opts.perceptual.as_deref(),
+            "gs",
+            &device.clone().autodiff(),
+        )?;
         let views: Vec<StepTarget> = input
             .views
             .iter()
-            .map(|v| step_target(v, &device.clone().autodiff()))
+            .map(|v| step_target(v, cfg, perceptual.as_ref(), &device.clone().autodiff()))
             .collect::<Result<_, TrainError>>()?;
+        if perceptual.is_some() {
+            let with = views.iter().filter(|v| v.perceptual.is_some()).count();
+            tracing::info!(
+                mask_loss = cfg.mask_loss.name(),
+                views_with_fills = with,
+                "filled pixels trained through LPIPS"
+            );
+        }
         let scale = init::run_scene_scale(input, cfg);
         let schedule = Schedule::new(cfg, cfg.steps);
         let (splats, adam, densify, start_step, init) = match opts.resume_path()? {
@@ -145,6 +163,7 @@ impl<'a> GsTrainer<'a> {
             opts,
             device,
             views,
+            perceptual,
             scale,
             schedule,
             splats,
@@ -185,6 +204,13 @@ impl<'a> GsTrainer<'a> {
         };
         let lrs = group_learning_rates(cfg, self.scale, self.steps_done + 1);
         let (resident, splats, device) = (&self.resident, &self.splats, &self.device);
+        let terms = LossTerms {
+            ssim_lambda: cfg.ssim_lambda,
+            perceptual: self
+                .perceptual
+                .as_ref()
+                .map(|net| (net, cfg.mask_lpips.weight)),
+        };
         // A GPU step that fails (out of device memory, a lost device) panics inside wgpu; the
         // host copy is saved for `--resume` and the error says what did not fit.
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match resident {
@@ -195,14 +221,12 @@ impl<'a> GsTrainer<'a> {
                     view,
                     degree,
                     background,
-                    cfg.ssim_lambda,
+                    terms,
                     device,
                 ),
             ))),
-            None => {
-                step::loss_and_gradients(splats, view, degree, background, cfg.ssim_lambda, device)
-                    .map(|out| StepResult::Host(Box::new(out)))
-            }
+            None => step::loss_and_gradients(splats, view, degree, background, terms, device)
+                .map(|out| StepResult::Host(Box::new(out))),
         }));
         let result = match outcome {
             Ok(result) => result?,
@@ -382,8 +406,15 @@ impl<'a> GsTrainer<'a> {
     }
 }
 
-/// A view as the step takes it; its camera must suit the rasteriser.
-fn step_target(view: &TrainView, device: &Device) -> Result<StepTarget, TrainError> {
+/// A view as the step takes it; its camera must suit the rasteriser. With an LPIPS
+/// `mask_loss`, its filled pixels get a perceptual target (and, for `lpips`, leave the
+/// photometric loss).
+fn step_target(
+    view: &TrainView,
+    cfg: &GsConfig,
+    perceptual: Option<&LpipsTensors>,
+    device: &Device,
+) -> Result<StepTarget, TrainError> {
     let camera = RenderCamera::new(&view.camera, &view.cam_to_world).map_err(|source| {
         TrainError::Camera {
             view: view.name.clone(),
@@ -391,13 +422,14 @@ fn step_target(view: &TrainView, device: &Device) -> Result<StepTarget, TrainErr
         }
     })?;
     view.check_sizes()?;
-    let ignore = view.ignore.as_ref().map(|m| m.as_slice().to_vec());
-    Ok(StepTarget::new(
-        camera,
-        view.image.as_raw().clone(),
-        ignore,
-        device,
-    ))
+    let fills = view.filled.as_ref().filter(|_| perceptual.is_some());
+    let dropped = fills.filter(|_| cfg.mask_loss.drops_fills_from_photometric());
+    let ignore = photometric_ignore(view.ignore.as_ref(), dropped);
+    let mut target = StepTarget::new(camera, view.image.as_raw().clone(), ignore, device);
+    if let (Some(net), Some(filled)) = (perceptual, fills) {
+        target.perceptual = PerceptualTarget::new(net, &target.image, filled, &cfg.mask_lpips);
+    }
+    Ok(target)
 }
 
 /// Each group's learning rate for the `step`-th update (the means' decays over the run).
@@ -492,5 +524,87 @@ mod tests {
             "{err}"
         );
         assert!(err.to_string().contains("non-finite"));
+    }
+
+    /// The three mask losses build the step target as their names say: `l1` as ever, `lpips`
+    /// with the filled pixels out of the photometric loss and a crop around them, `l1+lpips`
+    /// with the crop and the photometric loss everywhere; an LPIPS loss without the network is
+    /// refused before any step.
+    #[test]
+    fn mask_losses_shape_the_step_targets() {
+        use crate::eval::lpips::Lpips;
+        use crate::eval::lpips_loss::MaskLoss;
+        let mut v = view(48, 40);
+        v.near_far = Some((1.0, 3.0));
+        v.filled = Some(crate::image::Mask::from_fn(48, 40, |x, y| {
+            (10..20).contains(&x) && (12..22).contains(&y)
+        }));
+        let lpips = Lpips::random_alex(2);
+        let device = Device::flex().autodiff();
+        let net = LpipsTensors::new(&lpips, &device);
+        let filled_count =
+            |t: &StepTarget| t.ignore.as_ref().map(|m| m.iter().filter(|i| **i).count());
+        for (loss, ignored, cropped) in [
+            (MaskLoss::L1, None, false),
+            (MaskLoss::Lpips, Some(100), true),
+            (MaskLoss::L1Lpips, None, true),
+        ] {
+            let cfg = GsConfig {
+                mask_loss: loss,
+                ..GsConfig::default()
+            };
+            let perceptual = loss.uses_lpips().then_some(&net);
+            let t = step_target(&v, &cfg, perceptual, &device).unwrap();
+            assert_eq!(filled_count(&t), ignored, "{loss:?}");
+            assert_eq!(t.perceptual.is_some(), cropped, "{loss:?}");
+        }
+        let input = TrainInput {
+            views: vec![v],
+            points: Vec::new(),
+        };
+        let cfg = GsConfig {
+            mask_loss: MaskLoss::Lpips,
+            ..GsConfig::default()
+        };
+        let err = train_gs(&input, &cfg, &TrainOptions::default()).unwrap_err();
+        assert!(err.to_string().contains("gs.mask_loss = lpips"), "{err}");
+    }
+
+    /// A few steps with the LPIPS term in the loss train and stay finite, and the term moves
+    /// the render of the filled region towards its fill.
+    #[test]
+    fn training_with_the_lpips_term_runs() {
+        use crate::eval::lpips::Lpips;
+        use crate::eval::lpips_loss::MaskLoss;
+        let mut v = view(48, 40);
+        v.near_far = Some((1.0, 3.0));
+        v.image.enumerate_pixels_mut().for_each(|(x, y, p)| {
+            let stripe = if (x / 4 + y / 4) % 2 == 0 { 0.8 } else { 0.2 };
+            *p = ::image::Rgb([stripe, 0.5, 1.0 - stripe]);
+        });
+        v.filled = Some(crate::image::Mask::from_fn(48, 40, |x, y| {
+            (12..36).contains(&x) && (10..30).contains(&y)
+        }));
+        let input = TrainInput {
+            views: vec![v],
+            points: Vec::new(),
+        };
+        let cfg = GsConfig {
+            steps: 30,
+            init_random_count: 300,
+            checkpoint_every: 0,
+            mask_loss: MaskLoss::L1Lpips,
+            ..GsConfig::default()
+        };
+        let opts = TrainOptions {
+            perceptual: Some(std::sync::Arc::new(Lpips::random_alex(5))),
+            ..TrainOptions::default()
+        };
+        let trained = train_gs(&input, &cfg, &opts).unwrap();
+        assert_eq!(trained.steps_done, 30);
+        assert_eq!(trained.skipped_steps, 0);
+        let first = trained.history.first().unwrap().loss;
+        let last = trained.history.last().unwrap().loss;
+        assert!(last.is_finite() && last < first, "loss {first} → {last}");
     }
 }

@@ -48,6 +48,8 @@ pub enum NerfTrainError {
     Nerf(#[from] NerfError),
     #[error(transparent)]
     Model(#[from] ModelError),
+    #[error(transparent)]
+    NoPerceptualNetwork(#[from] crate::eval::lpips_loss::NoPerceptualNetwork),
 }
 
 /// Mean wall time per step of each phase, seconds.
@@ -107,6 +109,7 @@ mod tests {
             camera,
             cam_to_world: Pose::identity(),
             ignore: None,
+            filled: None,
             near_far: None,
         }
     }
@@ -158,5 +161,45 @@ mod tests {
             matches!(err, Err(NerfTrainError::Input(InputError::NoViews))),
             "{err:?}"
         );
+    }
+
+    /// `nerf.mask_loss = lpips` takes the filled pixels out of the ray pool and trains them
+    /// through the crop instead: the run steps, stays finite, and says which views had fills;
+    /// without the network it is refused.
+    #[test]
+    fn the_lpips_mask_loss_trains_the_fill_through_its_crop() {
+        use crate::eval::lpips::Lpips;
+        use crate::eval::lpips_loss::MaskLoss;
+        let cam = Camera::pinhole(1, 40, 36, 30.0, 30.0, 20.0, 18.0);
+        let mut v = view(cam, 0.5);
+        v.image = RgbImage::from_fn(40, 36, |x, y| {
+            let s = if (x / 3 + y / 3) % 2 == 0 { 0.9 } else { 0.1 };
+            ::image::Rgb([s, 0.4, 1.0 - s])
+        });
+        v.filled = Some(crate::image::Mask::from_fn(40, 36, |x, y| {
+            (10..30).contains(&x) && (8..28).contains(&y)
+        }));
+        let input = TrainInput {
+            views: vec![v],
+            points: Vec::new(),
+        };
+        let full = super::pool::Pool::new(&input, false).unwrap();
+        let outside = super::pool::Pool::new(&input, true).unwrap();
+        assert_eq!(full.pairs.len() - outside.pairs.len(), 400);
+        let cfg = NerfConfig {
+            steps: 8,
+            mask_loss: MaskLoss::Lpips,
+            mask_lpips_every: 2,
+            ..tiny()
+        };
+        let err = train_nerf(&input, &cfg, &TrainOptions::default()).unwrap_err();
+        assert!(err.to_string().contains("nerf.mask_loss = lpips"), "{err}");
+        let opts = TrainOptions {
+            perceptual: Some(std::sync::Arc::new(Lpips::random_alex(7))),
+            ..TrainOptions::default()
+        };
+        let trained = train_nerf(&input, &cfg, &opts).unwrap();
+        assert_eq!(trained.model.steps, 8);
+        assert!(trained.history.iter().all(|s| s.loss.is_finite()));
     }
 }

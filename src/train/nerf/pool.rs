@@ -1,9 +1,11 @@
 //! The NeRF's training pixels: each step draws its rays uniformly from every (view, pixel)
 //! pair not ignored, so a view's share of the batch follows its usable pixels and a masked
 //! object is never a target. The pairs are listed once per run (a few bytes per pixel), which
-//! makes each draw one random index.
+//! makes each draw one random index. With `nerf.mask_loss = lpips` the filled pixels are left
+//! out too: the LPIPS term trains them instead.
 
 use super::NerfTrainError;
+use crate::eval::lpips_loss::photometric_ignore;
 use crate::field::nerf::render;
 use crate::train::TrainInput;
 
@@ -15,17 +17,18 @@ pub struct Pool {
 
 impl Pool {
     /// The pool of `input`'s views; each must have a pinhole camera, sizes that agree, and
-    /// together at least one pixel not ignored.
-    pub fn new(input: &TrainInput) -> Result<Self, NerfTrainError> {
+    /// together at least one pixel not ignored (nor filled, with `drop_fills`).
+    pub fn new(input: &TrainInput, drop_fills: bool) -> Result<Self, NerfTrainError> {
         let mut targets = Vec::new();
         let mut pairs = Vec::new();
         for (vi, view) in input.views.iter().enumerate() {
             render::check_camera(&view.camera, &view.name)?;
             view.check_sizes()?;
             let (w, h) = view.image.dimensions();
-            let ignore = view.ignore.as_ref().map(|m| m.as_slice());
+            let filled = view.filled.as_ref().filter(|_| drop_fills);
+            let ignore = photometric_ignore(view.ignore.as_ref(), filled);
             for p in 0..(w * h) {
-                if ignore.is_none_or(|m| !m[p as usize]) {
+                if ignore.as_ref().is_none_or(|m| !m[p as usize]) {
                     pairs.push((vi as u32, p));
                 }
             }

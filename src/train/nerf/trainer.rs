@@ -19,6 +19,8 @@ use super::pool::Pool;
 use super::schedule::{ProposalUpdates, learning_rate};
 use super::{NerfTrainError, NerfTrained, StepTimes};
 use crate::compute::tensor_values;
+use crate::eval::lpips_loss::{PerceptualTarget, mask_loss_network};
+use crate::eval::lpips_tensors::LpipsTensors;
 use crate::eval::metrics::psnr_from_mse;
 use crate::field::nerf::field::{Architecture, FieldTensors};
 use crate::field::nerf::model::NerfModel;
@@ -41,6 +43,9 @@ pub struct NerfTrainer<'a> {
     /// `device` with autodiff, where each step's forward runs.
     ad: Device,
     pool: Pool,
+    /// The LPIPS network of `cfg.mask_loss`, on `ad`, and the views' fill crops it compares.
+    perceptual: Option<LpipsTensors>,
+    fill_targets: Vec<(u32, PerceptualTarget)>,
     model: NerfModel,
     adam: AdamState,
     resident: Option<ResidentParams>,
@@ -65,10 +70,21 @@ impl<'a> NerfTrainer<'a> {
         opts: &'a TrainOptions,
     ) -> Result<Self, NerfTrainError> {
         input.check_views()?;
-        let pool = Pool::new(input)?;
         let device = opts.device.device.clone();
         crate::compute::check_device(&device).map_err(NerfError::from)?;
         let ad = device.clone().autodiff();
+        let perceptual = mask_loss_network(cfg.mask_loss, opts.perceptual.as_deref(), "nerf", &ad)?;
+        let drop_fills = perceptual.is_some() && cfg.mask_loss.drops_fills_from_photometric();
+        let pool = Pool::new(input, drop_fills)?;
+        let fill_targets = fill_targets(input, perceptual.as_ref(), cfg, &ad);
+        if perceptual.is_some() {
+            tracing::info!(
+                mask_loss = cfg.mask_loss.name(),
+                views_with_fills = fill_targets.len(),
+                every = cfg.mask_lpips_every,
+                "filled pixels trained through LPIPS"
+            );
+        }
         let num_images = input.views.len();
         let arch = Architecture::new(cfg, num_images)?;
         let poses: Vec<_> = input.views.iter().map(|v| v.cam_to_world).collect();
@@ -131,6 +147,8 @@ impl<'a> NerfTrainer<'a> {
             device,
             ad,
             pool,
+            perceptual,
+            fill_targets,
             model,
             adam,
             resident,
@@ -180,6 +198,21 @@ impl<'a> NerfTrainer<'a> {
             }
             target.extend_from_slice(self.pool.target(vi, p));
         }
+        // Every `mask_lpips_every` steps one view's fill crop rides along, rendered whole at
+        // the pooled resolution after the batch's rays.
+        let crop = self.perceptual_crop_due(step);
+        if let Some(k) = crop {
+            let (vi, pt) = &self.fill_targets[k];
+            let view = &self.input.views[*vi as usize];
+            for (x, y) in pt.pooled_pixel_centres() {
+                let (o, d) = self.model.norm.ray(&view.camera, &view.cam_to_world, x, y);
+                rays.origins.push(o);
+                rays.dirs.push(d);
+                if let Some(images) = rays.images.as_mut() {
+                    images.push(*vi);
+                }
+            }
+        }
         let track = |i| update || !Architecture::is_proposal_param(i);
         let leaves = match &self.resident {
             Some(r) => FieldTensors::from_leaves(&self.model.arch, r.leaves(track)),
@@ -195,10 +228,18 @@ impl<'a> NerfTrainer<'a> {
             &self.ad,
         );
         let target = Tensor::<2>::from_data(TensorData::new(target, [r, 3]), &self.ad);
-        let diff = marched.rgb - target;
+        let rgb = marched.rgb;
+        let total_rays = rgb.dims()[0];
+        let diff = rgb.clone().narrow(0, 0, r) - target;
         let mse = (diff.clone() * diff).mean();
         let mse_value = tensor_values(mse.clone().detach())[0];
         let mut loss = mse;
+        if let (Some(k), Some(net)) = (crop, &self.perceptual) {
+            let pt = &self.fill_targets[k].1;
+            let (h, w) = pt.pooled_size();
+            let pooled = rgb.narrow(0, r, total_rays - r).reshape([h, w, 3]);
+            loss = loss + pt.loss_on_pooled(net, pooled) * cfg.mask_lpips.weight;
+        }
         if update && cfg.interlevel_mult != 0.0 {
             let fine_w = tensor_values(marched.fine_weights.clone().detach());
             for (bins, w) in &marched.proposals {
@@ -266,6 +307,16 @@ impl<'a> NerfTrainer<'a> {
         }))
     }
 
+    /// Which fill crop (index into `fill_targets`) the step after `step` steps renders, if any.
+    fn perceptual_crop_due(&mut self, step: u64) -> Option<usize> {
+        let every = self.cfg.mask_lpips_every;
+        if self.perceptual.is_none() || self.fill_targets.is_empty() || every == 0 {
+            return None;
+        }
+        step.is_multiple_of(every)
+            .then(|| self.rng.random_range(0..self.fill_targets.len()))
+    }
+
     /// Steps until the configured count (or the time limit), logging and writing checkpoints
     /// as configured; then the result.
     pub fn run(mut self) -> Result<NerfTrained, NerfTrainError> {
@@ -331,4 +382,31 @@ impl<'a> NerfTrainer<'a> {
         }
         Ok(())
     }
+}
+
+/// The views with fills, each with its crop and the fill's LPIPS features (none without a
+/// network).
+fn fill_targets(
+    input: &TrainInput,
+    net: Option<&LpipsTensors>,
+    cfg: &NerfConfig,
+    ad: &Device,
+) -> Vec<(u32, PerceptualTarget)> {
+    let Some(net) = net else {
+        return Vec::new();
+    };
+    input
+        .views
+        .iter()
+        .enumerate()
+        .filter_map(|(vi, view)| {
+            let filled = view.filled.as_ref()?;
+            let (w, h) = view.image.dimensions();
+            let image = Tensor::<3>::from_data(
+                TensorData::new(view.image.as_raw().clone(), [h as usize, w as usize, 3]),
+                ad,
+            );
+            PerceptualTarget::new(net, &image, filled, &cfg.mask_lpips).map(|t| (vi as u32, t))
+        })
+        .collect()
 }
