@@ -1,6 +1,7 @@
 //! `homer render`: renders a splat model (`.ply`) or a NeRF (`homer train --backend nerf`'s
 //! `model`, told apart by its magic bytes) at a scene's test poses, or along a camera path
-//! interpolated through all its poses, to PNG frames (and, for a path, `OUT/preview.gif`).
+//! interpolated through all its poses, to PNG frames (and, for a path, `OUT/preview.gif`);
+//! `--outputs rgb,depth` adds depth maps under `OUT/depth/` (`homer::render::depth`).
 
 use std::path::PathBuf;
 
@@ -9,7 +10,10 @@ use clap::Args;
 
 use homer::field::gs::ply;
 use homer::field::nerf::model::{NerfModel, is_nerf_file};
-use homer::pipeline::render::{Job, Model, path_jobs, render_jobs, scene_test_jobs};
+use homer::pipeline::render::{
+    Job, Model, RenderOutputs, path_jobs, render_outputs, scene_test_jobs,
+};
+use homer::render::outputs::Outputs;
 use homer::scene::{LoadOptions, Scene};
 
 use super::CommonArgs;
@@ -29,6 +33,14 @@ pub struct RenderArgs {
     /// Render N frames along a path through all views (in name order) instead of the test views.
     #[arg(long, value_name = "N")]
     pub path: Option<usize>,
+    /// What to write per frame, comma-separated: `rgb` (colour frames), `depth` (16-bit depth
+    /// PNG, value = depth × --depth-scale, 0 = no surface, and a colour preview, in OUT/depth/).
+    #[arg(long, default_value = "rgb")]
+    pub outputs: Outputs,
+    /// 16-bit depth file value per scene unit (1000: millimetres for a scene in metres, depths
+    /// up to 65.5 units).
+    #[arg(long, default_value_t = homer::image::depth::DEFAULT_SCALE)]
+    pub depth_scale: f32,
     /// Where to render (`auto`: a hardware GPU when built with `--features gpu`, else the CPU).
     #[arg(long, value_enum, default_value = "auto")]
     pub device: homer::compute::DeviceRequest,
@@ -57,8 +69,12 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
         Some(frames) => path_jobs(&scene, frames)?,
         None => scene_test_jobs(&scene),
     };
-    let frames = render_jobs(&model, &jobs, config.gs.background, &args.out)?;
-    if args.path.is_some() {
+    let what = RenderOutputs {
+        outputs: args.outputs,
+        depth_scale: args.depth_scale,
+    };
+    let frames = render_outputs(&model, &jobs, config.gs.background, &args.out, &what)?.frames;
+    if args.path.is_some() && !frames.is_empty() {
         // An animated preview beside the frames (what report.html shows for a path).
         let gif = args.out.join("preview.gif");
         homer::report::html::write_gif(&gif, &frames, 12)
@@ -69,8 +85,9 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
         Model::Nerf(nerf, _) => format!("a NeRF trained {} steps", nerf.steps),
     };
     println!(
-        "rendered {} frames of {what} to {}",
+        "rendered {} frames ({}) of {what} to {}",
         jobs.len(),
+        args.outputs,
         args.out.display()
     );
     Ok(())

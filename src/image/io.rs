@@ -49,6 +49,10 @@ pub enum ImageIoError {
         masks: usize,
         views: usize,
     },
+    #[error(
+        "{path} is not a 16-bit depth PNG (it holds {found}); homer writes depth as 16-bit grey"
+    )]
+    NotDepth16 { path: PathBuf, found: String },
     #[error(transparent)]
     Write(#[from] WriteError),
 }
@@ -244,7 +248,7 @@ pub fn save_mask(mask: &Mask, path: &Path) -> Result<(), ImageIoError> {
     save_dynamic(&::image::DynamicImage::ImageLuma8(mask.to_gray()), path)
 }
 
-fn save_dynamic(img: &::image::DynamicImage, path: &Path) -> Result<(), ImageIoError> {
+pub(crate) fn save_dynamic(img: &::image::DynamicImage, path: &Path) -> Result<(), ImageIoError> {
     let format = ::image::ImageFormat::from_path(path).unwrap_or(::image::ImageFormat::Png);
     // Encoded in memory first: `save_with_format` writes through a `BufWriter` that it drops
     // without flushing, so a full disk at the last buffer went unreported and the truncated file

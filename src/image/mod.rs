@@ -5,6 +5,7 @@
 //! Masks are their own type, a boolean per pixel, so "is this pixel removed" is never a threshold
 //! chosen anew at each use. No model code lives here.
 
+pub mod depth;
 pub mod io;
 pub mod mask;
 pub mod pairing;

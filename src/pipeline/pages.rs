@@ -8,6 +8,7 @@ use super::views::render_name;
 use crate::eval::EvalScores;
 use crate::image::{Mask, RgbImage};
 use crate::inpaint::Removal;
+use crate::render::depth;
 use crate::report::RunReport;
 use crate::report::html::{Report, Series, cell, mask_overlay};
 
@@ -156,6 +157,57 @@ pub fn test_grid(
     Ok(())
 }
 
+/// The depth previews a render folder holds (`render::depth`: `DIR/depth/`), each beside its
+/// colour frame when that was rendered too, and a line on what the 16-bit files hold. Nothing
+/// when the folder has no depth record.
+pub fn depth_grid(page: &mut Report, render_dir: &Path) -> Result<usize, PipelineError> {
+    let dir = render_dir.join(depth::DIR);
+    let record_path = dir.join(depth::RECORD);
+    let Ok(text) = std::fs::read_to_string(&record_path) else {
+        return Ok(0);
+    };
+    let record: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("reading {}", record_path.display()))?;
+    let frames = record["frames"].as_array().cloned().unwrap_or_default();
+    let mut rows = Vec::with_capacity(frames.len());
+    for f in &frames {
+        let (Some(file), Some(preview)) = (f["file"].as_str(), f["preview"].as_str()) else {
+            continue;
+        };
+        let preview = crate::image::load_rgb(&dir.join(preview))?;
+        let render = crate::image::load_rgb(&render_dir.join(file)).ok();
+        let stem = Path::new(file)
+            .file_stem()
+            .map_or(file.into(), |s| s.to_string_lossy());
+        rows.push((stem.into_owned(), vec![render, Some(preview)]));
+    }
+    if rows.is_empty() {
+        return Ok(0);
+    }
+    let shown = rows.len();
+    page.grid(
+        "Depth",
+        &["render", "depth (near yellow → far purple)"],
+        rows,
+    )
+    .context("writing the depth thumbnails")?;
+    let range = frames
+        .first()
+        .and_then(|f| Some((f["preview_near"].as_f64()?, f["preview_far"].as_f64()?)))
+        .map_or(String::new(), |(n, f)| {
+            format!(" The preview maps {n:.3} to {f:.3} scene units (2nd to 98th percentile).")
+        });
+    page.text(&format!(
+        "Depth files: {}/<view>.png, 16-bit grey, value = depth × {} in the scene's units, 0 = \
+         no surface (accumulated opacity below {}). Depth: {}.{range}",
+        depth::DIR,
+        record["scale"],
+        record["min_alpha"],
+        record["method"].as_str().unwrap_or("?"),
+    ));
+    Ok(shown)
+}
+
 /// An animated preview of `frame_*.png` in `dir` (as `homer render --path` names them), if any.
 pub fn path_animation(page: &mut Report, dir: &Path) -> Result<usize, PipelineError> {
     let Ok(entries) = std::fs::read_dir(dir) else {
@@ -188,8 +240,8 @@ pub fn finish(mut page: Report, record: &RunReport) -> Result<(), PipelineError>
     Ok(())
 }
 
-/// `OUT/report.html` of `homer train`: scores, curves, test views, timings, and the camera-path
-/// preview when `OUT/renders/path/` holds frames.
+/// `OUT/report.html` of `homer train`: scores, curves, test views, one view's depth, timings, and
+/// the camera-path preview when `OUT/renders/path/` holds frames.
 pub fn train_page(
     out: &Path,
     record: &RunReport,
@@ -213,6 +265,7 @@ pub fn train_page(
         views.push((v.name.clone(), render, v.image.clone(), mask));
     }
     test_grid(&mut page, &views)?;
+    depth_grid(&mut page, render_dir)?;
     path_animation(&mut page, &out.join("renders").join("path"))?;
     finish(page, record)
 }

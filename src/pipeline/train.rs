@@ -1,15 +1,16 @@
 //! Training as a pipeline stage, for both backends: the scene's training views (with ignore masks
 //! when asked), the points a splat run starts from, the removal of prompted objects in memory,
 //! the trainer on the chosen device, the held-out views rendered and scored, and every output
-//! written (`model.ply` and `model.spz`, or `model`, `renders/test/`, `metrics.json`, `run.json`,
-//! `report.html`, `checkpoint.bin`). `homer train` and `homer demo` call [`train`]; the two backends differ only
+//! written (`model.ply` and `model.spz`, or `model`, `renders/test/` with one view's depth map in
+//! `renders/test/depth/` for the report, `metrics.json`, `run.json`, `report.html`,
+//! `checkpoint.bin`). `homer train` and `homer demo` call [`train`]; the two backends differ only
 //! in their trainer, model file and metrics, so the rest is written once.
 
 use std::path::{Path, PathBuf};
 
 use super::error::{Context, PipelineError, bail};
 use super::remove::{RemovalOutcome, remove_and_write};
-use super::render::{Model, render_jobs, test_jobs};
+use super::render::{Model, RenderOutputs, render_jobs, render_outputs, test_jobs};
 use super::score::{score_test_renders, test_masks, write_train_metrics};
 use crate::compute::{ComputeDevice, DeviceRequest};
 use crate::config::Config;
@@ -125,6 +126,23 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
             &render_dir,
         )
     })?;
+    // One held-out view's depth for the report: a single frame, cheap beside the test renders.
+    if let Some(first) = test_jobs(&test_views).into_iter().next() {
+        let depth_only = RenderOutputs {
+            outputs: crate::render::outputs::Outputs::DEPTH,
+            ..RenderOutputs::default()
+        };
+        let rendered = report.stage("render test depth", || {
+            render_outputs(
+                &model,
+                &[first],
+                config.gs.background,
+                &render_dir,
+                &depth_only,
+            )
+        })?;
+        report.metric("depth_preview", &rendered.depth);
+    }
     // Scored as written (8-bit PNG), with one protocol and scorer for both backends.
     let scores = report
         .stage("score test views", || {

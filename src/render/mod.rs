@@ -5,7 +5,11 @@
 //! videos of novel views. `evaluate_folders` pairs renders with ground truth by file stem, and
 //! with masks as `image::pairing` pairs every mask folder (by name, else by sorted order for
 //! numbered names such as SPIn-NeRF's `out_00001.png`; near sizes resized), and scores them with
-//! `crate::eval::protocol`, full image and inside the mask's box.
+//! `crate::eval::protocol`, full image and inside the mask's box. [`outputs`] says which images a
+//! render writes, [`depth`] how its depth maps are written.
+
+pub mod depth;
+pub mod outputs;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

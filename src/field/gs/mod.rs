@@ -5,9 +5,11 @@
 //! (`raster`); `op` makes them a burn custom operation with autodiff on the flex backend, which
 //! is how training calls them. Built with `--features gpu`, the same op renders on burn's Cube
 //! (wgpu) backend instead: the projection as burn tensor code (`project_gpu`) and the tile
-//! lists, forward and backward as CubeCL kernels (`raster_gpu`, sorting with `sort_gpu`).
+//! lists, forward and backward as CubeCL kernels (`raster_gpu`, sorting with `sort_gpu`). `depth`
+//! renders the alpha-weighted depth through that same op, on either device.
 
 pub mod constants;
+pub mod depth;
 pub mod export;
 pub mod op;
 pub mod ply;

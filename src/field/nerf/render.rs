@@ -1,5 +1,8 @@
 //! Rays through the proposal samplers and the field to colours: [`march`] is the one path both
-//! training and rendering take; [`render_image`] renders a trained model for a scene camera.
+//! training and rendering take; [`render_image`] renders a trained model for a scene camera, and
+//! [`render_frame`] its depth map with it from the same samples: the expected ray distance
+//! (`volume::expected_distance`) in scene units, turned into camera-space z (times the cosine
+//! between the ray and the optical axis) so that it means what the splats' depth means.
 //!
 //! Per batch of rays: uniform lin-disp bins → proposal 0's weights → PDF resampling →
 //! proposal 1's weights → PDF resampling → the field's density and colour → weights and the
@@ -14,6 +17,7 @@ use super::sampler::{self, Bins};
 use super::{NerfConfig, NerfError, volume};
 use crate::compute::tensor_values;
 use crate::image::RgbImage;
+use crate::image::depth::DepthMap;
 use crate::scene::{Camera, Pose};
 
 /// Rays in normalised space, with the training image each comes from (`None`: render with
@@ -140,6 +144,18 @@ pub fn render_image(
     pose: &Pose,
     device: &Device,
 ) -> Result<RgbImage, NerfError> {
+    Ok(render_frame(model, camera, pose, device, false)?.0)
+}
+
+/// [`render_image`], and with `depth` the depth map from the same samples (see the module
+/// header).
+pub fn render_frame(
+    model: &NerfModel,
+    camera: &Camera,
+    pose: &Pose,
+    device: &Device,
+    depth: bool,
+) -> Result<(RgbImage, Option<DepthMap>), NerfError> {
     check_camera(camera, "render")?;
     crate::compute::check_device(device)?;
     let cfg = &model.config;
@@ -147,6 +163,7 @@ pub fn render_image(
     let anneal = sampler::anneal(model.steps, cfg.anneal_slope, cfg.anneal_steps);
     let (w, h) = (camera.width as usize, camera.height as usize);
     let mut out = Vec::with_capacity(w * h * 3);
+    let (mut weighted_z, mut weight) = (Vec::new(), Vec::new());
     let pixels: Vec<(usize, usize)> = (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).collect();
     for chunk in pixels.chunks(cfg.render_chunk) {
         let mut rays = Rays::default();
@@ -157,7 +174,82 @@ pub fn render_image(
         }
         let m = march::<rand_pcg::Pcg64>(&model.arch, cfg, &tensors, &rays, anneal, None, device);
         out.extend(tensor_values(m.rgb).into_iter().map(|v| v.clamp(0.0, 1.0)));
+        if depth {
+            let fine_weights = tensor_values(m.fine_weights);
+            let expected = volume::expected_distance(&fine_weights, &m.fine);
+            for (&(x, y), (t, acc)) in chunk.iter().zip(expected) {
+                // Normalised distance → scene units → along the optical axis (the pixel's
+                // direction in camera space has z = 1).
+                let along = camera
+                    .unproject_pinhole(x as f64 + 0.5, y as f64 + 0.5)
+                    .norm();
+                let z = t as f64 / model.norm.scale / along;
+                weighted_z.push(z as f32 * acc);
+                weight.push(acc);
+            }
+        }
     }
-    Ok(RgbImage::from_raw(w as u32, h as u32, out)
-        .unwrap_or_else(|| RgbImage::new(w as u32, h as u32)))
+    let rgb = RgbImage::from_raw(w as u32, h as u32, out)
+        .unwrap_or_else(|| RgbImage::new(w as u32, h as u32));
+    let depth = depth.then(|| DepthMap::from_weighted(w as u32, h as u32, &weighted_z, &weight));
+    Ok((rgb, depth))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::field::nerf::model::tests::tiny_model;
+
+    /// A field of one density everywhere: with every hash table zero, the MLPs (no biases) see
+    /// zeros, so the field's density is trunc_exp(−1) and the proposals' trunc_exp(0) at every
+    /// point, whatever the ray.
+    fn uniform_fog(scale: f64) -> NerfModel {
+        let mut model = tiny_model();
+        for (spec, p) in model.arch.specs.iter().zip(model.params.iter_mut()) {
+            if spec.name.ends_with("grid") {
+                p.iter_mut().for_each(|v| *v = 0.0);
+            }
+        }
+        model.norm.scale = scale;
+        model
+    }
+
+    #[test]
+    fn depth_is_the_expected_ray_distance_in_scene_units_along_the_optical_axis() {
+        let camera = Camera::pinhole(1, 12, 8, 6.0, 6.0, 6.0, 4.0);
+        let pose = Pose::identity();
+        let device = Device::flex();
+        let render = |scale| {
+            let (rgb, depth) =
+                render_frame(&uniform_fog(scale), &camera, &pose, &device, true).unwrap();
+            assert_eq!(rgb.dimensions(), (12, 8));
+            depth.unwrap()
+        };
+        let d = render(0.25);
+        assert!(d.depth.iter().all(Option::is_some), "fog everywhere");
+        // Every ray meets the same fog at the same distance t, so z · |(x, y, 1)| = t / scale
+        // is one number for every pixel: the corner is nearer in z than the centre.
+        let ray_distance = |x: u32, y: u32| {
+            let along = camera
+                .unproject_pinhole(x as f64 + 0.5, y as f64 + 0.5)
+                .norm();
+            d.get(x, y).unwrap() as f64 * along
+        };
+        let centre = ray_distance(6, 4);
+        for (x, y) in [(0, 0), (11, 7), (3, 5)] {
+            let r = ray_distance(x, y);
+            assert!((r - centre).abs() < 1e-4 * centre, "{r} vs {centre}");
+        }
+        assert!(d.get(0, 0).unwrap() < d.get(6, 4).unwrap());
+        // In normalised units the fog's expected distance lies between near and far.
+        let t = centre * 0.25;
+        let cfg = &tiny_model().config;
+        assert!(t > cfg.near as f64 && t < cfg.far as f64, "t = {t}");
+        // Twice the normalisation scale, half the depth in scene units.
+        let half = render(0.5);
+        for (a, b) in d.depth.iter().zip(&half.depth) {
+            let (a, b) = (a.unwrap(), b.unwrap());
+            assert!((a - 2.0 * b).abs() < 1e-4 * a, "{a} vs 2 × {b}");
+        }
+    }
 }

@@ -8,7 +8,12 @@
 //!   computed on the host from the detached bins) must cover the final weights;
 //!   `mean(max(w − w_outer, 0)² / (w + 1e−7))` with `w` detached;
 //! - distortion loss in the spacing coordinate: `Σᵢⱼ wᵢwⱼ|uᵢ − uⱼ| + Σ wᵢ² Δsᵢ / 3`, evaluated in
-//!   O(S) as `2 Σᵢ wᵢ (uᵢ Wᵢ − Uᵢ)` with exclusive cumsums `Wᵢ = Σ_{j<i} wⱼ`, `Uᵢ = Σ_{j<i} wⱼuⱼ`.
+//!   O(S) as `2 Σᵢ wᵢ (uᵢ Wᵢ − Uᵢ)` with exclusive cumsums `Wᵢ = Σ_{j<i} wⱼ`, `Uᵢ = Σ_{j<i} wⱼuⱼ`;
+//! - the expected ray distance of a depth map, on the host from the detached weights: nerfstudio's
+//!   `DepthRenderer(method="expected")`, `Σ wᵢ tᵢ / Σ wᵢ` with tᵢ the interval midpoints, clipped
+//!   to the sampled range. Normalised by Σ wᵢ rather than completed with the far plane, so a ray
+//!   whose weights stop short is not dragged towards 1000 units; the accumulation comes with it
+//!   and the depth map counts a ray with too little of it as no surface.
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
@@ -103,11 +108,62 @@ pub fn distortion(weights: Tensor<2>, bins: &Bins) -> Tensor<1> {
     (inter + intra).mean()
 }
 
+/// Per ray of `bins`: the expected distance `Σ wᵢ tᵢ / Σ wᵢ` (clipped to the ray's first and
+/// last midpoints; the first when Σ wᵢ = 0) and the accumulation `Σ wᵢ`, from `weights`
+/// (`[rays · n]`, host).
+pub fn expected_distance(weights: &[f32], bins: &Bins) -> Vec<(f32, f32)> {
+    let n = bins.n;
+    (0..bins.rays)
+        .map(|r| {
+            let t = &bins.t[r * (n + 1)..(r + 1) * (n + 1)];
+            let w = &weights[r * n..(r + 1) * n];
+            let mids = t.windows(2).map(|e| 0.5 * (e[0] + e[1]));
+            let (acc, wt) = w
+                .iter()
+                .zip(mids)
+                .fold((0.0f32, 0.0f32), |(a, s), (&wi, m)| (a + wi, s + wi * m));
+            let (first, last) = (0.5 * (t[0] + t[1]), 0.5 * (t[n - 1] + t[n]));
+            let d = if acc > 0.0 { wt / acc } else { first };
+            (d.clamp(first, last), acc)
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::compute::tensor_values;
     use rand::{Rng, SeedableRng};
+
+    /// The expected distance and accumulation of one ray through a slab of density `sigma`
+    /// between distances `from` and `to` (nothing elsewhere), sampled as a render samples.
+    fn through_slab(from: f32, to: f32, sigma: f32) -> (f32, f32) {
+        let bins = Bins::uniform::<rand_pcg::Pcg64>(1, 512, 0.05, 1000.0, None);
+        let density: Vec<f32> = bins
+            .t
+            .windows(2)
+            .map(|e| 0.5 * (e[0] + e[1]))
+            .map(|m| if (from..to).contains(&m) { sigma } else { 0.0 })
+            .collect();
+        let w = weights(host2(density, 1, 512, &Device::flex()), &bins.deltas());
+        expected_distance(&tensor_values(w), &bins)[0]
+    }
+
+    #[test]
+    fn expected_distance_finds_a_slab_at_its_front() {
+        // Dense slabs: the weight sits in their first few samples (Δt ≈ 0.016 at t = 2).
+        let (d2, acc2) = through_slab(2.0, 2.5, 100.0);
+        assert!((acc2 - 1.0).abs() < 1e-3, "accumulation {acc2}");
+        assert!((2.0..2.05).contains(&d2), "slab at 2: {d2}");
+        let (d5, _) = through_slab(5.0, 6.0, 100.0);
+        assert!((5.0..5.15).contains(&d5), "slab at 5: {d5}");
+        // A thin haze: little accumulation, the depth still inside the haze.
+        let (dh, acch) = through_slab(3.0, 4.0, 0.2);
+        assert!((0.1..0.25).contains(&acch), "haze accumulation {acch}");
+        assert!((3.0..4.0).contains(&dh), "haze depth {dh}");
+        // Empty space: no accumulation.
+        assert_eq!(through_slab(2.0, 2.5, 0.0).1, 0.0);
+    }
 
     #[test]
     fn weights_and_colour_match_a_direct_loop() {

@@ -1,11 +1,18 @@
 //! Rendering a trained splat model for a scene camera, on the CPU rasteriser or, built with
 //! `--features gpu`, on the GPU kernels the trainer uses (`homer render`, the test views after
 //! `homer train`, the demo's camera path). [`SplatRenderer`] uploads the splats once and renders
-//! every frame from the device copy, so a path of many frames pays the upload once.
+//! every frame from the device copy, so a path of many frames pays the upload once. Depth maps
+//! (`field::gs::depth`) render through the same op, from the device copy or, on the CPU, from a
+//! flex copy made at the first depth frame.
 
+use std::cell::OnceCell;
+
+use crate::field::gs::depth;
 use crate::field::gs::raster::{self, RasterError, RenderCamera};
 use crate::field::gs::splats::Splats;
+use crate::field::gs::tensors::SplatTensors;
 use crate::image::RgbImage;
+use crate::image::depth::DepthMap;
 use crate::scene::{Camera, Pose};
 
 /// Renders `splats` as an image for a scene camera, on the CPU.
@@ -33,7 +40,9 @@ pub struct SplatRenderer<'a> {
     sh_degree: u32,
     /// The device copy when `device` was a GPU.
     #[cfg(feature = "gpu")]
-    on_gpu: Option<crate::field::gs::tensors::SplatTensors>,
+    on_gpu: Option<SplatTensors>,
+    /// The flex copy depth frames render from when there is no device copy.
+    on_cpu: OnceCell<SplatTensors>,
 }
 
 impl<'a> SplatRenderer<'a> {
@@ -42,9 +51,7 @@ impl<'a> SplatRenderer<'a> {
     pub fn new(splats: &'a Splats, sh_degree: u32, device: &burn::tensor::Device) -> Self {
         #[cfg(feature = "gpu")]
         let on_gpu = crate::compute::tensors::is_cube(device)
-            .then(|| {
-                crate::field::gs::tensors::SplatTensors::from_splats(splats, device, false).ok()
-            })
+            .then(|| SplatTensors::from_splats(splats, device, false).ok())
             .flatten();
         #[cfg(not(feature = "gpu"))]
         let _ = device;
@@ -53,6 +60,7 @@ impl<'a> SplatRenderer<'a> {
             sh_degree,
             #[cfg(feature = "gpu")]
             on_gpu,
+            on_cpu: OnceCell::new(),
         }
     }
 
@@ -88,6 +96,24 @@ impl<'a> SplatRenderer<'a> {
             cam_to_world,
             background,
         )
+    }
+
+    /// The alpha-weighted depth map for a scene camera, on the device the frames render on.
+    pub fn render_depth(
+        &self,
+        camera: &Camera,
+        cam_to_world: &Pose,
+    ) -> Result<DepthMap, RasterError> {
+        let rc = RenderCamera::new(camera, cam_to_world)?;
+        #[cfg(feature = "gpu")]
+        if let Some(tensors) = &self.on_gpu {
+            return Ok(depth::render_depth(tensors, &rc));
+        }
+        let tensors = self.on_cpu.get_or_init(|| {
+            SplatTensors::from_splats(self.splats, &burn::tensor::Device::flex(), false)
+                .expect("flex has the splat kernels")
+        });
+        Ok(depth::render_depth(tensors, &rc))
     }
 }
 
@@ -142,5 +168,24 @@ mod tests {
             .count();
         assert!(covered > 2000, "{covered} pixels show splats");
         assert!(largest < 1e-5, "largest difference {largest}");
+        // Depth renders through the same kernels on both devices.
+        let (da, db) = (
+            cpu.render_depth(&camera, &pose).unwrap(),
+            on_gpu.render_depth(&camera, &pose).unwrap(),
+        );
+        let mut both = 0;
+        for (a, b) in da.depth.iter().zip(&db.depth) {
+            if let (Some(a), Some(b)) = (a, b) {
+                both += 1;
+                assert!(
+                    (a - b).abs() < 1e-4 * a,
+                    "depth {a} on the CPU, {b} on the GPU"
+                );
+            }
+        }
+        let surfaces = da.depth.iter().flatten().count();
+        assert!(surfaces > 1500, "{surfaces} pixels with a surface");
+        // Pixels right at the opacity threshold may fall either side of it.
+        assert!(both + 5 >= surfaces, "{both} of {surfaces} agree");
     }
 }
