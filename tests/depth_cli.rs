@@ -261,20 +261,19 @@ fn nerf_training_writes_a_depth_preview_and_render_writes_nerf_depth() {
     let frames = preview["frames"].as_array().unwrap();
     assert_eq!(frames.len(), 1, "one test view's depth");
     let file = frames[0]["file"].as_str().unwrap();
-    let raw = raw16(&out.join("renders/test/depth").join(file));
+    let raw = raw16(&out.join("renders/depth").join(file));
     assert_eq!(raw.dimensions(), (48, 36));
     assert!(raw.pixels().any(|p| p.0[0] > 0), "some surface");
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(
-        html.contains("Depth files: depth/"),
-        "the report shows the depth"
+        html.contains("Depth files: renders/depth/") && html.contains("× 1000 in"),
+        "the report shows the depth and its scale"
     );
-    // The held-out renders are still exactly the test views (scored, no depth among them).
-    let pngs = std::fs::read_dir(out.join("renders/test"))
-        .unwrap()
-        .filter(|e| e.as_ref().unwrap().path().is_file())
-        .count();
-    assert_eq!(pngs, 2);
+    // The held-out renders' folder holds exactly the scored renders, the depth beside it.
+    assert_eq!(
+        std::fs::read_dir(out.join("renders/test")).unwrap().count(),
+        2
+    );
 
     let frames_dir = dir.path().join("frames");
     ok(&[

@@ -225,7 +225,12 @@ fn demo_page(
         ));
     }
     super::pages::test_grid(&mut page, &tests)?;
-    super::pages::depth_grid(&mut page, &gs_dir.join("renders").join("test"))?;
+    super::pages::depth_grid(
+        &mut page,
+        &gs_dir.join("renders"),
+        &gs_dir.join("renders").join("test"),
+        "gs/renders/depth",
+    )?;
     super::pages::path_animation(&mut page, &gs_dir.join("renders").join("path"))?;
     super::pages::finish(page, record)
 }

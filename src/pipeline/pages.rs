@@ -157,11 +157,16 @@ pub fn test_grid(
     Ok(())
 }
 
-/// The depth previews a render folder holds (`render::depth`: `DIR/depth/`), each beside its
-/// colour frame when that was rendered too, and a line on what the 16-bit files hold. Nothing
-/// when the folder has no depth record.
-pub fn depth_grid(page: &mut Report, render_dir: &Path) -> Result<usize, PipelineError> {
-    let dir = render_dir.join(depth::DIR);
+/// The depth previews under `depth_root/depth/` (`render::depth`), each beside its colour frame
+/// in `frames_dir` when there is one, and a line on what the 16-bit files hold, naming their
+/// folder as `shown_as` (relative to the page). Nothing when there is no depth record.
+pub fn depth_grid(
+    page: &mut Report,
+    depth_root: &Path,
+    frames_dir: &Path,
+    shown_as: &str,
+) -> Result<usize, PipelineError> {
+    let dir = depth_root.join(depth::DIR);
     let record_path = dir.join(depth::RECORD);
     let Ok(text) = std::fs::read_to_string(&record_path) else {
         return Ok(0);
@@ -175,7 +180,7 @@ pub fn depth_grid(page: &mut Report, render_dir: &Path) -> Result<usize, Pipelin
             continue;
         };
         let preview = crate::image::load_rgb(&dir.join(preview))?;
-        let render = crate::image::load_rgb(&render_dir.join(file)).ok();
+        let render = crate::image::load_rgb(&frames_dir.join(file)).ok();
         let stem = Path::new(file)
             .file_stem()
             .map_or(file.into(), |s| s.to_string_lossy());
@@ -198,11 +203,10 @@ pub fn depth_grid(page: &mut Report, render_dir: &Path) -> Result<usize, Pipelin
             format!(" The preview maps {n:.3} to {f:.3} scene units (2nd to 98th percentile).")
         });
     page.text(&format!(
-        "Depth files: {}/<view>.png, 16-bit grey, value = depth × {} in the scene's units, 0 = \
-         no surface (accumulated opacity below {}). Depth: {}.{range}",
-        depth::DIR,
-        record["scale"],
-        record["min_alpha"],
+        "Depth files: {shown_as}/<view>.png, 16-bit grey, value = depth × {} in the scene's \
+         units, 0 = no surface (accumulated opacity below {}). Depth: {}.{range}",
+        record["scale"].as_f64().unwrap_or(f64::NAN),
+        record["min_alpha"].as_f64().unwrap_or(f64::NAN),
         record["method"].as_str().unwrap_or("?"),
     ));
     Ok(shown)
@@ -265,7 +269,7 @@ pub fn train_page(
         views.push((v.name.clone(), render, v.image.clone(), mask));
     }
     test_grid(&mut page, &views)?;
-    depth_grid(&mut page, render_dir)?;
+    depth_grid(&mut page, &out.join("renders"), render_dir, "renders/depth")?;
     path_animation(&mut page, &out.join("renders").join("path"))?;
     finish(page, record)
 }

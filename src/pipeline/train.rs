@@ -1,9 +1,10 @@
 //! Training as a pipeline stage, for both backends: the scene's training views (with ignore masks
 //! when asked), the points a splat run starts from, the removal of prompted objects in memory,
 //! the trainer on the chosen device, the held-out views rendered and scored, and every output
-//! written (`model.ply` and `model.spz`, or `model`, `renders/test/` with one view's depth map in
-//! `renders/test/depth/` for the report, `metrics.json`, `run.json`, `report.html`,
-//! `checkpoint.bin`). `homer train` and `homer demo` call [`train`]; the two backends differ only
+//! written (`model.ply` and `model.spz`, or `model`, `renders/test/`, one test view's depth map in
+//! `renders/depth/` for the report, `metrics.json`, `run.json`, `report.html`, `checkpoint.bin`).
+//! The depth sits beside `renders/test/`, not in it, so that folder holds exactly the scored
+//! renders. `homer train` and `homer demo` call [`train`]; the two backends differ only
 //! in their trainer, model file and metrics, so the rest is written once.
 
 use std::path::{Path, PathBuf};
@@ -126,7 +127,8 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
             &render_dir,
         )
     })?;
-    // One held-out view's depth for the report: a single frame, cheap beside the test renders.
+    // One held-out view's depth for the report: a single frame, cheap beside the test renders,
+    // into renders/depth/.
     if let Some(first) = test_jobs(&test_views).into_iter().next() {
         let depth_only = RenderOutputs {
             outputs: crate::render::outputs::Outputs::DEPTH,
@@ -137,7 +139,7 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
                 &model,
                 &[first],
                 config.gs.background,
-                &render_dir,
+                &request.out.join("renders"),
                 &depth_only,
             )
         })?;
