@@ -237,6 +237,29 @@ mod tests {
         assert!(load::<Root>(None, &["nonsense".into()]).is_err());
     }
 
+    /// `configs/default.toml` says it holds the built-in defaults: for the trainers' mask
+    /// losses it must (a preset that silently switched the loss would change every run).
+    #[test]
+    fn the_default_preset_spells_out_the_mask_losses() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/default.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains("[gs.mask_lpips]") && text.contains("[nerf.mask_lpips]"));
+        let preset: Config = load(Some(&path), &[]).unwrap();
+        let built_in = Config::default();
+        assert_eq!(preset.gs.mask_loss, built_in.gs.mask_loss);
+        assert_eq!(preset.gs.mask_lpips, built_in.gs.mask_lpips);
+        assert_eq!(preset.nerf.mask_loss, built_in.nerf.mask_loss);
+        assert_eq!(preset.nerf.mask_lpips, built_in.nerf.mask_lpips);
+        assert_eq!(preset.nerf.mask_lpips_every, built_in.nerf.mask_lpips_every);
+        let set: Config = load(
+            Some(&path),
+            &["gs.mask_loss=l1+lpips".into(), "gs.mask_lpips.weight=0.3".into()],
+        )
+        .unwrap();
+        assert_eq!(set.gs.mask_loss, crate::eval::lpips_loss::MaskLoss::L1Lpips);
+        assert_eq!(set.gs.mask_lpips.weight, 0.3);
+    }
+
     #[test]
     fn shipped_configs_parse() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
