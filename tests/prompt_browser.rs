@@ -22,39 +22,9 @@ use homer::image::Mask;
 use homer::scene::Split;
 use prompt_util::{PromptProcess, get, q};
 
-/// What the browser test needs, or why it cannot run.
-fn tools() -> Result<(PathBuf, PathBuf), String> {
-    let chromium = PathBuf::from(
-        std::env::var("HOMER_CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into()),
-    );
-    if !chromium.is_file() {
-        return Err(format!(
-            "{} not found (apt-get install chromium)",
-            chromium.display()
-        ));
-    }
-    let node = Command::new("node").arg("--version").output();
-    if !node.is_ok_and(|o| o.status.success()) {
-        return Err("node not found (apt-get install nodejs npm)".into());
-    }
-    let playwright = std::env::var("HOMER_PLAYWRIGHT_CORE")
-        .map(PathBuf::from)
-        .unwrap_or_else(|_| {
-            Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join(".cache/playwright/node_modules/playwright-core")
-        });
-    if !playwright.join("package.json").is_file() {
-        return Err(format!(
-            "playwright-core not found at {} (scripts/fetch_playwright.sh)",
-            playwright.display()
-        ));
-    }
-    Ok((chromium, playwright))
-}
-
 #[test]
 fn page_marks_propagates_and_saves_in_chromium() {
-    let (chromium, playwright) = match tools() {
+    let (chromium, playwright) = match prompt_util::browser_tools() {
         Ok(t) => t,
         Err(why) if std::env::var("HOMER_REQUIRE_BROWSER").as_deref() == Ok("1") => {
             panic!("HOMER_REQUIRE_BROWSER=1 but the browser test cannot run: {why}")

@@ -17,6 +17,7 @@ mod remove;
 mod render;
 mod synth;
 mod train;
+mod view;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -90,6 +91,8 @@ enum Command {
     Remove(remove::RemoveArgs),
     /// Mark the objects on a view in the browser, see the masks, propagate and remove them.
     Prompt(prompt::PromptArgs),
+    /// Show a trained model in 3D in the browser, with the scene's photographs to compare.
+    View(view::ViewArgs),
     /// Train a radiance field on a scene's training views and score its held-out views.
     Train(train::TrainArgs),
     /// Render a trained model at a scene's test poses or along a camera path.
@@ -112,6 +115,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Masks(args) => masks::run(&cli.common, args),
         Command::Remove(args) => remove::run(&cli.common, args),
         Command::Prompt(args) => prompt::run(&cli.common, args),
+        Command::View(args) => view::run(&cli.common, args),
         Command::Train(args) => train::run(&cli.common, args),
         Command::Render(args) => render::run(&cli.common, args),
         Command::Eval(args) => eval::run(&cli.common, args),

@@ -15,6 +15,10 @@
 //! a second is answered 408 and its thread freed, so slow clients cannot hold every slot);
 //! bodies over the server's limit are answered 413 before they are read; a client that goes
 //! away mid-reply only ends its own thread.
+//!
+//! Both pages (`homer prompt`, `homer view`) are served through this module: [`serve`] runs the
+//! accept loop, [`answer`] turns a route's result into a reply (a panicking handler becomes a 500)
+//! and [`Hosts`] is the DNS-rebinding guard, so the two servers follow the same rules.
 
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
@@ -49,6 +53,78 @@ impl Request {
             .find(|(k, _)| k.eq_ignore_ascii_case(name))
             .map(|(_, v)| v.as_str())
     }
+}
+
+/// Host names a page may be reached by: the bound address (and `localhost:PORT` on the loopback).
+/// A page on another site that resolves its own name to 127.0.0.1 sends its own name as `Host`,
+/// so checking it keeps such pages out (DNS rebinding). Empty, any host passes: a server bound to
+/// all interfaces cannot know every name it is reached by.
+pub struct Hosts(Vec<String>);
+
+impl Hosts {
+    pub fn for_addr(addr: SocketAddr) -> Self {
+        if addr.ip().is_unspecified() {
+            return Self(Vec::new());
+        }
+        let mut h = vec![format!("{addr}")];
+        if addr.ip().is_loopback() {
+            h.push(format!("localhost:{}", addr.port()));
+        }
+        Self(h)
+    }
+
+    /// 403 for a `Host` header that names another address, 400 for none.
+    pub fn check(&self, request: &Request) -> Result<(), ApiError> {
+        if self.0.is_empty() {
+            return Ok(());
+        }
+        match request.header("Host").map(str::to_ascii_lowercase) {
+            Some(h) if self.0.contains(&h) => Ok(()),
+            Some(h) => Err(ApiError::new(
+                403,
+                format!("Host `{h}` is not this server's address ({})", self.0[0]),
+            )),
+            None => Err(ApiError::bad_request("missing Host header")),
+        }
+    }
+}
+
+/// Runs `route` for `request` and turns its outcome into a reply: an error becomes its status and
+/// `{"error": message}`, a panic a 500 (the server goes on); 5xx are logged as warnings.
+pub fn answer(request: &Request, route: impl FnOnce(&Request) -> Result<Reply, ApiError>) -> Reply {
+    let start = Instant::now();
+    let reply = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| route(request)))
+        .unwrap_or_else(|_| Err(ApiError::internal("internal error (see the server's log)")));
+    let (method, url) = (&request.method, &request.target);
+    let reply = match reply {
+        Ok(r) => r,
+        Err(e) => {
+            if e.status >= 500 {
+                tracing::warn!("{method} {url}: {}", e.message);
+            } else {
+                tracing::debug!("{method} {url}: {}", e.message);
+            }
+            Reply::error(&e)
+        }
+    };
+    tracing::debug!(
+        "{method} {url} → {} in {:.1} ms",
+        reply.status,
+        start.elapsed().as_secs_f64() * 1e3
+    );
+    reply
+}
+
+/// Serves `handle` on `bound` until `stop` is set, inside a thread scope of its own (for a server
+/// with no other threads; `homer prompt`'s, with its job thread, calls [`accept_loop`] itself).
+pub fn serve<H>(bound: &Bound, max_body: usize, deadline: Duration, stop: &AtomicBool, handle: &H)
+where
+    H: Fn(Request) -> Reply + Sync,
+{
+    let live = AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        accept_loop(scope, bound, max_body, deadline, stop, &live, handle);
+    });
 }
 
 /// A bound listening socket.

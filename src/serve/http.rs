@@ -174,7 +174,8 @@ pub fn resolve_under(root: &Path, rel: &str) -> Result<PathBuf, ApiError> {
     Ok(full)
 }
 
-/// Content type by file extension, for files served from the output folder.
+/// Content type by file extension, for files served from a folder (module scripts need a
+/// JavaScript type: the server says `nosniff`).
 pub fn content_type(path: &Path) -> &'static str {
     match path
         .extension()
@@ -184,7 +185,12 @@ pub fn content_type(path: &Path) -> &'static str {
     {
         Some("png") => "image/png",
         Some("jpg" | "jpeg") => "image/jpeg",
-        Some("json") => "application/json",
+        Some("json" | "map") => "application/json",
+        Some("js" | "mjs") => "text/javascript; charset=utf-8",
+        Some("css") => "text/css; charset=utf-8",
+        Some("html") => "text/html; charset=utf-8",
+        Some("wasm") => "application/wasm",
+        Some("mp4") => "video/mp4",
         Some("txt" | "log") => "text/plain; charset=utf-8",
         Some("ply") => "application/octet-stream",
         _ => "application/octet-stream",

@@ -24,6 +24,8 @@
 //!   "busy". `scripts/load_prompt_server.sh` measures it.
 //!
 //! The page (`assets/`) is plain HTML, CSS and JavaScript compiled into the binary.
+//!
+//! `homer view`'s page (`view`) is served by the same connection code (`conn`).
 
 mod assets;
 mod cache;
@@ -35,6 +37,7 @@ mod jobs;
 mod remove;
 mod routes;
 mod state;
+pub mod view;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize};

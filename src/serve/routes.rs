@@ -33,29 +33,7 @@ use crate::homm::Prompts;
 
 /// Answers one request; never panics (a handler's panic becomes a 500).
 pub fn answer<'s>(state: &'s State<'_>, jobs: &Sender<JobRequest<'s>>, request: Request) -> Reply {
-    let start = std::time::Instant::now();
-    let reply = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        route(state, jobs, &request)
-    }))
-    .unwrap_or_else(|_| Err(ApiError::internal("internal error (see the server's log)")));
-    let (method, url) = (&request.method, &request.target);
-    let reply = match reply {
-        Ok(r) => r,
-        Err(e) => {
-            if e.status >= 500 {
-                tracing::warn!("{method} {url}: {}", e.message);
-            } else {
-                tracing::debug!("{method} {url}: {}", e.message);
-            }
-            Reply::error(&e)
-        }
-    };
-    tracing::debug!(
-        "{method} {url} → {} in {:.1} ms",
-        reply.status,
-        start.elapsed().as_secs_f64() * 1e3
-    );
-    reply
+    super::conn::answer(&request, |r| route(state, jobs, r))
 }
 
 fn route<'s>(
@@ -63,7 +41,7 @@ fn route<'s>(
     jobs: &Sender<JobRequest<'s>>,
     request: &Request,
 ) -> Result<Reply, ApiError> {
-    check_host(state, request)?;
+    state.hosts.check(request)?;
     let target = Target::parse(&request.target)?;
     let get = request.method == "GET";
     let post = request.method == "POST";
@@ -242,24 +220,6 @@ fn route<'s>(
 
 fn method_not_allowed(path: &str, allowed: &str) -> ApiError {
     ApiError::new(405, format!("{path} answers {allowed} only"))
-}
-
-fn check_host(state: &State<'_>, request: &Request) -> Result<(), ApiError> {
-    if state.hosts.is_empty() {
-        return Ok(());
-    }
-    let host = request.header("Host").map(str::to_ascii_lowercase);
-    match host {
-        Some(h) if state.hosts.contains(&h) => Ok(()),
-        Some(h) => Err(ApiError::new(
-            403,
-            format!(
-                "Host `{h}` is not this server's address ({})",
-                state.hosts[0]
-            ),
-        )),
-        None => Err(ApiError::bad_request("missing Host header")),
-    }
 }
 
 fn scene(state: &State<'_>) -> Reply {

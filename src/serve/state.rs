@@ -48,8 +48,8 @@ pub struct State<'a> {
     thumbs: Vec<OnceLock<Vec<u8>>>,
     /// The prompt file the page starts from: the one loaded at start, then the last saved.
     current: std::sync::Mutex<Option<Prompts>>,
-    /// Host names the page may be reached by (DNS-rebinding guard); empty: any.
-    pub hosts: Vec<String>,
+    /// Host names the page may be reached by (DNS-rebinding guard).
+    pub hosts: super::conn::Hosts,
     /// Overlay segmentations running at once (one per core) and waiting (four per core).
     segmenting: super::gate::Gate,
 }
@@ -61,16 +61,7 @@ impl<'a> State<'a> {
         options: &ServeOptions,
         addr: std::net::SocketAddr,
     ) -> Self {
-        let hosts = if addr.ip().is_unspecified() {
-            Vec::new()
-        } else {
-            let port = addr.port();
-            let mut h = vec![format!("{addr}")];
-            if addr.ip().is_loopback() {
-                h.push(format!("localhost:{port}"));
-            }
-            h
-        };
+        let hosts = super::conn::Hosts::for_addr(addr);
         Self {
             ws,
             models,

@@ -1,11 +1,12 @@
-//! Shared by the `homer prompt` tests: a generated scene on disk and a minimal HTTP/1.1 client
+//! Shared by the `homer prompt` and `homer view` tests: a generated scene on disk and a minimal HTTP/1.1 client
 //! (raw requests, so a test can send what a browser would normalise away, such as `/out/../x`).
 
 #![allow(dead_code)]
 
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use homer::homm::{ObjectPrompt, Prompts};
@@ -175,9 +176,15 @@ pub struct PromptProcess {
 impl PromptProcess {
     /// Starts `homer prompt ARGS --port 0` and waits for the address it prints.
     pub fn start(args: &[&std::ffi::OsStr], log: &Path) -> Self {
+        Self::start_command("prompt", args, log)
+    }
+
+    /// Starts `homer COMMAND ARGS --port 0` (a command serving a page: prompt, view) and waits
+    /// for the address it prints.
+    pub fn start_command(command: &str, args: &[&std::ffi::OsStr], log: &Path) -> Self {
         use std::io::BufRead;
         let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_homer"))
-            .arg("prompt")
+            .arg(command)
             .args(args)
             .args(["--port", "0"])
             .stdout(std::process::Stdio::piped())
@@ -196,7 +203,7 @@ impl PromptProcess {
                 _ => {
                     let _ = child.kill();
                     panic!(
-                        "homer prompt printed no address; its log:\n{}",
+                        "homer {command} printed no address; its log:\n{}",
                         std::fs::read_to_string(log).unwrap_or_default()
                     );
                 }
@@ -228,4 +235,34 @@ impl Drop for PromptProcess {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
+}
+
+/// What the browser tests need (Chromium, node, playwright-core), or why they cannot run.
+pub fn browser_tools() -> Result<(PathBuf, PathBuf), String> {
+    let chromium = PathBuf::from(
+        std::env::var("HOMER_CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into()),
+    );
+    if !chromium.is_file() {
+        return Err(format!(
+            "{} not found (apt-get install chromium)",
+            chromium.display()
+        ));
+    }
+    let node = Command::new("node").arg("--version").output();
+    if !node.is_ok_and(|o| o.status.success()) {
+        return Err("node not found (apt-get install nodejs npm)".into());
+    }
+    let playwright = std::env::var("HOMER_PLAYWRIGHT_CORE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| {
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join(".cache/playwright/node_modules/playwright-core")
+        });
+    if !playwright.join("package.json").is_file() {
+        return Err(format!(
+            "playwright-core not found at {} (scripts/fetch_playwright.sh)",
+            playwright.display()
+        ));
+    }
+    Ok((chromium, playwright))
 }
