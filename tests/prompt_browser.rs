@@ -181,6 +181,12 @@ fn page_marks_propagates_and_saves_in_chromium() {
             .starts_with("/out/inpainted/")
     );
     assert!(out.join("report.json").is_file() && out.join("inpainted").is_dir());
+    // No model was trained: the page says how to train on the removal and open `homer view`.
+    let next = seen["next_3d"].as_str().unwrap_or_default();
+    assert!(
+        next.contains("homer train") && next.contains("homer view") && next.contains("--prompts"),
+        "{seen}"
+    );
 
     // The saved prompt file: the drawn box and point, in image pixels, the keep point undone.
     let saved = Prompts::load(&out.join("prompts.json")).unwrap();

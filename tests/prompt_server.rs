@@ -71,6 +71,8 @@ impl Remover for TestRemover {
         Ok(RemoveOutcome {
             inpainted,
             report: Some("report.json".into()),
+            // As a removal that trained would say (the page shows the `homer view` command).
+            model: Some(Path::new("train").join("model.spz")),
             message: format!("{} views", names.len()),
         })
     }
@@ -575,6 +577,16 @@ fn jobs_run_off_the_request_threads_one_at_a_time() {
     assert_eq!(job["state"], "done", "{job}");
     let result = &job["result"];
     assert_eq!(result["report"], "report.json");
+    assert_eq!(result["model"], "train/model.spz");
+    let view = result["view_command"].as_str().unwrap();
+    let model = r.out.join("train/model.spz");
+    assert!(
+        view.starts_with("homer view ")
+            && view.contains(model.to_str().unwrap())
+            && view.contains(" --scene "),
+        "{view}"
+    );
+    assert!(result["train_command"].is_null());
     let first = &result["inpainted"][0];
     let after = get(a, &format!("/out/{}", first["path"].as_str().unwrap()));
     assert_eq!(

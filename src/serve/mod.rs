@@ -208,6 +208,9 @@ pub struct RemoveOutcome {
     /// `(view name, inpainted image path relative to the output folder)`.
     pub inpainted: Vec<(String, PathBuf)>,
     pub report: Option<PathBuf>,
+    /// A model trained on the inpainted views, when the removal trained one (relative to the
+    /// output folder): the page then shows the `homer view` command for it.
+    pub model: Option<PathBuf>,
     /// One line for the page (what the command would have printed).
     pub message: String,
 }

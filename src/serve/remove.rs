@@ -46,6 +46,8 @@ impl Remover for PipelineRemover {
         Ok(RemoveOutcome {
             inpainted,
             report: Some(PathBuf::from("report.json")),
+            // `homer remove` trains nothing; the page suggests `homer train --prompts`.
+            model: None,
             message: format!(
                 "{} views → {} (masks {:.1} s, inpainting {:.1} s)",
                 names.len(),

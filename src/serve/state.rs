@@ -233,12 +233,25 @@ impl<'a> State<'a> {
                 progress,
             )
             .map_err(|e| error_chain(e.as_ref()))?;
+        // What to run next to see the empty scene in 3D: the trained model in `homer view`, or
+        // the training that makes one (from the prompt file Save writes).
+        let (out, scene) = (&self.ws.out_dir, &self.ws.scene_dir);
+        let view_command = outcome
+            .model
+            .as_ref()
+            .map(|m| super::view::view_command(&out.join(m), scene));
+        let train_command = outcome.model.is_none().then(|| {
+            super::view::train_then_view_commands(scene, &out.join(super::PROMPT_FILE), out)
+        });
         Ok(serde_json::json!({
             "inpainted": outcome.inpainted.iter().map(|(v, p)| {
                 serde_json::json!({"view": v, "path": p.to_string_lossy()})
             }).collect::<Vec<_>>(),
             "report": outcome.report.map(|p| p.to_string_lossy().into_owned()),
             "message": outcome.message,
+            "model": outcome.model.map(|p| p.to_string_lossy().into_owned()),
+            "view_command": view_command,
+            "train_command": train_command,
         }))
     }
 

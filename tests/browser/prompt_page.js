@@ -166,6 +166,7 @@ async function main() {
     result.after_src = await page.getAttribute("#after", "src");
     result.report_href = await page.getAttribute("#report-link", "href");
     result.status_after_remove = await page.textContent("#status");
+    result.next_3d = await page.$eval("#next-3d", (p) => (p.hidden ? null : p.textContent));
 
     await page.screenshot({ path: screenshot, fullPage: true });
   } finally {

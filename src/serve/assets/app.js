@@ -478,6 +478,15 @@ function showRemoval(result) {
   if (S.view && S.compareViews.has(S.view)) sel.value = S.view;
   const link = $("report-link");
   if (result.report) { link.href = `/out/${result.report}`; link.hidden = false; } else { link.hidden = true; }
+  // The empty scene in 3D: `homer view` on the trained model, or the training that makes one.
+  const next = result.view_command || result.train_command;
+  $("next-3d").hidden = !next;
+  if (next) {
+    $("next-3d-what").textContent = result.view_command
+      ? "See the trained result in 3D (before/after against the photographs):"
+      : "To see the empty scene in 3D, Save, then train on the removal and open the viewer:";
+    $("next-3d-command").textContent = next;
+  }
   $("compare").hidden = false;
   showCompare();
 }

@@ -394,6 +394,42 @@ fn overview_camera(means: &[[f32; 3]]) -> ViewCamera {
     cam
 }
 
+/// The `homer view` command for `model` with `scene`'s photographs, as a person would paste it
+/// into a shell (what `homer prompt`'s page shows after a removal that trained a model).
+pub fn view_command(model: &Path, scene: &Path) -> String {
+    format!(
+        "homer view {} --scene {}",
+        shell_word(model),
+        shell_word(scene)
+    )
+}
+
+/// The commands that train on a removal made from `prompts` and then view it: what the prompt
+/// page suggests after a removal without training.
+pub fn train_then_view_commands(scene: &Path, prompts: &Path, out: &Path) -> String {
+    let train = out.join("train");
+    format!(
+        "homer train --scene {} --prompts {} --out {} && {}",
+        shell_word(scene),
+        shell_word(prompts),
+        shell_word(&train),
+        view_command(&train.join("model.spz"), scene)
+    )
+}
+
+/// A path as one POSIX shell word: as it is when it is plain, else in single quotes.
+fn shell_word(path: &Path) -> String {
+    let s = path.to_string_lossy();
+    let plain = !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_-./+:@%=,".contains(c));
+    if plain {
+        s.into_owned()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
 /// Serves the page until `stop` is set (blocks).
 pub fn serve(listener: &Listener, site: &ViewSite, options: &ServeOptions, stop: &AtomicBool) {
     let hosts = super::conn::Hosts::for_addr(listener.local_addr());
@@ -421,7 +457,7 @@ mod tests {
     fn three_cameras_look_down_minus_z_with_image_up_as_y() {
         // A homer camera at (1, 2, 3) looking at the origin, image up along world +z.
         let eye = Point3::new(1.0, 2.0, 3.0);
-        let pose = Pose::look_at(eye, Point3::origin(), Vector3::new(0.0, 0.0, -1.0));
+        let pose = Pose::look_at(eye, Point3::origin(), Vector3::new(0.0, 0.0, 1.0));
         let m = three_camera(&pose);
         // three.js: the camera's local −z is where it looks, local +y is the image's up.
         let ahead = apply(&m, [0.0, 0.0, -1.0]);
@@ -466,6 +502,22 @@ mod tests {
         assert_eq!([c.matrix[4], c.matrix[5], c.matrix[6]], [0.0, -1.0, 0.0]);
         let over = overview_camera(&means[..3]);
         assert!(over.center[2] < -1.0 && over.forward[2] > 0.99);
+    }
+
+    #[test]
+    fn commands_quote_what_a_shell_would_split() {
+        assert_eq!(
+            view_command(Path::new("out/train/model.spz"), Path::new("data/my scene")),
+            "homer view out/train/model.spz --scene 'data/my scene'"
+        );
+        assert_eq!(shell_word(Path::new("it's")), "'it'\\''s'");
+        let both =
+            train_then_view_commands(Path::new("s"), Path::new("o/prompts.json"), Path::new("o"));
+        assert_eq!(
+            both,
+            "homer train --scene s --prompts o/prompts.json --out o/train && \
+             homer view o/train/model.spz --scene s"
+        );
     }
 
     #[test]
