@@ -6,7 +6,8 @@ scripts/setup.sh
 source scripts/env.sh
 # The ONNX tests must run here, not skip: set-up fetched the runtime.
 export HOMER_REQUIRE_ORT=1
-# The browser test of `homer prompt` must run, not skip: .ci/run installs chromium, set-up playwright-core.
+# The browser tests (`homer prompt`, `homer view`) must run, not skip: .ci/run installs chromium, set-up
+# playwright-core and the viewer's renderer (scripts/fetch_viewer.sh).
 export HOMER_REQUIRE_BROWSER=1
 # Likewise the LPIPS/FID reference tests: set-up fetched their weights.
 export HOMER_REQUIRE_METRIC_WEIGHTS=1
