@@ -63,6 +63,7 @@ async function main() {
     controls.update();
     state.pose = k;
     if (state.photo) showPhoto();
+    if (state.wake) state.wake();
   };
 
   // Nearest training pose to the camera: centre distance in units of that pose's focus, plus how
@@ -122,7 +123,7 @@ async function main() {
     else if (k === "r") goTo(info.start);
     else keys.add(k);
   });
-  window.addEventListener("keyup", (e) => keys.delete(e.key.toLowerCase()));
+  window.addEventListener("keyup", (e) => { keys.delete(e.key.toLowerCase()); if (state.wake) state.wake(); });
   const fly = (dt) => {
     if (!keys.size) return;
     const f = new THREE.Vector3(); camera.getWorldDirection(f);
@@ -140,10 +141,19 @@ async function main() {
   const mesh = new SplatMesh({ url: info.model.url });
   scene.add(mesh);
   goTo(info.start);
+  // Frames are drawn while something moves and for a while after (Spark's sort of the splats for
+  // a new viewpoint arrives a few frames later), not for ever: with WebGL on the CPU (SwiftShader)
+  // an idle page drawing 60 frames a second would take the machine.
   let last = performance.now();
+  let activeUntil = Infinity;
+  const wake = () => { activeUntil = Math.max(activeUntil === Infinity ? 0 : activeUntil, performance.now() + 1500); };
+  state.wake = wake;
+  controls.addEventListener("change", wake);
+  new ResizeObserver(wake).observe($("stage"));
   renderer.setAnimationLoop((now) => {
     fly(Math.min(0.1, (now - last) / 1000)); last = now;
     controls.update();
+    if (now > activeUntil && !keys.size) return;
     renderer.render(scene, camera);
     state.frames += 1;
   });
@@ -158,6 +168,7 @@ async function main() {
     await new Promise((r) => setTimeout(r, 50));
   }
   state.firstFrameMs = performance.now();
+  activeUntil = performance.now() + 1500;
   status(`loaded in ${(state.firstFrameMs / 1000).toFixed(2)} s (model ${(state.loadMs / 1000).toFixed(2)} s), starting at ${start.name}`);
   document.body.dataset.ready = "1";
 }
