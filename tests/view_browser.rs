@@ -5,6 +5,8 @@
 //! black background), that the toggle changed what is shown to the photograph of the start view,
 //! that toggling back shows the render again, and that every request went to the homer server
 //! (nothing from the network); it prints the load time (page open → first frame with splats).
+//! Then the same model's `model.ply` must draw too, and a NeRF model without its path video must
+//! show the command that makes one.
 //!
 //! Needs node, /usr/bin/chromium, playwright-core in .cache/playwright and the renderer in
 //! .cache/viewer (scripts/setup.sh); without them it skips with a message, or fails where
@@ -18,6 +20,36 @@ use std::process::Command;
 
 use prompt_util::PromptProcess;
 
+/// Runs tests/browser/view_page.js on `url` in `mode` and returns what it printed.
+fn drive(
+    url: &str,
+    shots: &str,
+    mode: &str,
+    tools: &(std::path::PathBuf, std::path::PathBuf),
+    log: &str,
+) -> serde_json::Value {
+    let (chromium, playwright) = tools;
+    let page = Command::new("node")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/browser/view_page.js"))
+        .args([url, shots, mode])
+        .env("PLAYWRIGHT_CORE", playwright)
+        .env("CHROMIUM", chromium)
+        .output()
+        .unwrap();
+    assert!(
+        page.status.success(),
+        "the page script failed:\n{}\nserver log:\n{log}",
+        String::from_utf8_lossy(&page.stderr),
+    );
+    serde_json::from_slice(
+        page.stdout
+            .split(|&b| b == b'\n')
+            .rfind(|l| l.starts_with(b"{"))
+            .expect("the script prints its result"),
+    )
+    .unwrap()
+}
+
 #[test]
 fn page_draws_the_splats_and_toggles_to_the_photograph_in_chromium() {
     let viewer = Path::new(env!("CARGO_MANIFEST_DIR")).join(".cache/viewer");
@@ -26,7 +58,7 @@ fn page_draws_the_splats_and_toggles_to_the_photograph_in_chromium() {
             .map(|_| t)
             .map_err(|e| e.to_string())
     });
-    let (chromium, playwright) = match tools {
+    let tools = match tools {
         Ok(t) => t,
         Err(why) if std::env::var("HOMER_REQUIRE_BROWSER").as_deref() == Ok("1") => {
             panic!("HOMER_REQUIRE_BROWSER=1 but the viewer's browser test cannot run: {why}")
@@ -75,27 +107,7 @@ fn page_draws_the_splats_and_toggles_to_the_photograph_in_chromium() {
     );
     let shots = std::env::var("HOMER_VIEW_SCREENSHOTS")
         .unwrap_or_else(|_| dir.path().join("view-").to_string_lossy().into_owned());
-    let page = Command::new("node")
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/browser/view_page.js"))
-        .arg(&server.url)
-        .arg(&shots)
-        .env("PLAYWRIGHT_CORE", &playwright)
-        .env("CHROMIUM", &chromium)
-        .output()
-        .unwrap();
-    assert!(
-        page.status.success(),
-        "the page script failed:\n{}\nserver log:\n{}",
-        String::from_utf8_lossy(&page.stderr),
-        server.log_text()
-    );
-    let seen: serde_json::Value = serde_json::from_slice(
-        page.stdout
-            .split(|&b| b == b'\n')
-            .rfind(|l| l.starts_with(b"{"))
-            .expect("the script prints its result"),
-    )
-    .unwrap();
+    let seen = drive(&server.url, &shots, "full", &tools, &server.log_text());
     eprintln!(
         "homer view in headless Chromium (SwiftShader): page open → first frame with splats {} ms \
          (the page's own clock: {:.0} ms, model loaded {:.0} ms after the script started)",
@@ -145,4 +157,60 @@ fn page_draws_the_splats_and_toggles_to_the_photograph_in_chromium() {
         seen["status_photo"].as_str().unwrap().contains(name),
         "{seen}"
     );
+    drop(server);
+
+    // homer's lossless model.ply draws too (Spark reads the PLY as homer writes it).
+    let ply = PromptProcess::start_command(
+        "view",
+        &[
+            train.join("model.ply").as_os_str(),
+            OsStr::new("--scene"),
+            scene.as_os_str(),
+            OsStr::new("--assets"),
+            viewer.as_os_str(),
+        ],
+        &dir.path().join("ply.log"),
+    );
+    let seen = drive(
+        &ply.url,
+        &format!("{shots}ply-"),
+        "load",
+        &tools,
+        &ply.log_text(),
+    );
+    assert!(
+        seen["failed"].is_null() && seen["errors"].as_array().unwrap().is_empty(),
+        "{seen}"
+    );
+    let lit = seen["canvas"]["lit"].as_f64().unwrap() / seen["canvas"]["total"].as_f64().unwrap();
+    assert!(
+        lit > 0.5,
+        "model.ply: only {lit:.3} of the canvas lit: {seen}"
+    );
+    eprintln!("model.ply: first frame with splats {} ms", seen["load_ms"]);
+    drop(ply);
+
+    // A NeRF model without its path video: the page says which command makes it.
+    let nerf = dir.path().join("nerf");
+    std::fs::create_dir_all(&nerf).unwrap();
+    let mut bytes = homer::field::nerf::model::MAGIC.to_vec();
+    bytes.extend_from_slice(&[0u8; 64]);
+    std::fs::write(nerf.join("model"), bytes).unwrap();
+    let server = PromptProcess::start_command(
+        "view",
+        &[
+            nerf.join("model").as_os_str(),
+            OsStr::new("--assets"),
+            viewer.as_os_str(),
+        ],
+        &dir.path().join("nerf.log"),
+    );
+    let seen = drive(&server.url, &shots, "text", &tools, &server.log_text());
+    assert!(seen["errors"].as_array().unwrap().is_empty(), "{seen}");
+    let text = seen["text"].as_str().unwrap();
+    assert!(
+        text.contains("homer render") && text.contains("--video"),
+        "{seen}"
+    );
+    assert_eq!(seen["video_shown"], false);
 }

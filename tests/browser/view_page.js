@@ -4,7 +4,9 @@
 // photograph, screenshots again, toggles back. Started by tests/view_browser.rs, which checks what
 // this prints.
 //
-// Usage: node view_page.js URL SCREENSHOT_PREFIX
+// Usage: node view_page.js URL SCREENSHOT_PREFIX [MODE]
+//   MODE: full (the default: all of the above), load (open, wait for the first frame, count lit
+//   pixels), text (open a page without WebGL, a NeRF's, and report what it says).
 // Env: PLAYWRIGHT_CORE (the playwright-core folder), CHROMIUM (the browser binary).
 // Prints one JSON line: load times, lit pixels, and mean differences between the screenshots and
 // the photograph (0..255 per channel).
@@ -12,7 +14,7 @@
 
 const { chromium } = require(process.env.PLAYWRIGHT_CORE);
 
-const [url, prefix] = process.argv.slice(2);
+const [url, prefix, mode = "full"] = process.argv.slice(2);
 const TIMEOUT = 90000;
 
 async function main() {
@@ -39,6 +41,11 @@ async function main() {
     result.load_ms = Date.now() - opened;
     result.failed = await page.evaluate(() => document.body.dataset.failed || null);
     if (result.failed) return result;
+    if (mode === "text") {
+      result.text = await page.$eval("#frame", (f) => f.textContent.trim());
+      result.video_shown = await page.$eval("#video", (v) => !v.hidden).catch(() => false);
+      return result;
+    }
     Object.assign(result, await page.evaluate(() => ({
       page_first_frame_ms: window.homerView.firstFrameMs,
       page_model_ms: window.homerView.loadMs,
@@ -46,6 +53,7 @@ async function main() {
       views: window.homerView.views,
       pose: window.homerView.pose,
     })));
+    if (mode === "load") return result;
     // The canvas's area of the page (the photograph lies exactly over it when shown).
     const clip = await page.$eval("#canvas", (c) => {
       const r = c.getBoundingClientRect();
