@@ -2,13 +2,13 @@
 // camera starting at a training pose, orbit and fly controls, and a before/after toggle that shows
 // the captured photograph at the nearest training pose over the render. A NeRF model plays its
 // path video instead. Test hooks: body[data-ready] once the first frame with splats is drawn,
-// window.homerView (timings, the shown camera, a pixel count of the canvas).
+// window.homerView (timings, the first frames' times, the shown camera, a pixel count of the canvas).
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 import { SparkRenderer, SplatMesh } from "@sparkjsdev/spark";
 
 const $ = (id) => document.getElementById(id);
-const state = { photo: false, shown: -1, frames: 0 };
+const state = { photo: false, shown: -1, frames: 0, frameTimes: [] };
 window.homerView = state;
 
 function status(text, error = false) {
@@ -156,6 +156,7 @@ async function main() {
     if (now > activeUntil && !keys.size) return;
     renderer.render(scene, camera);
     state.frames += 1;
+    if (state.frameTimes.length < 100) state.frameTimes.push(Math.round(performance.now()));
   });
   await mesh.initialized;
   state.loadMs = performance.now() - t0;
