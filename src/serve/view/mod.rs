@@ -97,7 +97,7 @@ pub struct ViewCamera {
 /// The scene's views and their photographs (JPEG, encoded on first request).
 pub struct SceneViews {
     pub scene: Scene,
-    pub indices: Vec<usize>,
+    /// One per scene view, in the scene's order.
     pub cameras: Vec<ViewCamera>,
     photos: Vec<OnceLock<Result<Vec<u8>, String>>>,
 }
@@ -176,12 +176,13 @@ impl ViewSite {
                 .filter(|p| p.is_file());
             (ModelKind::Nerf { video }, Vec::new())
         } else {
-            let (splats, _) = export::load_model(model)?;
             let bytes = std::fs::read(model).map_err(|source| ExportError::Read {
                 path: model.to_path_buf(),
                 source,
             })?;
-            let ext = splat_format(&bytes);
+            // The bytes checked are the bytes served.
+            let (splats, _) = export::parse_model(&bytes, model)?;
+            let ext = export::model_format(&bytes, model).unwrap_or("splat");
             let means: Vec<[f32; 3]> = (0..splats.len()).map(|i| splats.mean(i)).collect();
             (
                 ModelKind::Splats {
@@ -260,10 +261,9 @@ impl ViewSite {
     /// The JPEG of camera `k`'s photograph.
     pub fn photo(&self, k: usize) -> Option<Result<&[u8], String>> {
         let v = self.views.as_ref()?;
-        let index = *v.indices.get(k)?;
         let slot = v.photos.get(k)?;
         let bytes = slot.get_or_init(|| {
-            let image = v.scene.load_image(index).map_err(|e| e.to_string())?;
+            let image = v.scene.load_image(k).map_err(|e| e.to_string())?;
             super::encode::jpeg(&crate::image::io::to_rgb8(&image), 92).map_err(|e| e.to_string())
         });
         Some(bytes.as_deref().map_err(Clone::clone))
@@ -285,11 +285,10 @@ impl SceneViews {
         if scene.views.is_empty() {
             return Err(ViewError::NoViews(dir.to_path_buf()));
         }
-        let indices: Vec<usize> = (0..scene.views.len()).collect();
-        let cameras = indices
+        let cameras: Vec<ViewCamera> = scene
+            .views
             .iter()
-            .map(|&i| {
-                let view = &scene.views[i];
+            .map(|view| {
                 let cam = scene.camera(view);
                 let mut c = view_camera(&view.cam_to_world, cam.fy(), cam.width, cam.height, means);
                 c.name = view.name.clone();
@@ -302,22 +301,10 @@ impl SceneViews {
             })
             .collect();
         Ok(Self {
-            photos: indices.iter().map(|_| OnceLock::new()).collect(),
+            photos: cameras.iter().map(|_| OnceLock::new()).collect(),
             scene,
-            indices,
             cameras,
         })
-    }
-}
-
-/// The format a splat file is in, by its first bytes (already checked by `load_model`).
-fn splat_format(bytes: &[u8]) -> &'static str {
-    if bytes.starts_with(b"ply") {
-        "ply"
-    } else if bytes.starts_with(&[0x1f, 0x8b]) || bytes.starts_with(b"NGSP") {
-        "spz"
-    } else {
-        "splat"
     }
 }
 
@@ -518,14 +505,6 @@ mod tests {
             "homer train --scene s --prompts o/prompts.json --out o/train && \
              homer view o/train/model.spz --scene s"
         );
-    }
-
-    #[test]
-    fn formats_by_magic() {
-        assert_eq!(splat_format(b"ply\nformat"), "ply");
-        assert_eq!(splat_format(&[0x1f, 0x8b, 8]), "spz");
-        assert_eq!(splat_format(b"NGSP...."), "spz");
-        assert_eq!(splat_format(&[0u8; 32]), "splat");
     }
 
     #[test]

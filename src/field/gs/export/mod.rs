@@ -111,21 +111,25 @@ pub fn load_model(path: &Path) -> Result<(Splats, u32), ExportError> {
         path: path.to_path_buf(),
         source,
     })?;
-    let (splats, degree) = if bytes.starts_with(b"ply") {
-        ply::from_bytes(&bytes, path)?
-    } else if bytes.starts_with(&[0x1f, 0x8b]) || bytes.starts_with(b"NGSP") {
-        spz::from_bytes(&bytes, path)?
-    } else if path.extension().is_some_and(|e| e == "splat") {
-        // `.splat` has no magic number; only its name and size say what it is.
-        (splat::from_bytes(&bytes, path)?, 0)
-    } else {
-        return Err(ExportError::Malformed {
-            path: path.to_path_buf(),
-            format: "model",
-            problem: "not a PLY (no `ply` line), a .spz (no gzip or NGSP header) or a .splat \
-                      (name does not end in .splat)"
-                .into(),
-        });
+    parse_model(&bytes, path)
+}
+
+/// [`load_model`] on a file's bytes already read (`path` names it in errors and, for `.splat`,
+/// says what it is): for callers that keep the bytes, such as `homer view`, which serves them.
+pub fn parse_model(bytes: &[u8], path: &Path) -> Result<(Splats, u32), ExportError> {
+    let (splats, degree) = match model_format(bytes, path) {
+        Some("ply") => ply::from_bytes(bytes, path)?,
+        Some("spz") => spz::from_bytes(bytes, path)?,
+        Some(_) => (splat::from_bytes(bytes, path)?, 0),
+        None => {
+            return Err(ExportError::Malformed {
+                path: path.to_path_buf(),
+                format: "model",
+                problem: "not a PLY (no `ply` line), a .spz (no gzip or NGSP header) or a .splat \
+                          (name does not end in .splat)"
+                    .into(),
+            });
+        }
     };
     if splats.is_empty() {
         return Err(ExportError::Empty {
@@ -133,6 +137,20 @@ pub fn load_model(path: &Path) -> Result<(Splats, u32), ExportError> {
         });
     }
     Ok((splats, degree))
+}
+
+/// What a model file is, `ply`, `spz` or `splat`, by its first bytes; a `.splat`, which has no
+/// magic number, by its name (its size is checked when it is read). `None`: none of them.
+pub fn model_format(bytes: &[u8], path: &Path) -> Option<&'static str> {
+    if bytes.starts_with(b"ply") {
+        Some("ply")
+    } else if bytes.starts_with(&[0x1f, 0x8b]) || bytes.starts_with(b"NGSP") {
+        Some("spz")
+    } else if path.extension().is_some_and(|e| e == "splat") {
+        Some("splat")
+    } else {
+        None
+    }
 }
 
 /// A normalised (w, x, y, z) quaternion; the identity for a zero or non-finite one, so a broken
@@ -209,6 +227,21 @@ pub(crate) mod test_util {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn model_formats_by_magic_and_splat_by_name() {
+        let p = Path::new("m.bin");
+        assert_eq!(model_format(b"ply\nformat", p), Some("ply"));
+        assert_eq!(model_format(&[0x1f, 0x8b, 8], p), Some("spz"));
+        assert_eq!(model_format(b"NGSP....", p), Some("spz"));
+        assert_eq!(model_format(&[0u8; 32], p), None);
+        assert_eq!(
+            model_format(&[0u8; 32], Path::new("m.splat")),
+            Some("splat")
+        );
+        // The magic wins over the name.
+        assert_eq!(model_format(b"ply\n", Path::new("m.splat")), Some("ply"));
+    }
 
     #[test]
     fn models_are_told_apart_by_content_and_bad_ones_are_named() {
