@@ -196,8 +196,10 @@ fn the_server_serves_the_model_poses_photos_and_only_the_cache() {
         assert!((v["fov_y_deg"].as_f64().unwrap() - fov).abs() < 1e-9);
         assert!(v["focus"].as_f64().unwrap() > 0.0);
     }
-    // The photograph of the start view, at the scene's image size.
-    let photo = get(addr, &format!("/photo?view={start}"));
+    // The photograph of the start view, at the scene's image size, where the JSON says.
+    let url = views[start]["photo"].as_str().unwrap();
+    assert_eq!(url, format!("/photo?view={start}"));
+    let photo = get(addr, url);
     assert_eq!(photo.status, 200);
     assert_eq!(photo.header("Content-Type"), Some("image/jpeg"));
     let decoded = image::load_from_memory(&photo.body).unwrap();

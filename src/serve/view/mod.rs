@@ -92,6 +92,8 @@ pub struct ViewCamera {
     pub aspect: f64,
     /// How far ahead the orbit centre sits: the median depth of the splats in front.
     pub focus: f64,
+    /// Where the page gets this view's photograph (none without a scene).
+    pub photo: Option<String>,
 }
 
 /// The scene's views and their photographs (JPEG, encoded on first request).
@@ -288,10 +290,12 @@ impl SceneViews {
         let cameras: Vec<ViewCamera> = scene
             .views
             .iter()
-            .map(|view| {
+            .enumerate()
+            .map(|(k, view)| {
                 let cam = scene.camera(view);
                 let mut c = view_camera(&view.cam_to_world, cam.fy(), cam.width, cam.height, means);
                 c.name = view.name.clone();
+                c.photo = Some(format!("/photo?view={k}"));
                 c.split = match view.split {
                     crate::scene::Split::Train => "train",
                     _ => "test",
@@ -351,6 +355,7 @@ fn view_camera(pose: &Pose, fy: f64, width: u32, height: u32, means: &[[f32; 3]]
         fov_y_deg: (2.0 * (height as f64 / (2.0 * fy)).atan()).to_degrees(),
         aspect: width as f64 / height.max(1) as f64,
         focus,
+        photo: None,
     }
 }
 

@@ -85,7 +85,7 @@ async function main() {
     const k = nearest();
     if (k !== state.shown) {
       state.shown = k;
-      $("photo").src = `/photo?view=${k}`;
+      $("photo").src = views[k].photo;
     }
     $("photo").hidden = false;
     status(`before: the photograph of ${views[k].name} (the nearest ${views[k].split} pose)`);
