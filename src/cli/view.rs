@@ -23,10 +23,10 @@ pub struct ViewArgs {
     #[arg(long)]
     pub scene: Option<PathBuf>,
     /// Image folder under the scene (e.g. images_4); default: the loader's choice.
-    #[arg(long)]
+    #[arg(long, requires = "scene")]
     pub images: Option<String>,
     /// The view to start at (default: the first training view).
-    #[arg(long)]
+    #[arg(long, requires = "scene")]
     pub start: Option<String>,
     /// Port to listen on (0: any free port; the address is printed).
     #[arg(long, default_value_t = 8641)]
