@@ -157,6 +157,12 @@ fn page_draws_the_splats_and_toggles_to_the_photograph_in_chromium() {
         seen["status_photo"].as_str().unwrap().contains(name),
         "{seen}"
     );
+    // The next training pose, with the photograph shown, shows its own photograph.
+    let next = seen["next_pose"]["pose"].as_u64().unwrap();
+    assert!(
+        next != start && seen["next_pose"]["shown"].as_u64() == Some(next),
+        "{seen}"
+    );
     drop(server);
 
     // homer's lossless model.ply draws too (Spark reads the PLY as homer writes it).

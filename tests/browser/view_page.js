@@ -107,6 +107,11 @@ async function main() {
         diff_render_vs_photo: diff(da, dp), diff_render_vs_back: diff(da, dc),
       };
     }, [render, photoShot, back, `/photo?view=${result.shown}`]));
+    // With the photograph shown, the next training pose (]) shows that pose's photograph.
+    await page.click("#toggle");
+    await page.keyboard.press("]");
+    await page.waitForFunction((k) => window.homerView.pose !== k && window.homerView.shown === window.homerView.pose, result.pose);
+    result.next_pose = await page.evaluate(() => ({ pose: window.homerView.pose, shown: window.homerView.shown }));
   } finally {
     await browser.close();
   }

@@ -146,9 +146,12 @@ async function main() {
   // an idle page drawing 60 frames a second would take the machine.
   let last = performance.now();
   let activeUntil = Infinity;
-  const wake = () => { activeUntil = Math.max(activeUntil === Infinity ? 0 : activeUntil, performance.now() + 1500); };
+  // Until the first frame with splats, it draws regardless (a wake then must not cut that short).
+  const wake = () => { if (activeUntil !== Infinity) activeUntil = Math.max(activeUntil, performance.now() + 1500); };
   state.wake = wake;
   controls.addEventListener("change", wake);
+  // With the photograph shown, moving the camera shows the photograph of the pose now nearest.
+  controls.addEventListener("change", () => { if (state.photo) showPhoto(); });
   new ResizeObserver(wake).observe($("stage"));
   renderer.setAnimationLoop((now) => {
     fly(Math.min(0.1, (now - last) / 1000)); last = now;
