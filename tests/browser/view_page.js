@@ -1,8 +1,8 @@
 // Drives the `homer view` page in headless Chromium (Debian's /usr/bin/chromium, WebGL through
 // SwiftShader) with playwright-core: opens the page, waits for the first frame with splats, counts
 // the canvas's lit pixels, screenshots the frame, presses the before/after toggle, waits for the
-// photograph, screenshots again, toggles back. Started by tests/view_browser.rs, which checks what
-// this prints.
+// photograph, screenshots again, toggles back, then shows the photograph again and steps to the next
+// pose. Started by tests/view_browser.rs, which checks what this prints.
 //
 // Usage: node view_page.js URL SCREENSHOT_PREFIX [MODE]
 //   MODE: full (the default: all of the above), load (open, wait for the first frame, count lit
