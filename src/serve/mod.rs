@@ -24,6 +24,8 @@
 //!   "busy". `scripts/load_prompt_server.sh` measures it.
 //!
 //! The page (`assets/`) is plain HTML, CSS and JavaScript compiled into the binary.
+//!
+//! `homer view`'s page (`view`) is served by the same connection code (`conn`).
 
 mod assets;
 mod cache;
@@ -35,6 +37,7 @@ mod jobs;
 mod remove;
 mod routes;
 mod state;
+pub mod view;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize};
@@ -205,6 +208,9 @@ pub struct RemoveOutcome {
     /// `(view name, inpainted image path relative to the output folder)`.
     pub inpainted: Vec<(String, PathBuf)>,
     pub report: Option<PathBuf>,
+    /// A model trained on the inpainted views, when the removal trained one (relative to the
+    /// output folder): the page then shows the `homer view` command for it.
+    pub model: Option<PathBuf>,
     /// One line for the page (what the command would have printed).
     pub message: String,
 }
