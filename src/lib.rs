@@ -10,7 +10,8 @@
 //!
 //! 1. `fsutil`, `progress`, `memory`, `cnn` — files written atomically, progress bars and logs,
 //!    the allocator's settings, the CPU convolution engine under the perceptual metrics and models
-//! 2. `image` — image buffers, masks, reading and writing them, sampling
+//! 2. `image`, `video` — image buffers, masks, reading and writing them, sampling; H.264/MP4
+//!    videos of frames
 //! 3. `scene` — cameras, poses and the dataset loaders (COLMAP, LLFF, nerfstudio, SPIn-NeRF)
 //! 4. `geometry`, `compute` — homographies and their estimation, matches, warps, shape context,
 //!    triangulation; the device choice and the glue every custom kernel shares
@@ -44,3 +45,4 @@ pub mod scene;
 pub mod serve;
 pub mod synth;
 pub mod train;
+pub mod video;
