@@ -1,6 +1,11 @@
 //! `homer render`: renders a splat model (`.ply`) or a NeRF (`homer train --backend nerf`'s
-//! `model`, told apart by its magic bytes) at a scene's test poses, or along a camera path
-//! interpolated through all its poses, to PNG frames (and, for a path, `OUT/preview.gif`).
+//! `model`, told apart by its magic bytes) to PNG frames: at a scene's test poses, along a
+//! generated camera path (`--path interp|spiral|ellipse`, see `homer::render::path`), or along
+//! a nerfstudio camera-path JSON (`--camera-path`). A path's frames come with `camera_path.json`
+//! (the path as rendered, in nerfstudio's format, to edit and render again), and with
+//! `--video FILE.mp4` an H.264 MP4 of the frames (else `OUT/preview.gif` for a path). The camera
+//! path is read and the video's file opened before anything is rendered, so bad input fails
+//! before any output is written.
 
 use std::path::PathBuf;
 
@@ -9,33 +14,118 @@ use clap::Args;
 
 use homer::field::gs::ply;
 use homer::field::nerf::model::{NerfModel, is_nerf_file};
-use homer::pipeline::render::{Job, Model, path_jobs, render_jobs, scene_test_jobs};
+use homer::pipeline::render::{
+    CAMERA_PATH_FILE, Model, render_camera_path, render_jobs_with, scene_path, scene_test_jobs,
+};
+use homer::render::{CameraPath, PathKind};
 use homer::scene::{LoadOptions, Scene};
+use homer::video::{DEFAULT_FPS, VideoWriter};
 
 use super::CommonArgs;
+
+/// A generated path's length when neither `--frames` nor `--seconds` says.
+const DEFAULT_SECONDS: f64 = 4.0;
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
     /// The model: a 3DGS .ply or a NeRF model file.
     #[arg(long)]
     pub model: PathBuf,
-    /// Scene whose cameras to render.
-    #[arg(long)]
-    pub scene: PathBuf,
+    /// Scene whose cameras to render (not needed with --camera-path).
+    #[arg(long, required_unless_present = "camera_path")]
+    pub scene: Option<PathBuf>,
     #[arg(long)]
     pub images: Option<String>,
     #[arg(long)]
     pub out: PathBuf,
-    /// Render N frames along a path through all views (in name order) instead of the test views.
-    #[arg(long, value_name = "N")]
-    pub path: Option<usize>,
+    /// Render a camera path instead of the test views: `interp` through all views in name order,
+    /// `spiral` (LLFF's, for forward-facing captures) or `ellipse` (around what the cameras look
+    /// at, for 360° captures).
+    #[arg(long, value_name = "KIND", value_parser = parse_path_kind, conflicts_with = "camera_path")]
+    pub path: Option<PathKind>,
+    /// Render the camera path of a nerfstudio camera-path JSON (its `camera_path` frames, or its
+    /// `keyframes` interpolated to fps × seconds frames).
+    #[arg(long, value_name = "FILE.json")]
+    pub camera_path: Option<PathBuf>,
+    /// Frames of a generated path (default: --seconds × --fps).
+    #[arg(long, value_name = "N", conflicts_with_all = ["seconds", "camera_path"])]
+    pub frames: Option<usize>,
+    /// Length of a generated path in seconds (default 4).
+    #[arg(long, value_name = "S", conflicts_with = "camera_path")]
+    pub seconds: Option<f64>,
+    /// Frames a second of the video (default 30, or the camera-path file's `fps`).
+    #[arg(long, value_name = "F")]
+    pub fps: Option<f64>,
+    /// Also encode the frames as an H.264 MP4 video at FILE.
+    #[arg(long, value_name = "FILE.mp4")]
+    pub video: Option<PathBuf>,
     /// Where to render (`auto`: a hardware GPU when built with `--features gpu`, else the CPU).
     #[arg(long, value_enum, default_value = "auto")]
     pub device: homer::compute::DeviceRequest,
 }
 
+/// `--path` takes a kind; the old `--path N` (a frame count) is answered with the new spelling.
+fn parse_path_kind(s: &str) -> Result<PathKind, String> {
+    if let Ok(n) = s.parse::<usize>() {
+        return Err(format!(
+            "`--path {n}` is now `--path interp --frames {n}` (--path names the kind of path: \
+             interp, spiral or ellipse)"
+        ));
+    }
+    <PathKind as clap::ValueEnum>::from_str(s, true)
+        .map_err(|_| format!("`{s}` is not a path kind: interp, spiral or ellipse"))
+}
+
 pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
     let config = common.load_config(&[])?;
+    // Input that can be wrong is checked before the model is loaded and anything written.
+    if let Some(fps) = args.fps
+        && !(fps.is_finite() && fps > 0.0)
+    {
+        anyhow::bail!("--fps {fps}: a frame rate must be above 0");
+    }
+    if let Some(s) = args.seconds
+        && !(s.is_finite() && s > 0.0)
+    {
+        anyhow::bail!("--seconds {s}: a path's length must be above 0");
+    }
+    if args.frames == Some(0) {
+        anyhow::bail!("--frames 0: a path needs at least one frame");
+    }
+    let file_path = match &args.camera_path {
+        Some(file) => Some(
+            CameraPath::read(file, args.fps)
+                .with_context(|| format!("reading the camera path {}", file.display()))?,
+        ),
+        None => None,
+    };
+    let scene = match &args.scene {
+        Some(dir) => Some(
+            Scene::load(
+                dir,
+                &LoadOptions {
+                    image_folder: args.images.clone(),
+                },
+            )
+            .with_context(|| format!("loading the scene {}", dir.display()))?,
+        ),
+        None => None,
+    };
+    let fps = args.fps.unwrap_or(DEFAULT_FPS);
+    let path = match (file_path, args.path, &scene) {
+        (Some(p), ..) => Some(p),
+        (None, Some(kind), Some(scene)) => {
+            let frames = args.frames.unwrap_or_else(|| {
+                (args.seconds.unwrap_or(DEFAULT_SECONDS) * fps).round().max(1.0) as usize
+            });
+            Some(scene_path(scene, kind, frames, fps)?)
+        }
+        _ => None,
+    };
+    if path.is_none() && (args.frames.is_some() || args.seconds.is_some()) {
+        anyhow::bail!("--frames and --seconds set a camera path's length: add --path KIND");
+    }
+
     let device = homer::compute::select(args.device)?;
     tracing::info!("rendering on {}", device.description);
     let model = if is_nerf_file(&args.model) {
@@ -45,33 +135,59 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
             ply::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
         Model::Splats(splats, degree, device.device)
     };
-    let scene = Scene::load(
-        &args.scene,
-        &LoadOptions {
-            image_folder: args.images.clone(),
-        },
-    )
-    .with_context(|| format!("loading the scene {}", args.scene.display()))?;
-    homer::fsutil::ensure_dir(&args.out)?;
-    let jobs: Vec<Job> = match args.path {
-        Some(frames) => path_jobs(&scene, frames)?,
-        None => scene_test_jobs(&scene),
+    let background = config.gs.background;
+    let (count, video) = match (&path, &scene) {
+        (Some(path), _) => {
+            let done =
+                render_camera_path(&model, path, background, &args.out, args.video.as_deref())?;
+            if done.video.is_none() {
+                // An animated preview beside the frames when no video was asked for.
+                let gif = args.out.join("preview.gif");
+                homer::report::html::write_gif(&gif, &done.frames, 12)
+                    .with_context(|| format!("writing {}", gif.display()))?;
+            }
+            println!(
+                "camera path ({}, {} frames at {} fps) -> {}",
+                path.source,
+                path.frames.len(),
+                path.fps,
+                args.out.join(CAMERA_PATH_FILE).display()
+            );
+            (path.frames.len(), done.video)
+        }
+        (None, Some(scene)) => {
+            let jobs = scene_test_jobs(scene);
+            let mut writer = args
+                .video
+                .as_deref()
+                .map(|v| VideoWriter::create(v, fps))
+                .transpose()?;
+            render_jobs_with(&model, &jobs, background, &args.out, &mut |img| {
+                if let Some(w) = writer.as_mut() {
+                    w.push(img)?;
+                }
+                Ok(())
+            })?;
+            (jobs.len(), writer.map(VideoWriter::finish).transpose()?)
+        }
+        (None, None) => anyhow::bail!("nothing to render: give --scene, or --camera-path"),
     };
-    let frames = render_jobs(&model, &jobs, config.gs.background, &args.out)?;
-    if args.path.is_some() {
-        // An animated preview beside the frames (what report.html shows for a path).
-        let gif = args.out.join("preview.gif");
-        homer::report::html::write_gif(&gif, &frames, 12)
-            .with_context(|| format!("writing {}", gif.display()))?;
-    }
     let what = match &model {
         Model::Splats(splats, ..) => format!("{} splats", splats.len()),
         Model::Nerf(nerf, _) => format!("a NeRF trained {} steps", nerf.steps),
     };
-    println!(
-        "rendered {} frames of {what} to {}",
-        jobs.len(),
-        args.out.display()
-    );
+    println!("rendered {count} frames of {what} to {}", args.out.display());
+    if let Some(v) = video {
+        println!(
+            "video {} ({}×{}, {} frames at {} fps, {:.1} MB, {:.1} ms a frame to encode)",
+            v.path.display(),
+            v.width,
+            v.height,
+            v.frames,
+            v.fps,
+            v.bytes as f64 / 1e6,
+            1000.0 * v.encode_seconds / v.frames.max(1) as f64
+        );
+    }
     Ok(())
 }

@@ -5,14 +5,15 @@
 //! (a box and interior points per object, taken from that view's true mask) → remove them from
 //! every training view and train Gaussian splats on the inpainted views in memory (`train`, the
 //! same run as `homer train --prompts`) → score the masks and fills against the truth → render a
-//! camera path from the trained splats and the scene in memory → write `report.html` with every stage on one
+//! camera path from the trained splats and the scene in memory (frames, `camera_path.json`,
+//! `renders/path.mp4`; the training run wrote `before_after.mp4`) → write `report.html` with every stage on one
 //! page. The held-out views are scored once, by the training run (the generated scene's test
 //! views are its ground truth), so each perceptual network is loaded once.
 
 use std::path::Path;
 
 use super::error::{Context, PipelineError, bail};
-use super::render::{Model, path_jobs, render_jobs};
+use super::render::{Model, render_camera_path, scene_path};
 use super::train::{Backend, TrainRequest, train};
 use super::views::{mask_file_name, render_name};
 use crate::compute::DeviceRequest;
@@ -127,15 +128,26 @@ pub fn run(config: &Config, out: &Path) -> Result<DemoOutcome, PipelineError> {
     })
 }
 
-/// 30 frames along the camera path through the scene's poses, as `homer render --path 30`.
+/// Frames of the demo's camera path (two seconds at 30 fps).
+const DEMO_PATH_FRAMES: usize = 60;
+
+/// The camera path through the scene's poses, as `homer render --path interp --frames 60
+/// --video renders/path.mp4` renders it: frames and `camera_path.json` in `path_dir`, the video
+/// beside the folder.
 fn render_path(
     model: &Model,
     scene: &crate::scene::Scene,
     config: &Config,
     path_dir: &Path,
 ) -> Result<(), PipelineError> {
-    let jobs = path_jobs(scene, 30)?;
-    render_jobs(model, &jobs, config.gs.background, path_dir)?;
+    let path = scene_path(
+        scene,
+        crate::render::PathKind::Interp,
+        DEMO_PATH_FRAMES,
+        crate::video::DEFAULT_FPS,
+    )?;
+    let video = path_dir.with_extension("mp4");
+    render_camera_path(model, &path, config.gs.background, path_dir, Some(&video))?;
     Ok(())
 }
 
@@ -225,7 +237,7 @@ fn demo_page(
         ));
     }
     super::pages::test_grid(&mut page, &tests)?;
-    super::pages::path_animation(&mut page, &gs_dir.join("renders").join("path"))?;
+    super::pages::videos(&mut page, gs_dir)?;
     super::pages::finish(page, record)
 }
 

@@ -99,12 +99,14 @@ from_stage_errors!(
     crate::points::ResolveError,
     crate::points::ply::PointsPlyError,
     crate::render::EvalError,
+    crate::render::PathFileError,
     crate::report::html::HtmlError,
     crate::scene::SceneError,
     crate::synth::SynthError,
     crate::train::InputError,
     crate::train::gs::TrainError,
     crate::train::nerf::NerfTrainError,
+    crate::video::VideoError,
 );
 
 /// Adds what the pipeline was doing to a failure (as `anyhow::Context` does in the binary).

@@ -180,6 +180,32 @@ pub fn path_animation(page: &mut Report, dir: &Path) -> Result<usize, PipelineEr
     Ok(frames.len())
 }
 
+/// The run's videos: `run_dir/renders/path.mp4` (else the GIF of `renders/path/`'s frames) and
+/// `run_dir/before_after.mp4`, when they exist.
+pub fn videos(page: &mut Report, run_dir: &Path) -> Result<(), PipelineError> {
+    let renders = run_dir.join("renders");
+    let path_video = renders.join("path.mp4");
+    if path_video.is_file() {
+        page.video(
+            "Camera path",
+            &path_video,
+            "novel views along the path through the poses (renders/path/camera_path.json)",
+        );
+    } else {
+        path_animation(page, &renders.join("path"))?;
+    }
+    let before_after = run_dir.join(super::train::BEFORE_AFTER_FILE);
+    if before_after.is_file() {
+        page.video(
+            "Before / after: captured training views | rendered from the model",
+            &before_after,
+            "each training view as captured, with the objects, beside the same pose rendered \
+             from the trained model, in capture order",
+        );
+    }
+    Ok(())
+}
+
 /// The timing table of a run record, and the page written; prints where it went.
 pub fn finish(mut page: Report, record: &RunReport) -> Result<(), PipelineError> {
     page.timings(&record.timings);
@@ -188,8 +214,8 @@ pub fn finish(mut page: Report, record: &RunReport) -> Result<(), PipelineError>
     Ok(())
 }
 
-/// `OUT/report.html` of `homer train`: scores, curves, test views, timings, and the camera-path
-/// preview when `OUT/renders/path/` holds frames.
+/// `OUT/report.html` of `homer train`: scores, curves, test views, timings, `before_after.mp4`,
+/// and the camera path's video (or its GIF preview) when `OUT/renders/` holds one.
 pub fn train_page(
     out: &Path,
     record: &RunReport,
@@ -213,7 +239,7 @@ pub fn train_page(
         views.push((v.name.clone(), render, v.image.clone(), mask));
     }
     test_grid(&mut page, &views)?;
-    path_animation(&mut page, &out.join("renders").join("path"))?;
+    videos(&mut page, out)?;
     finish(page, record)
 }
 

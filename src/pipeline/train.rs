@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use super::error::{Context, PipelineError, bail};
 use super::remove::{RemovalOutcome, remove_and_write};
-use super::render::{Model, render_jobs, test_jobs};
+use super::render::{Model, before_after_video, render_jobs, test_jobs};
 use super::score::{score_test_renders, test_masks, write_train_metrics};
 use crate::compute::{ComputeDevice, DeviceRequest};
 use crate::config::Config;
@@ -138,6 +138,7 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
         test_views.len(),
         &mut report,
     )?;
+    write_before_after(&model, &scene, config, &request.out, &mut report);
     report.metric("history", &history);
     report.write(&request.out.join("run.json"))?;
     super::pages::train_page(
@@ -158,6 +159,44 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
         scene,
     })
 }
+
+/// Frames a second of `before_after.mp4`: one a training view, slow enough to compare the two
+/// halves (a capture is a few dozen views, not a continuous film).
+pub const BEFORE_AFTER_FPS: f64 = 10.0;
+
+/// `out/before_after.mp4` (see [`before_after_video`]), recorded in the run record. The model and
+/// its scores are already written: a failure here is a warning in the log and the record, not a
+/// failed run.
+fn write_before_after(
+    model: &Model,
+    scene: &Scene,
+    config: &Config,
+    out: &Path,
+    report: &mut RunReport,
+) {
+    let path = out.join(BEFORE_AFTER_FILE);
+    let made = report.stage("before/after video", || {
+        before_after_video(model, scene, config.gs.background, &path, BEFORE_AFTER_FPS)
+    });
+    match made {
+        Ok(info) => {
+            tracing::info!(
+                "{}: {} training views beside their renders ({:.1} ms a frame to encode)",
+                path.display(),
+                info.frames,
+                1000.0 * info.encode_seconds / info.frames.max(1) as f64
+            );
+            report.metric("before_after_video", &info);
+        }
+        Err(e) => {
+            tracing::warn!("no {}: {e}", path.display());
+            report.metric("before_after_video", serde_json::json!({"error": e.to_string()}));
+        }
+    }
+}
+
+/// The side-by-side video of the training views and their renders, in the output folder.
+pub const BEFORE_AFTER_FILE: &str = "before_after.mp4";
 
 /// A trained model, its metrics so far, its step history and its summary line.
 type Trained = (Model, serde_json::Value, serde_json::Value, String);

@@ -1,8 +1,7 @@
 //! Rendering a trained model to image files and scoring image folders.
 //!
-//! `camera_path` interpolates a smooth camera path through a scene's poses (positions
-//! linearly, rotations by quaternion slerp, between consecutive views in name order), for
-//! videos of novel views. `evaluate_folders` pairs renders with ground truth by file stem, and
+//! `path` generates camera paths for videos of novel views (through the poses, LLFF's spiral, an
+//! ellipse), `path_file` reads and writes them as nerfstudio's camera-path JSON. `evaluate_folders` pairs renders with ground truth by file stem, and
 //! with masks as `image::pairing` pairs every mask folder (by name, else by sorted order for
 //! numbered names such as SPIn-NeRF's `out_00001.png`; near sizes resized), and scores them with
 //! `crate::eval::protocol`, full image and inside the mask's box.
@@ -12,40 +11,12 @@ use std::path::{Path, PathBuf};
 
 use crate::eval::{EvalScores, PerceptualModels, ScoreError, ViewPair, score_views};
 use crate::image::{ImageIoError, MaskTarget, is_image_file, load_mask, load_rgb, pair_masks};
-use crate::scene::Pose;
-use nalgebra::{Rotation3, UnitQuaternion};
 
-/// `frames` poses evenly spaced along the polyline through `poses`.
-pub fn camera_path(poses: &[Pose], frames: usize) -> Vec<Pose> {
-    if poses.is_empty() || frames == 0 {
-        return Vec::new();
-    }
-    if poses.len() == 1 {
-        return vec![poses[0]; frames];
-    }
-    let segments = poses.len() - 1;
-    (0..frames)
-        .map(|f| {
-            let s = if frames == 1 {
-                0.0
-            } else {
-                f as f64 / (frames - 1) as f64 * segments as f64
-            };
-            let i = (s.floor() as usize).min(segments - 1);
-            let t = s - i as f64;
-            let (a, b) = (&poses[i], &poses[i + 1]);
-            let qa = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&a.rotation));
-            let qb = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&b.rotation));
-            let q = qa
-                .try_slerp(&qb, t, 1e-9)
-                .unwrap_or(if t < 0.5 { qa } else { qb });
-            Pose {
-                rotation: q.to_rotation_matrix().into_inner(),
-                translation: a.translation * (1.0 - t) + b.translation * t,
-            }
-        })
-        .collect()
-}
+pub mod path;
+pub mod path_file;
+
+pub use path::{PathKind, interp as camera_path};
+pub use path_file::{CameraPath, PathFileError, PathFrame};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
@@ -197,21 +168,6 @@ pub fn evaluate_folders_with(
 mod tests {
     use super::*;
     use crate::image::{Mask, RgbImage, save_mask, save_rgb};
-    use nalgebra::{Point3, Vector3};
-
-    #[test]
-    fn path_passes_through_its_key_poses() {
-        let up = Vector3::new(0.0, -1.0, 0.0);
-        let poses: Vec<Pose> = (0..3)
-            .map(|i| Pose::look_at(Point3::new(i as f64, 0.0, -3.0), Point3::origin(), up))
-            .collect();
-        let path = camera_path(&poses, 5);
-        assert_eq!(path.len(), 5);
-        assert!((path[0].translation - poses[0].translation).norm() < 1e-12);
-        assert!((path[2].translation - poses[1].translation).norm() < 1e-12);
-        assert!((path[4].rotation - poses[2].rotation).norm() < 1e-9);
-        assert!((path[1].translation.x - 0.5).abs() < 1e-12);
-    }
 
     #[test]
     fn folders_are_paired_by_name_and_scored() {

@@ -5,8 +5,9 @@
 //! optional image check; images are thumbnails written next to it under `report_files/` and
 //! referenced by relative paths, so the folder can be moved or zipped as a whole. Sections, in
 //! order, as given: the metric table, per-stage timings, training curves, image grids (per view:
-//! input / mask overlay / inpainted; per test view: render / ground truth) and an animated GIF
-//! of `homer render --path` frames when they exist.
+//! input / mask overlay / inpainted; per test view: render / ground truth), and the run's MP4
+//! videos (HTML5 `<video>`, linked where they lie in the run's folder), or an animated GIF of
+//! camera-path frames where no video was written.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -61,6 +62,12 @@ enum Section {
         title: String,
         path: String,
         frames: usize,
+    },
+    Video {
+        title: String,
+        /// Relative to the page (or absolute when the video is outside its folder).
+        src: String,
+        caption: String,
     },
     Text(String),
 }
@@ -274,6 +281,21 @@ impl Report {
         Ok(())
     }
 
+    /// An MP4 video (HTML5 `<video>`, looping, muted so browsers let it play by itself), linked
+    /// where it lies rather than copied: a video lives in the run's folder beside the page.
+    pub fn video(&mut self, title: &str, video: &Path, caption: &str) {
+        let src = video
+            .strip_prefix(&self.dir)
+            .unwrap_or(video)
+            .to_string_lossy()
+            .replace('\\', "/");
+        self.sections.push(Section::Video {
+            title: title.to_string(),
+            src,
+            caption: caption.to_string(),
+        });
+    }
+
     /// The page as HTML text.
     pub fn html(&self) -> String {
         let mut h = String::new();
@@ -370,6 +392,23 @@ impl Report {
                         escape(path)
                     );
                 }
+                Section::Video {
+                    title,
+                    src,
+                    caption,
+                } => {
+                    let _ = writeln!(
+                        h,
+                        "<h2>{}</h2>\n<p><video src=\"{}\" controls loop muted autoplay playsinline \
+                         style=\"max-width:100%\"></video><br><span class=\"note\">{} \
+                         (<a href=\"{}\">{}</a>)</span></p>",
+                        escape(title),
+                        escape(src),
+                        escape(caption),
+                        escape(src),
+                        escape(src)
+                    );
+                }
             }
         }
         let _ = writeln!(
@@ -455,12 +494,17 @@ mod tests {
         )
         .unwrap();
         r.animation("path", &[img.clone(), img], 8).unwrap();
+        r.video("a <video>", &dir.path().join("renders").join("path.mp4"), "60 frames");
         let path = r.write().unwrap();
         let html = std::fs::read_to_string(&path).unwrap();
         assert!(html.contains("a &lt;test&gt; &amp; more"));
         assert!(html.contains("<svg") && html.contains("report_files/path.gif"));
+        assert!(
+            html.contains("<video src=\"renders/path.mp4\"") && html.contains("a &lt;video&gt;"),
+            "{html}"
+        );
         let srcs: Vec<&str> = html
-            .split("src=\"")
+            .split("<img src=\"")
             .skip(1)
             .map(|s| &s[..s.find('"').unwrap()])
             .collect();

@@ -142,7 +142,8 @@ pub fn write_poses_bounds(path: &Path, scene: &Scene) -> Result<(), SceneError> 
     npy::write_f64_2d(path, scene.views.len(), ROW_LEN, &data)
 }
 
-fn near_far_from_points(scene: &Scene, pose: &Pose) -> Option<(f64, f64)> {
+/// The depth range (10 % margin) of the scene's points in front of the camera at `pose`.
+pub fn near_far_from_points(scene: &Scene, pose: &Pose) -> Option<(f64, f64)> {
     let (near, far) = scene
         .points
         .iter()

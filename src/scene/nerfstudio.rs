@@ -103,6 +103,20 @@ pub fn pose_from_opengl(m: &[[f64; 4]; 4]) -> Pose {
     }
 }
 
+/// Our OpenCV pose as the OpenGL camera-to-world matrix nerfstudio writes (the inverse of
+/// [`pose_from_opengl`]).
+pub fn pose_to_opengl(pose: &Pose) -> [[f64; 4]; 4] {
+    let flip = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0));
+    let r = pose.rotation * flip;
+    let t = pose.translation;
+    [
+        [r[(0, 0)], r[(0, 1)], r[(0, 2)], t.x],
+        [r[(1, 0)], r[(1, 1)], r[(1, 2)], t.y],
+        [r[(2, 0)], r[(2, 1)], r[(2, 2)], t.z],
+        [0.0, 0.0, 0.0, 1.0],
+    ]
+}
+
 /// Reads `transforms.json`; images are located but their sizes are only read when the json
 /// does not give them.
 pub fn read_transforms(path: &Path) -> Result<Vec<NerfstudioFrame>, SceneError> {
