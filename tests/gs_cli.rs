@@ -91,7 +91,8 @@ fn train_render_eval_write_their_outputs() {
     let render_path = |frames: &Path, extra: &[&str]| {
         let (model, scene, frames) = (s(&out.join("model.ply")), s(&scene), s(frames));
         let mut args = vec![
-            "render", "--model", &model, "--scene", &scene, "--out", &frames, "--path", "3",
+            "render", "--model", &model, "--scene", &scene, "--out", &frames, "--path", "interp",
+            "--frames", "3",
         ];
         args.extend(extra);
         ok(&args);

@@ -5,6 +5,8 @@
 use std::path::Path;
 use std::process::Command;
 
+mod video_util;
+
 fn homer(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_homer"))
         .args(args)
@@ -134,8 +136,19 @@ fn nerf_train_render_eval_and_resume() {
         "--out",
         &s(&frames),
         "--path",
+        "interp",
+        "--frames",
         "2",
+        "--video",
+        &s(&dir.path().join("nerf_path.mp4")),
     ]);
+    // The NeRF's path video and before/after video, read by an independent decoder.
+    if let Some(p) = video_util::probe(&dir.path().join("nerf_path.mp4")) {
+        assert_eq!((p.codec.as_str(), p.frames, p.width, p.height), ("h264", 2, 48, 36));
+    }
+    if let Some(p) = video_util::probe(&out.join("before_after.mp4")) {
+        assert_eq!((p.frames, p.width, p.height, p.fps), (6, 96, 36, 10.0));
+    }
     let frame_count = std::fs::read_dir(&frames)
         .unwrap()
         .filter(|e| {
@@ -144,7 +157,9 @@ fn nerf_train_render_eval_and_resume() {
         })
         .count();
     assert_eq!(frame_count, 2);
-    assert!(frames.join("preview.gif").exists());
+    // With a video there is no GIF; the path as rendered is beside the frames.
+    assert!(!frames.join("preview.gif").exists());
+    assert!(frames.join("camera_path.json").is_file());
     let scores = dir.path().join("scores.json");
     ok(&[
         "eval",
