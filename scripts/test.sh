@@ -12,6 +12,8 @@ export HOMER_REQUIRE_BROWSER=1
 export HOMER_REQUIRE_METRIC_WEIGHTS=1
 # Likewise the export tests' independent reader (splat-transform on node): set-up fetched it.
 export HOMER_REQUIRE_NODE_TOOLS=1
+# Likewise the video tests' independent decoder (Debian's ffprobe/ffmpeg): set-up installed it.
+export HOMER_REQUIRE_FFMPEG=1
 # The GPU kernels (`--features gpu`) are built and checked wherever a Vulkan driver is installed
 # (set-up installs Mesa's lavapipe, which runs them on the CPU): one build covers every test. That build
 # is in $CARGO_TARGET_DIR (CI's cache); without a driver (or with HOMER_NO_GPU) the featureless one is in

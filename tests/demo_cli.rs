@@ -3,6 +3,8 @@
 //! write into the same folder.
 
 use std::path::Path;
+
+mod video_util;
 use std::process::Command;
 
 fn homer() -> Command {
@@ -46,9 +48,24 @@ fn demo_runs_every_stage_and_never_overwrites() {
         "demo.json",
         "report.html",
         "gs/report.html",
+        "gs/renders/path/camera_path.json",
+        "gs/renders/path.mp4",
+        "gs/before_after.mp4",
     ] {
         assert!(out.join(rel).is_file(), "missing {rel}");
     }
+    // The videos, read by an independent decoder, and shown on the page (no GIF beside them).
+    if let Some(p) = video_util::probe(&out.join("gs/renders/path.mp4")) {
+        assert_eq!((p.frames, p.width, p.height, p.fps), (60, 160, 120, 30.0));
+    }
+    if let Some(p) = video_util::probe(&out.join("gs/before_after.mp4")) {
+        assert_eq!((p.frames, p.width, p.height, p.fps), (8, 320, 120, 10.0));
+    }
+    let page = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for src in ["gs/renders/path.mp4", "gs/before_after.mp4"] {
+        assert!(page.contains(&format!("<video src=\"{src}\"")), "report lacks {src}");
+    }
+    assert!(!page.contains("path.gif"), "a GIF beside the path's video");
     let count = |d: &Path| std::fs::read_dir(d).unwrap().count();
     assert_eq!(
         count(&out.join("gs/remove/inpainted")),

@@ -144,7 +144,10 @@ fn nerf_train_render_eval_and_resume() {
     ]);
     // The NeRF's path video and before/after video, read by an independent decoder.
     if let Some(p) = video_util::probe(&dir.path().join("nerf_path.mp4")) {
-        assert_eq!((p.codec.as_str(), p.frames, p.width, p.height), ("h264", 2, 48, 36));
+        assert_eq!(
+            (p.codec.as_str(), p.frames, p.width, p.height),
+            ("h264", 2, 48, 36)
+        );
     }
     if let Some(p) = video_util::probe(&out.join("before_after.mp4")) {
         assert_eq!((p.frames, p.width, p.height, p.fps), (6, 96, 36, 10.0));

@@ -54,19 +54,42 @@ fn videos_and_camera_paths_render_and_read_back() {
     let (scene, run) = (dir.path().join("scene"), dir.path().join("run"));
     // An odd width: every video of this scene is padded to an even one.
     ok(&[
-        "--set", "synth.test_views=2", "synth", "--out", &s(&scene), "--views", "5", "--width",
-        "65", "--height", "48", "--objects", "0",
+        "--set",
+        "synth.test_views=2",
+        "synth",
+        "--out",
+        &s(&scene),
+        "--views",
+        "5",
+        "--width",
+        "65",
+        "--height",
+        "48",
+        "--objects",
+        "0",
     ]);
     let fast = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fast.toml");
     ok(&[
-        "--config", fast, "--set", "gs.init_random_count=300", "train", "--scene", &s(&scene),
-        "--out", &s(&run), "--steps", "10",
+        "--config",
+        fast,
+        "--set",
+        "gs.init_random_count=300",
+        "train",
+        "--scene",
+        &s(&scene),
+        "--out",
+        &s(&run),
+        "--steps",
+        "10",
     ]);
     // The training views beside their renders, one a frame at 10 fps, in capture order.
     let before_after = run.join("before_after.mp4");
     assert!(before_after.is_file());
     if let Some(p) = video_util::probe(&before_after) {
-        assert_eq!((p.codec.as_str(), p.frames, p.width, p.height), ("h264", 5, 130, 48));
+        assert_eq!(
+            (p.codec.as_str(), p.frames, p.width, p.height),
+            ("h264", 5, 130, 48)
+        );
         assert!((p.fps - 10.0).abs() < 1e-9, "{}", p.fps);
     }
     if let Some(decoded) = video_util::decode(&before_after) {
@@ -81,15 +104,31 @@ fn videos_and_camera_paths_render_and_read_back() {
         serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
     assert_eq!(run_json["metrics"]["before_after_video"]["frames"], 5);
     let page = std::fs::read_to_string(run.join("report.html")).unwrap();
-    assert!(page.contains("<video src=\"before_after.mp4\""), "report lacks the video");
+    assert!(
+        page.contains("<video src=\"before_after.mp4\""),
+        "report lacks the video"
+    );
 
     let model = s(&run.join("model.ply"));
     // A spiral of 7 frames at 24 fps.
     let spiral = dir.path().join("spiral");
     let spiral_mp4 = dir.path().join("videos").join("spiral.mp4");
     let printed = ok(&[
-        "render", "--model", &model, "--scene", &s(&scene), "--out", &s(&spiral), "--path",
-        "spiral", "--frames", "7", "--fps", "24", "--video", &s(&spiral_mp4),
+        "render",
+        "--model",
+        &model,
+        "--scene",
+        &s(&scene),
+        "--out",
+        &s(&spiral),
+        "--path",
+        "spiral",
+        "--frames",
+        "7",
+        "--fps",
+        "24",
+        "--video",
+        &s(&spiral_mp4),
     ]);
     assert!(printed.contains("7 frames"), "{printed}");
     assert_eq!(frames_in(&spiral).len(), 7);
@@ -101,7 +140,12 @@ fn videos_and_camera_paths_render_and_read_back() {
     // The path as rendered renders again from its JSON to the same frames.
     let again = dir.path().join("again");
     ok(&[
-        "render", "--model", &model, "--out", &s(&again), "--camera-path",
+        "render",
+        "--model",
+        &model,
+        "--out",
+        &s(&again),
+        "--camera-path",
         &s(&spiral.join("camera_path.json")),
     ]);
     assert_eq!(frames_in(&again), frames_in(&spiral));
@@ -113,8 +157,19 @@ fn videos_and_camera_paths_render_and_read_back() {
     // Without --video a path still gets its GIF preview; --seconds × --fps sets the count.
     let ellipse = dir.path().join("ellipse");
     ok(&[
-        "render", "--model", &model, "--scene", &s(&scene), "--out", &s(&ellipse), "--path",
-        "ellipse", "--seconds", "0.5", "--fps", "8",
+        "render",
+        "--model",
+        &model,
+        "--scene",
+        &s(&scene),
+        "--out",
+        &s(&ellipse),
+        "--path",
+        "ellipse",
+        "--seconds",
+        "0.5",
+        "--fps",
+        "8",
     ]);
     assert_eq!(frames_in(&ellipse).len(), 4);
     assert!(ellipse.join("preview.gif").is_file());
@@ -143,8 +198,15 @@ fn videos_and_camera_paths_render_and_read_back() {
     let ns_out = dir.path().join("ns");
     let ns_mp4 = dir.path().join("ns.mp4");
     ok(&[
-        "render", "--model", &model, "--out", &s(&ns_out), "--camera-path", &s(&ns_file),
-        "--video", &s(&ns_mp4),
+        "render",
+        "--model",
+        &model,
+        "--out",
+        &s(&ns_out),
+        "--camera-path",
+        &s(&ns_file),
+        "--video",
+        &s(&ns_mp4),
     ]);
     assert_eq!(frames_in(&ns_out).len(), 12);
     let frame = homer::image::load_rgb(&ns_out.join("frame_00000.png")).unwrap();
@@ -154,10 +216,9 @@ fn videos_and_camera_paths_render_and_read_back() {
         assert!((p.fps - 10.0).abs() < 1e-9);
     }
     // Its camera_path.json now holds the 12 interpolated frames.
-    let written: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(ns_out.join("camera_path.json")).unwrap(),
-    )
-    .unwrap();
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ns_out.join("camera_path.json")).unwrap())
+            .unwrap();
     assert_eq!(written["camera_path"].as_array().unwrap().len(), 12);
     assert_eq!(written["keyframes"].as_array().unwrap().len(), 2);
 
@@ -171,10 +232,20 @@ fn videos_and_camera_paths_render_and_read_back() {
     )
     .unwrap();
     let err = fails(&[
-        "render", "--model", &model, "--out", &s(&bad_out), "--camera-path", &s(&empty),
-        "--video", &s(&bad_mp4),
+        "render",
+        "--model",
+        &model,
+        "--out",
+        &s(&bad_out),
+        "--camera-path",
+        &s(&empty),
+        "--video",
+        &s(&bad_mp4),
     ]);
-    assert!(err.contains("empty_path.json") && err.contains("no keyframes"), "{err}");
+    assert!(
+        err.contains("empty_path.json") && err.contains("no keyframes"),
+        "{err}"
+    );
     // Python's json module writes NaN as a bare `NaN`, which is not JSON.
     let nan = dir.path().join("nan_path.json");
     std::fs::write(
@@ -184,10 +255,20 @@ fn videos_and_camera_paths_render_and_read_back() {
     )
     .unwrap();
     let err = fails(&[
-        "render", "--model", &model, "--out", &s(&bad_out), "--camera-path", &s(&nan),
-        "--video", &s(&bad_mp4),
+        "render",
+        "--model",
+        &model,
+        "--out",
+        &s(&bad_out),
+        "--camera-path",
+        &s(&nan),
+        "--video",
+        &s(&bad_mp4),
     ]);
-    assert!(err.contains("nan_path.json") && err.contains("line 2"), "{err}");
+    assert!(
+        err.contains("nan_path.json") && err.contains("line 2"),
+        "{err}"
+    );
     let nan_string = dir.path().join("nan_string.json");
     std::fs::write(
         &nan_string,
@@ -196,7 +277,13 @@ fn videos_and_camera_paths_render_and_read_back() {
     )
     .unwrap();
     let err = fails(&[
-        "render", "--model", &model, "--out", &s(&bad_out), "--camera-path", &s(&nan_string),
+        "render",
+        "--model",
+        &model,
+        "--out",
+        &s(&bad_out),
+        "--camera-path",
+        &s(&nan_string),
     ]);
     assert!(
         err.contains("nan_string.json") && err.contains("camera_path[0].camera_to_world"),
@@ -206,20 +293,50 @@ fn videos_and_camera_paths_render_and_read_back() {
     std::fs::write(dir.path().join("a_file"), b"x").unwrap();
     let unwritable = dir.path().join("a_file").join("v.mp4");
     let err = fails(&[
-        "render", "--model", &model, "--scene", &s(&scene), "--out", &s(&bad_out), "--path",
-        "interp", "--frames", "3", "--video", &s(&unwritable),
-    ]);
-    assert!(err.contains(&s(&unwritable)), "{err}");
-    let err = fails(&[
-        "render", "--model", &model, "--scene", &s(&scene), "--out", &s(&bad_out), "--video",
+        "render",
+        "--model",
+        &model,
+        "--scene",
+        &s(&scene),
+        "--out",
+        &s(&bad_out),
+        "--path",
+        "interp",
+        "--frames",
+        "3",
+        "--video",
         &s(&unwritable),
     ]);
     assert!(err.contains(&s(&unwritable)), "{err}");
-    assert!(!bad_out.exists(), "a failed render left {}", bad_out.display());
+    let err = fails(&[
+        "render",
+        "--model",
+        &model,
+        "--scene",
+        &s(&scene),
+        "--out",
+        &s(&bad_out),
+        "--video",
+        &s(&unwritable),
+    ]);
+    assert!(err.contains(&s(&unwritable)), "{err}");
+    assert!(
+        !bad_out.exists(),
+        "a failed render left {}",
+        bad_out.display()
+    );
     assert!(!bad_mp4.exists());
     // The old spelling says the new one.
     let err = fails(&[
-        "render", "--model", &model, "--scene", &s(&scene), "--out", &s(&bad_out), "--path", "3",
+        "render",
+        "--model",
+        &model,
+        "--scene",
+        &s(&scene),
+        "--out",
+        &s(&bad_out),
+        "--path",
+        "3",
     ]);
     assert!(err.contains("--path interp --frames 3"), "{err}");
     assert!(!bad_out.exists());

@@ -116,7 +116,9 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
         (Some(p), ..) => Some(p),
         (None, Some(kind), Some(scene)) => {
             let frames = args.frames.unwrap_or_else(|| {
-                (args.seconds.unwrap_or(DEFAULT_SECONDS) * fps).round().max(1.0) as usize
+                (args.seconds.unwrap_or(DEFAULT_SECONDS) * fps)
+                    .round()
+                    .max(1.0) as usize
             });
             Some(scene_path(scene, kind, frames, fps)?)
         }
@@ -176,7 +178,10 @@ pub fn run(common: &CommonArgs, args: RenderArgs) -> anyhow::Result<()> {
         Model::Splats(splats, ..) => format!("{} splats", splats.len()),
         Model::Nerf(nerf, _) => format!("a NeRF trained {} steps", nerf.steps),
     };
-    println!("rendered {count} frames of {what} to {}", args.out.display());
+    println!(
+        "rendered {count} frames of {what} to {}",
+        args.out.display()
+    );
     if let Some(v) = video {
         println!(
             "video {} ({}×{}, {} frames at {} fps, {:.1} MB, {:.1} ms a frame to encode)",

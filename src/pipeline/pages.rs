@@ -194,7 +194,7 @@ pub fn videos(page: &mut Report, run_dir: &Path) -> Result<(), PipelineError> {
     } else {
         path_animation(page, &renders.join("path"))?;
     }
-    let before_after = run_dir.join(super::train::BEFORE_AFTER_FILE);
+    let before_after = run_dir.join(super::render::BEFORE_AFTER_FILE);
     if before_after.is_file() {
         page.video(
             "Before / after: captured training views | rendered from the model",

@@ -20,6 +20,13 @@ use crate::video::{VideoInfo, VideoWriter, side_by_side};
 /// The name of the camera-path JSON written beside a path's frames.
 pub const CAMERA_PATH_FILE: &str = "camera_path.json";
 
+/// The side-by-side video of the training views and their renders, in a run's output folder.
+pub const BEFORE_AFTER_FILE: &str = "before_after.mp4";
+
+/// Frames a second of `before_after.mp4`: one a training view, slow enough to compare the two
+/// halves (a capture is a few dozen views, not a continuous film).
+pub const BEFORE_AFTER_FPS: f64 = 10.0;
+
 /// A frame to render: file name, camera, pose.
 pub type Job = (String, Camera, Pose);
 

@@ -9,7 +9,9 @@ use std::path::{Path, PathBuf};
 
 use super::error::{Context, PipelineError, bail};
 use super::remove::{RemovalOutcome, remove_and_write};
-use super::render::{Model, before_after_video, render_jobs, test_jobs};
+use super::render::{
+    BEFORE_AFTER_FILE, BEFORE_AFTER_FPS, Model, before_after_video, render_jobs, test_jobs,
+};
 use super::score::{score_test_renders, test_masks, write_train_metrics};
 use crate::compute::{ComputeDevice, DeviceRequest};
 use crate::config::Config;
@@ -160,10 +162,6 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
     })
 }
 
-/// Frames a second of `before_after.mp4`: one a training view, slow enough to compare the two
-/// halves (a capture is a few dozen views, not a continuous film).
-pub const BEFORE_AFTER_FPS: f64 = 10.0;
-
 /// `out/before_after.mp4` (see [`before_after_video`]), recorded in the run record. The model and
 /// its scores are already written: a failure here is a warning in the log and the record, not a
 /// failed run.
@@ -190,13 +188,13 @@ fn write_before_after(
         }
         Err(e) => {
             tracing::warn!("no {}: {e}", path.display());
-            report.metric("before_after_video", serde_json::json!({"error": e.to_string()}));
+            report.metric(
+                "before_after_video",
+                serde_json::json!({"error": e.to_string()}),
+            );
         }
     }
 }
-
-/// The side-by-side video of the training views and their renders, in the output folder.
-pub const BEFORE_AFTER_FILE: &str = "before_after.mp4";
 
 /// A trained model, its metrics so far, its step history and its summary line.
 type Trained = (Model, serde_json::Value, serde_json::Value, String);

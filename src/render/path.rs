@@ -128,7 +128,9 @@ pub fn focus_point(poses: &[Pose]) -> Option<Point3<f64>> {
     let (lo, hi) = eig
         .eigenvalues
         .iter()
-        .fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
     if !(hi > 0.0 && lo / hi > 1e-3) {
         return None;
     }
@@ -180,7 +182,8 @@ pub fn spiral(poses: &[Pose], bounds: Option<(f64, f64)>, frames: usize) -> Opti
     Some(
         (0..frames)
             .map(|i| {
-                let theta = 2.0 * std::f64::consts::PI * SPIRAL_ROTATIONS * i as f64 / frames as f64;
+                let theta =
+                    2.0 * std::f64::consts::PI * SPIRAL_ROTATIONS * i as f64 / frames as f64;
                 // LLFF's offset (cos θ, −sin θ, −sin(θ·zrate)) in OpenGL axes, in OpenCV's.
                 let local = Point3::new(
                     theta.cos() * radii.x,

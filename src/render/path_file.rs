@@ -184,7 +184,9 @@ impl CameraPath {
                 Some(f) => Err(invalid(format!(
                     "{field}.fov is {f}; a vertical field of view is between 0 and 180 degrees"
                 ))),
-                None => Err(invalid(format!("{field} has no fov and there is no default_fov"))),
+                None => Err(invalid(format!(
+                    "{field} has no fov and there is no default_fov"
+                ))),
             }
         };
         let keyframes = file
@@ -218,9 +220,15 @@ impl CameraPath {
                     "no camera_path entries and no keyframes: nothing to render".into(),
                 ));
             }
-            let seconds = file.seconds.filter(|s| s.is_finite() && *s > 0.0).ok_or_else(|| {
-                invalid("a path of keyframes only needs `seconds` above 0 to know its frame count".into())
-            })?;
+            let seconds = file
+                .seconds
+                .filter(|s| s.is_finite() && *s > 0.0)
+                .ok_or_else(|| {
+                    invalid(
+                        "a path of keyframes only needs `seconds` above 0 to know its frame count"
+                            .into(),
+                    )
+                })?;
             let count = (seconds * rate).round().max(1.0) as usize;
             let mut keys = keyframes.clone();
             if file.is_cycle.unwrap_or(false) && keys.len() > 1 {
@@ -292,7 +300,9 @@ fn matrix_pose(v: &Value, field: &str) -> Result<Pose, String> {
         ));
     }
     let Some(m) = numbers.iter().copied().collect::<Option<Vec<f64>>>() else {
-        return Err(format!("{field} holds something that is not a number (NaN?)"));
+        return Err(format!(
+            "{field} holds something that is not a number (NaN?)"
+        ));
     };
     if m.iter().any(|x| !x.is_finite()) {
         return Err(format!("{field} has a non-finite value (NaN or infinity)"));
@@ -337,11 +347,7 @@ mod tests {
         let up = Vector3::new(0.0, -1.0, 0.0);
         let keys: Vec<PathFrame> = (0..3)
             .map(|i| PathFrame {
-                pose: Pose::look_at(
-                    Point3::new(i as f64 * 0.3, 0.1, -3.0),
-                    Point3::origin(),
-                    up,
-                ),
+                pose: Pose::look_at(Point3::new(i as f64 * 0.3, 0.1, -3.0), Point3::origin(), up),
                 fov: 40.0 + i as f64,
             })
             .collect();
@@ -376,7 +382,13 @@ mod tests {
             assert!((a.fov - b.fov).abs() < 1e-12);
         }
         let v: Value = serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
-        assert_eq!(v["camera_path"][0]["camera_to_world"].as_array().unwrap().len(), 16);
+        assert_eq!(
+            v["camera_path"][0]["camera_to_world"]
+                .as_array()
+                .unwrap()
+                .len(),
+            16
+        );
         assert!((v["seconds"].as_f64().unwrap() - 9.0 / 24.0).abs() < 1e-12);
     }
 
@@ -405,7 +417,9 @@ mod tests {
         assert!((p.frames[19].pose.translation - Vector3::new(0.0, 0.0, 2.0)).norm() < 1e-9);
         assert!((p.frames[0].fov - 50.0).abs() < 1e-12);
         // OpenGL "looking down −z" became OpenCV's +z forward = world −z.
-        assert!((p.frames[0].pose.rotation.column(2) - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
+        assert!(
+            (p.frames[0].pose.rotation.column(2) - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12
+        );
         let p = CameraPath::parse(Path::new("k.json"), text, Some(5.0)).unwrap();
         assert_eq!((p.frames.len(), p.fps), (10, 5.0));
     }
@@ -416,11 +430,17 @@ mod tests {
             let err = CameraPath::parse(Path::new("bad.json"), text, None)
                 .unwrap_err()
                 .to_string();
-            assert!(err.contains("bad.json") && err.contains(want), "{err} (wanted {want})");
+            assert!(
+                err.contains("bad.json") && err.contains(want),
+                "{err} (wanted {want})"
+            );
         };
         let head = r#""render_width": 64, "render_height": 48, "fps": 30, "seconds": 1"#;
         check(&format!("{{{head}}}"), "nothing to render");
-        check(&format!("{{{head}, \"camera_path\": [], \"keyframes\": []}}"), "nothing to render");
+        check(
+            &format!("{{{head}, \"camera_path\": [], \"keyframes\": []}}"),
+            "nothing to render",
+        );
         check(
             &format!(
                 "{{{head}, \"camera_path\": [{{\"camera_to_world\": [1,0,0,0, 0,\"NaN\",0,0, 0,0,1,0, 0,0,0,1], \"fov\": 50}}]}}"
@@ -434,11 +454,15 @@ mod tests {
             "camera_path[1].camera_to_world's 3×3 part is not a rotation",
         );
         check(
-            &format!("{{{head}, \"camera_path\": [{{\"camera_to_world\": [1,0,0], \"fov\": 50}}]}}"),
+            &format!(
+                "{{{head}, \"camera_path\": [{{\"camera_to_world\": [1,0,0], \"fov\": 50}}]}}"
+            ),
             "has 3 numbers",
         );
         check(
-            &format!("{{{head}, \"camera_path\": [{{\"camera_to_world\": [1,0,0,0, 0,1,0,0, 0,0,1,0], \"fov\": 200}}]}}"),
+            &format!(
+                "{{{head}, \"camera_path\": [{{\"camera_to_world\": [1,0,0,0, 0,1,0,0, 0,0,1,0], \"fov\": 200}}]}}"
+            ),
             "camera_path[0].fov",
         );
         check(

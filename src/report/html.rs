@@ -494,7 +494,11 @@ mod tests {
         )
         .unwrap();
         r.animation("path", &[img.clone(), img], 8).unwrap();
-        r.video("a <video>", &dir.path().join("renders").join("path.mp4"), "60 frames");
+        r.video(
+            "a <video>",
+            &dir.path().join("renders").join("path.mp4"),
+            "60 frames",
+        );
         let path = r.write().unwrap();
         let html = std::fs::read_to_string(&path).unwrap();
         assert!(html.contains("a &lt;test&gt; &amp; more"));

@@ -208,16 +208,9 @@ impl VideoWriter {
                 let payload = strip_start_code(nal);
                 match payload.first().map(|b| b & 0x1f) {
                     // Parameter sets go into `avcC` (the first ones; OpenH264 keeps their ids).
-                    Some(7) => {
-                        if self.track.sps.is_empty() {
-                            self.track.sps = payload.to_vec();
-                        }
-                    }
-                    Some(8) => {
-                        if self.track.pps.is_empty() {
-                            self.track.pps = payload.to_vec();
-                        }
-                    }
+                    Some(7) if self.track.sps.is_empty() => self.track.sps = payload.to_vec(),
+                    Some(8) if self.track.pps.is_empty() => self.track.pps = payload.to_vec(),
+                    Some(7 | 8) => {}
                     Some(_) => {
                         sample.extend_from_slice(&(payload.len() as u32).to_be_bytes());
                         sample.extend_from_slice(payload);
@@ -337,11 +330,14 @@ fn pad_even(frame: &::image::RgbImage, cw: u32, ch: u32) -> Vec<u8> {
     if (w, h) == (cw, ch) {
         return frame.as_raw().clone();
     }
-    let mut out = Vec::with_capacity((cw * ch * 3) as usize);
+    let (w, h, cw, ch) = (w as usize, h as usize, cw as usize, ch as usize);
+    let raw = frame.as_raw();
+    let mut out = Vec::with_capacity(cw * ch * 3);
     for y in 0..ch {
-        let row = y.min(h - 1);
-        for x in 0..cw {
-            out.extend_from_slice(&frame.get_pixel(x.min(w - 1), row).0);
+        let row = &raw[y.min(h - 1) * w * 3..][..w * 3];
+        out.extend_from_slice(row);
+        for _ in w..cw {
+            out.extend_from_slice(&row[(w - 1) * 3..]);
         }
     }
     out

@@ -111,22 +111,36 @@ fn moov(track: &Track, data_offset: u32) -> io::Result<Vec<u8>> {
     // Movie and track headers use the track's timescale too, so no rounding happens between them.
     let mut mvhd = Body::default();
     mvhd.u32(0).u32(0).u32(TIMESCALE).u32(duration);
-    mvhd.u32(0x0001_0000).u16(0x0100).zeros(10).unity_matrix().zeros(24).u32(2);
+    mvhd.u32(0x0001_0000)
+        .u16(0x0100)
+        .zeros(10)
+        .unity_matrix()
+        .zeros(24)
+        .u32(2);
     let mvhd = full_box(b"mvhd", 0, 0, &mvhd.0);
 
     let mut tkhd = Body::default();
     tkhd.u32(0).u32(0).u32(1).u32(0).u32(duration).zeros(8);
     tkhd.u16(0).u16(0).u16(0).u16(0).unity_matrix();
-    tkhd.u32(u32::from(track.width) << 16).u32(u32::from(track.height) << 16);
+    tkhd.u32(u32::from(track.width) << 16)
+        .u32(u32::from(track.height) << 16);
     // Flags: enabled, in the movie, in the preview.
     let tkhd = full_box(b"tkhd", 0, 0x7, &tkhd.0);
 
     let mut mdhd = Body::default();
     // Language "und" packed as three 5-bit letters.
-    mdhd.u32(0).u32(0).u32(TIMESCALE).u32(duration).u16(0x55c4).u16(0);
+    mdhd.u32(0)
+        .u32(0)
+        .u32(TIMESCALE)
+        .u32(duration)
+        .u16(0x55c4)
+        .u16(0);
     let mdhd = full_box(b"mdhd", 0, 0, &mdhd.0);
     let mut hdlr = Body::default();
-    hdlr.u32(0).bytes(b"vide").zeros(12).bytes(b"VideoHandler\0");
+    hdlr.u32(0)
+        .bytes(b"vide")
+        .zeros(12)
+        .bytes(b"VideoHandler\0");
     let hdlr = full_box(b"hdlr", 0, 0, &hdlr.0);
 
     let vmhd = full_box(b"vmhd", 0, 1, &[0; 8]);
@@ -152,14 +166,30 @@ fn stbl(track: &Track, n: u32, data_offset: u32) -> io::Result<Vec<u8>> {
     let mut avcc = Body::default();
     // Version 1; profile, compatibility and level copied from the SPS; 4-byte NAL lengths; one
     // SPS and one PPS.
-    avcc.u8(1).u8(track.sps[1]).u8(track.sps[2]).u8(track.sps[3]);
-    avcc.u8(0xff).u8(0xe1).u16(track.sps.len() as u16).bytes(&track.sps);
+    avcc.u8(1)
+        .u8(track.sps[1])
+        .u8(track.sps[2])
+        .u8(track.sps[3]);
+    avcc.u8(0xff)
+        .u8(0xe1)
+        .u16(track.sps.len() as u16)
+        .bytes(&track.sps);
     avcc.u8(1).u16(track.pps.len() as u16).bytes(&track.pps);
     let avcc = boxed(b"avcC", &avcc.0);
     let mut avc1 = Body::default();
-    avc1.zeros(6).u16(1).zeros(16).u16(track.width).u16(track.height);
+    avc1.zeros(6)
+        .u16(1)
+        .zeros(16)
+        .u16(track.width)
+        .u16(track.height);
     // 72 dpi, one frame per sample, no compressor name, 24-bit colour, no colour table.
-    avc1.u32(0x0048_0000).u32(0x0048_0000).u32(0).u16(1).zeros(32).u16(0x18).u16(0xffff);
+    avc1.u32(0x0048_0000)
+        .u32(0x0048_0000)
+        .u32(0)
+        .u16(1)
+        .zeros(32)
+        .u16(0x18)
+        .u16(0xffff);
     avc1.bytes(&avcc);
     let mut stsd = Body::default();
     stsd.u32(1).bytes(&boxed(b"avc1", &avc1.0));
@@ -189,7 +219,10 @@ fn stbl(track: &Track, n: u32, data_offset: u32) -> io::Result<Vec<u8>> {
     let mut stco = Body::default();
     stco.u32(1).u32(data_offset);
     let stco = full_box(b"stco", 0, 0, &stco.0);
-    Ok(boxed(b"stbl", &[stsd, stts, stss, stsc, stsz, stco].concat()))
+    Ok(boxed(
+        b"stbl",
+        &[stsd, stts, stss, stsc, stsz, stco].concat(),
+    ))
 }
 
 fn too_large(what: &str) -> io::Error {
@@ -235,7 +268,10 @@ mod tests {
         while i + 8 <= bytes.len() {
             let size = u32::from_be_bytes(bytes[i..i + 4].try_into().unwrap()) as usize;
             let kind: [u8; 4] = bytes[i + 4..i + 8].try_into().unwrap();
-            assert!(size >= 8 && i + size <= bytes.len(), "box {kind:?} overruns");
+            assert!(
+                size >= 8 && i + size <= bytes.len(),
+                "box {kind:?} overruns"
+            );
             out.push((kind, &bytes[i + 8..i + size]));
             i += size;
         }
@@ -267,9 +303,11 @@ mod tests {
             frame_duration: Track::frame_duration_for(30.0),
             sps: vec![0x67, 0x42, 0xc0, 0x1e, 0xaa],
             pps: vec![0x68, 0xce, 0x3c, 0x80],
-            samples: vec![vec![0, 0, 0, 2, 0x65, 1], vec![0, 0, 0, 3, 0x41, 2, 3], vec![
-                0, 0, 0, 1, 0x41,
-            ]],
+            samples: vec![
+                vec![0, 0, 0, 2, 0x65, 1],
+                vec![0, 0, 0, 3, 0x41, 2, 3],
+                vec![0, 0, 0, 1, 0x41],
+            ],
             sync: vec![true, false, false],
         };
         let mut bytes = Vec::new();

@@ -40,7 +40,10 @@ fn an_odd_sized_video_is_padded_and_reads_back_in_ffmpeg() {
         assert!(err < 6.0, "frame {t}: mean error {err:.2} of 255");
         // The padded column repeats the last one.
         let (a, b) = (d.get_pixel(161, 40).0, d.get_pixel(160, 40).0);
-        assert!(a.iter().zip(b).all(|(x, y)| x.abs_diff(y) < 24), "{a:?} vs {b:?}");
+        assert!(
+            a.iter().zip(b).all(|(x, y)| x.abs_diff(y) < 24),
+            "{a:?} vs {b:?}"
+        );
     }
     // Frames are in order: the square moved right between the first and the last.
     let bright = |img: &::image::RgbImage| {

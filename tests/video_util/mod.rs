@@ -32,7 +32,9 @@ fn available(tool: &str) -> bool {
             "HOMER_REQUIRE_FFMPEG is set but {tool} does not run (scripts/setup.sh installs \
              Debian's ffmpeg)"
         );
-        eprintln!("skipping the independent video check: {tool} is not installed (apt-get install ffmpeg)");
+        eprintln!(
+            "skipping the independent video check: {tool} is not installed (apt-get install ffmpeg)"
+        );
     }
     ok
 }
@@ -102,7 +104,10 @@ pub fn decode(path: &Path) -> Option<Vec<image::RgbImage>> {
         String::from_utf8_lossy(&out.stderr)
     );
     let frame = (p.width * p.height * 3) as usize;
-    assert!(frame > 0 && out.stdout.len() % frame == 0, "ffmpeg's output is not whole frames");
+    assert!(
+        frame > 0 && out.stdout.len().is_multiple_of(frame),
+        "ffmpeg's output is not whole frames"
+    );
     Some(
         out.stdout
             .chunks(frame)
