@@ -63,7 +63,10 @@ fn demo_runs_every_stage_and_never_overwrites() {
     }
     let page = std::fs::read_to_string(out.join("report.html")).unwrap();
     for src in ["gs/renders/path.mp4", "gs/before_after.mp4"] {
-        assert!(page.contains(&format!("<video src=\"{src}\"")), "report lacks {src}");
+        assert!(
+            page.contains(&format!("<video src=\"{src}\"")),
+            "report lacks {src}"
+        );
     }
     assert!(!page.contains("path.gif"), "a GIF beside the path's video");
     let count = |d: &Path| std::fs::read_dir(d).unwrap().count();

@@ -2,6 +2,7 @@
 //! the held-out views (`homer::pipeline::train`). The splats write OUT/model.ply, the NeRF
 //! OUT/model (the format of `homer::field::nerf::model`); both write OUT/renders/test/<name>.png,
 //! OUT/metrics.json (the same scores: PSNR, SSIM, LPIPS, FID/KID, full image and mask box),
+//! OUT/before_after.mp4 (each training view as captured beside its render from the model),
 //! OUT/run.json, OUT/report.html and OUT/checkpoint.bin (for `--resume`).
 
 use std::path::PathBuf;

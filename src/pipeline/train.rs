@@ -1,8 +1,8 @@
 //! Training as a pipeline stage, for both backends: the scene's training views (with ignore masks
 //! when asked), the points a splat run starts from, the removal of prompted objects in memory,
 //! the trainer on the chosen device, the held-out views rendered and scored, and every output
-//! written (`model.ply` and `model.spz`, or `model`, `renders/test/`, `metrics.json`, `run.json`,
-//! `report.html`, `checkpoint.bin`). `homer train` and `homer demo` call [`train`]; the two backends differ only
+//! written (`model.ply` and `model.spz`, or `model`, `renders/test/`, `before_after.mp4`,
+//! `metrics.json`, `run.json`, `report.html`, `checkpoint.bin`). `homer train` and `homer demo` call [`train`]; the two backends differ only
 //! in their trainer, model file and metrics, so the rest is written once.
 
 use std::path::{Path, PathBuf};

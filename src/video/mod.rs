@@ -7,8 +7,8 @@
 //! is `mp4`'s own small writer. Frames are converted to 8-bit BT.601 limited-range 4:2:0, the
 //! signalling every player assumes without being told, and it is also written into the stream's
 //! VUI. 4:2:0 needs even sizes: an odd width or height is padded by repeating the last column or
-//! row (never refused, never resized), so the video is at most one pixel wider and taller than the
-//! frames. [`VideoWriter`] opens its temporary file when it is created, so an unwritable path fails
+//! row (never refused, never resized), so the video is one pixel wider or taller than the frames;
+//! sides under 16 pixels, which OpenH264 refuses, are padded the same way to 16. [`VideoWriter`] opens its temporary file when it is created, so an unwritable path fails
 //! before any frame is rendered, and renames it into place only when [`VideoWriter::finish`]
 //! succeeds: an error or an interrupted run leaves no partial video under the final name.
 
@@ -165,7 +165,7 @@ impl VideoWriter {
                 (first, coded)
             }
             None => {
-                let coded = (w.max(2).next_multiple_of(2), h.max(2).next_multiple_of(2));
+                let coded = (coded_side(w), coded_side(h));
                 if coded.0.max(coded.1) > MAX_SIDE || coded.0.min(coded.1) > MAX_SHORT_SIDE {
                     return Err(VideoError::TooLarge {
                         path: self.path.clone(),
@@ -323,8 +323,16 @@ fn new_encoder(fps: f64) -> Result<Encoder, openh264::Error> {
     Encoder::with_api_config(OpenH264API::from_source(), config)
 }
 
-/// `frame`'s 8-bit RGB bytes at `cw`×`ch` (at most one more column and row), the last column
-/// and row repeated into the padding.
+/// OpenH264 refuses frames under 16 pixels a side.
+const MIN_SIDE: u32 = 16;
+
+/// The coded length of a side of `n` pixels: even (4:2:0), at least [`MIN_SIDE`].
+fn coded_side(n: u32) -> u32 {
+    n.max(MIN_SIDE).next_multiple_of(2)
+}
+
+/// `frame`'s 8-bit RGB bytes at `cw`×`ch` (one more column or row for an odd size, up to 16 for
+/// a tiny one), the last column and row repeated into the padding.
 fn pad_even(frame: &::image::RgbImage, cw: u32, ch: u32) -> Vec<u8> {
     let (w, h) = frame.dimensions();
     if (w, h) == (cw, ch) {

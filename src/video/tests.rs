@@ -92,3 +92,14 @@ fn side_by_side_puts_left_then_right() {
     assert_eq!(s.get_pixel(2, 1).0, [1.0, 0.0, 0.0]);
     assert_eq!(s.get_pixel(3, 0).0, [0.0, 0.0, 1.0]);
 }
+
+#[test]
+fn a_tiny_frame_is_padded_to_what_the_encoder_takes() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("tiny.mp4");
+    let info = write_video(&path, &[frame(5, 3, 0), frame(5, 3, 1)], 30.0).unwrap();
+    assert_eq!((info.width, info.height, info.frames), (16, 16, 2));
+    if let Some(p) = probe(&path) {
+        assert_eq!((p.width, p.height, p.frames), (16, 16, 2));
+    }
+}
