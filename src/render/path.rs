@@ -1,7 +1,7 @@
 //! Camera paths through a capture, for videos of novel views: `interp` (through the poses in
 //! name order: positions linearly, rotations by quaternion slerp), `spiral` (LLFF's
-//! `render_path_spiral`, for forward-facing captures) and `ellipse` (gsplat's/zip-NeRF's
-//! `generate_ellipse_path`, for captures around an object).
+//! `render_path_spiral`, for forward-facing captures) and `ellipse` (after gsplat's/zip-NeRF's
+//! `generate_ellipse_path`, for captures around an object, centred on the cameras).
 //!
 //! The references work in a normalised world (LLFF recentres the poses on their average;
 //! zip-NeRF rotates the capture so z is up): here the same constructions are done in the frame
@@ -196,11 +196,12 @@ pub fn spiral(poses: &[Pose], bounds: Option<(f64, f64)>, frames: usize) -> Opti
     )
 }
 
-/// An ellipse around the cameras' [`focus_point`] (or, for nearly parallel axes, the point at
-/// the spread of the cameras in front of their average), in the plane square to their mean up
-/// direction at their mean height: axes along the principal directions of the camera centres in
-/// that plane, radii their 90th percentile, starting nearest the first camera, every pose looking
-/// at the centre with the mean up.
+/// An ellipse through the region the cameras cover, looking at what they look at: centred on
+/// the mean camera position, in the plane square to their mean up direction, axes along the
+/// principal directions of the camera centres in that plane, radii their 90th percentile,
+/// starting nearest the first camera; every pose looks at the cameras' [`focus_point`] (or, for
+/// nearly parallel axes, the point at the cameras' spread in front of their average) with the
+/// mean up. For a full ring this is gsplat's ellipse around the focus.
 pub fn ellipse(poses: &[Pose], frames: usize) -> Option<Vec<Pose>> {
     if poses.is_empty() {
         return None;
@@ -222,9 +223,10 @@ pub fn ellipse(poses: &[Pose], frames: usize) -> Option<Vec<Pose>> {
         Some(f) => f,
         None => average_pose(poses)?.camera_to_world(&Point3::new(0.0, 0.0, spread)),
     };
-    let rel: Vec<Vector3<f64>> = poses.iter().map(|p| p.translation - focus.coords).collect();
-    let height = rel.iter().map(|r| r.dot(&up)).sum::<f64>() / rel.len() as f64;
-    let center = focus + up * height;
+    // Centred on the cameras, not on the focus: the same for a full ring, and on a partial arc
+    // (DTU's) it stays where views were captured rather than circling behind the object.
+    let rel: Vec<Vector3<f64>> = poses.iter().map(|p| p.translation - mean).collect();
+    let center = Point3::from(mean);
     // An orthonormal basis of the plane, then its principal axes.
     let e1 = up
         .cross(&Vector3::x())
