@@ -253,7 +253,10 @@ mod tests {
         assert_eq!(preset.nerf.mask_lpips_every, built_in.nerf.mask_lpips_every);
         let set: Config = load(
             Some(&path),
-            &["gs.mask_loss=l1+lpips".into(), "gs.mask_lpips.weight=0.3".into()],
+            &[
+                "gs.mask_loss=l1+lpips".into(),
+                "gs.mask_lpips.weight=0.3".into(),
+            ],
         )
         .unwrap();
         assert_eq!(set.gs.mask_loss, crate::eval::lpips_loss::MaskLoss::L1Lpips);

@@ -1,6 +1,8 @@
 //! Rendering a trained model of either backend to PNG frames: at a scene's test poses (what
-//! `homer train` scores), or along a camera path through all its poses (`homer render --path`,
-//! the demo's path). The model is uploaded to its device once for all frames. [`render_outputs`]
+//! `homer train` scores), or along a camera path (`homer render --path|--camera-path`, the
+//! demo's path), with the path written beside the frames as nerfstudio's JSON and, when asked,
+//! the frames as an MP4; and the training views beside their renders as `before_after.mp4`. The
+//! model is uploaded to its device once for all frames. [`render_outputs`] (and a path's render)
 //! also writes depth maps (`render::depth`) when asked.
 
 use std::path::Path;
@@ -12,22 +14,163 @@ use crate::image::RgbImage;
 use crate::image::depth::{DEFAULT_SCALE, DepthMap};
 use crate::render::depth::{DepthMethod, DepthRecord, DepthWriter};
 use crate::render::outputs::Outputs;
+use crate::render::path::{ellipse, interp, spiral};
+use crate::render::path_file::vertical_fov;
+use crate::render::{CameraPath, PathFrame, PathKind};
 use crate::scene::{Camera, Pose, Scene, Split};
 use crate::train::TrainView;
+use crate::video::{VideoInfo, VideoWriter, side_by_side};
+
+/// The name of the camera-path JSON written beside a path's frames.
+pub const CAMERA_PATH_FILE: &str = "camera_path.json";
+
+/// The side-by-side video of the training views and their renders, in a run's output folder.
+pub const BEFORE_AFTER_FILE: &str = "before_after.mp4";
+
+/// Frames a second of `before_after.mp4`: one a training view, slow enough to compare the two
+/// halves (a capture is a few dozen views, not a continuous film).
+pub const BEFORE_AFTER_FPS: f64 = 10.0;
 
 /// A frame to render: file name, camera, pose.
 pub type Job = (String, Camera, Pose);
 
-/// `frames` frames along the path through all views (in name order), named `frame_NNNNN.png`.
-pub fn path_jobs(scene: &Scene, frames: usize) -> Result<Vec<Job>, PipelineError> {
+/// A path of `frames` frames at `fps` through the scene, of `kind` (see `render::path`), at the
+/// scene's image size with the first view's vertical field of view (nerfstudio's centred pinhole:
+/// see `render::path_file`). The key poses are the views in name order.
+pub fn scene_path(
+    scene: &Scene,
+    kind: PathKind,
+    frames: usize,
+    fps: f64,
+) -> Result<CameraPath, PipelineError> {
     let first = scene.views.first().context("the scene has no views")?;
-    let camera = scene.camera(first).clone();
-    let poses: Vec<_> = scene.views.iter().map(|v| v.cam_to_world).collect();
-    Ok(crate::render::camera_path(&poses, frames)
-        .into_iter()
+    if frames == 0 {
+        super::error::bail!("a camera path needs at least one frame");
+    }
+    let camera = scene.camera(first);
+    let fov = vertical_fov(camera.fy(), camera.height);
+    let poses: Vec<Pose> = scene.views.iter().map(|v| v.cam_to_world).collect();
+    let generated = match kind {
+        PathKind::Interp => Some(interp(&poses, frames)),
+        PathKind::Spiral => spiral(&poses, scene_bounds(scene), frames),
+        PathKind::Ellipse => ellipse(&poses, frames),
+    }
+    .with_context(|| {
+        format!(
+            "the scene's cameras give no {} path (no common viewing direction)",
+            kind.name()
+        )
+    })?;
+    let frame = |pose| PathFrame { pose, fov };
+    Ok(CameraPath {
+        width: camera.width,
+        height: camera.height,
+        fps,
+        keyframes: poses.into_iter().map(frame).collect(),
+        frames: generated.into_iter().map(frame).collect(),
+        source: kind.name().to_string(),
+    })
+}
+
+/// The nearest and farthest depth of the scene: its views' bounds (LLFF), else the depths of its
+/// points in front of each view.
+fn scene_bounds(scene: &Scene) -> Option<(f64, f64)> {
+    scene
+        .views
+        .iter()
+        .filter_map(|v| {
+            v.near_far
+                .or_else(|| crate::scene::llff::near_far_from_points(scene, &v.cam_to_world))
+        })
+        .reduce(|(n0, f0), (n1, f1)| (n0.min(n1), f0.max(f1)))
+}
+
+/// A path's frames as jobs, named `frame_NNNNN.png`.
+pub fn camera_path_jobs(path: &CameraPath) -> Vec<Job> {
+    path.frames
+        .iter()
         .enumerate()
-        .map(|(i, p)| (format!("frame_{i:05}.png"), camera.clone(), p))
-        .collect())
+        .map(|(i, f)| (format!("frame_{i:05}.png"), path.camera(f.fov), f.pose))
+        .collect()
+}
+
+/// What rendering a path produced.
+pub struct PathRender {
+    /// The frames, kept only when no video was asked for (for a GIF preview).
+    pub frames: Vec<RgbImage>,
+    pub video: Option<VideoInfo>,
+    /// The depth record, when depth was asked for.
+    pub depth: Option<DepthRecord>,
+}
+
+/// Renders `path` into `out` (`frame_NNNNN.png`, and `camera_path.json`: the path as rendered,
+/// to edit and render again) and, with `video`, encodes the frames there as they come. The
+/// video's file is opened before the first frame, so an unwritable path fails at once.
+pub fn render_camera_path(
+    model: &Model,
+    path: &CameraPath,
+    background: [f32; 3],
+    out: &Path,
+    video: Option<&Path>,
+    what: &RenderOutputs,
+) -> Result<PathRender, PipelineError> {
+    let mut writer = video
+        .map(|v| VideoWriter::create(v, path.fps))
+        .transpose()?;
+    crate::fsutil::ensure_dir(out)?;
+    let json = out.join(CAMERA_PATH_FILE);
+    path.write(&json)
+        .with_context(|| format!("writing {}", json.display()))?;
+    let mut frames = Vec::new();
+    let depth = render_outputs_with(
+        model,
+        &camera_path_jobs(path),
+        background,
+        out,
+        what,
+        &mut |img| {
+            match writer.as_mut() {
+                Some(w) => w.push(img)?,
+                None => frames.push(img.clone()),
+            }
+            Ok(())
+        },
+    )?;
+    let video = writer.map(VideoWriter::finish).transpose()?;
+    Ok(PathRender {
+        frames,
+        video,
+        depth,
+    })
+}
+
+/// `out/before_after.mp4`-style video at `video`: every training view of `scene` in capture
+/// (name) order as captured, with the objects, beside the same pose rendered from `model`, at
+/// `fps` frames a second.
+pub fn before_after_video(
+    model: &Model,
+    scene: &Scene,
+    background: [f32; 3],
+    video: &Path,
+    fps: f64,
+) -> Result<VideoInfo, PipelineError> {
+    let mut writer = VideoWriter::create(video, fps)?;
+    let (render, _) = frame_renderer(model, background, Outputs::RGB);
+    let train: Vec<usize> = (0..scene.views.len())
+        .filter(|&i| scene.views[i].split == Split::Train)
+        .collect();
+    let bar = crate::progress::bar(train.len() as u64, "before/after video");
+    for i in train {
+        let view = &scene.views[i];
+        let (captured, _) = scene.load_image_and_alpha(i)?;
+        let (rendered, _) = render(scene.camera(view), &view.cam_to_world)
+            .with_context(|| format!("rendering training view {}", view.name))?;
+        let rendered = rendered.context("the renderer gave no colour frame")?;
+        writer.push(&side_by_side(&captured, &rendered))?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(writer.finish()?)
 }
 
 /// A trained model of either backend.
@@ -66,35 +209,17 @@ pub struct RenderedJobs {
 type RenderFrame<'a> =
     Box<dyn Fn(&Camera, &Pose) -> Result<(Option<RgbImage>, Option<DepthMap>), PipelineError> + 'a>;
 
-/// Renders every job's colour frame into `out` (with a progress bar) and returns the frames.
-pub fn render_jobs(
+/// The model's renderer for `outputs` and how its depth is made (splats are uploaded to their
+/// device once, for every frame).
+fn frame_renderer(
     model: &Model,
-    jobs: &[Job],
     background: [f32; 3],
-    out: &Path,
-) -> Result<Vec<RgbImage>, PipelineError> {
-    Ok(render_outputs(model, jobs, background, out, &RenderOutputs::default())?.frames)
-}
-
-/// Renders every job into `out` as `what` asks: colour frames `out/<name>`, depth maps under
-/// `out/depth/` (`render::depth`).
-pub fn render_outputs(
-    model: &Model,
-    jobs: &[Job],
-    background: [f32; 3],
-    out: &Path,
-    what: &RenderOutputs,
-) -> Result<RenderedJobs, PipelineError> {
-    crate::fsutil::ensure_dir(out)?;
-    let Outputs { rgb, depth } = what.outputs;
-    let bar = crate::progress::bar(jobs.len() as u64, "render");
-    let mut frames = Vec::with_capacity(jobs.len());
-    // Splats are uploaded to their device once, for every frame.
-    let splat_renderer;
-    let (render, method): (RenderFrame, _) = match model {
+    outputs: Outputs,
+) -> (RenderFrame<'_>, DepthMethod) {
+    let Outputs { rgb, depth } = outputs;
+    match model {
         Model::Splats(splats, degree, device) => {
-            splat_renderer = crate::train::gs::SplatRenderer::new(splats, *degree, device);
-            let r = &splat_renderer;
+            let r = crate::train::gs::SplatRenderer::new(splats, *degree, device);
             let frame: RenderFrame = Box::new(move |camera, pose| {
                 let image = rgb
                     .then(|| r.render(camera, pose, background))
@@ -113,8 +238,72 @@ pub fn render_outputs(
             });
             (frame, DepthMethod::Nerf)
         }
-    };
-    let mut depth_writer = depth
+    }
+}
+
+/// Renders every job's colour frame into `out` (with a progress bar) and returns the frames.
+pub fn render_jobs(
+    model: &Model,
+    jobs: &[Job],
+    background: [f32; 3],
+    out: &Path,
+) -> Result<Vec<RgbImage>, PipelineError> {
+    Ok(render_outputs(model, jobs, background, out, &RenderOutputs::default())?.frames)
+}
+
+/// Renders every job's colour frame into `out` (with a progress bar), handing each frame to
+/// `each` as it is written, so a long path need not be held in memory.
+pub fn render_jobs_with(
+    model: &Model,
+    jobs: &[Job],
+    background: [f32; 3],
+    out: &Path,
+    each: &mut dyn FnMut(&RgbImage) -> Result<(), PipelineError>,
+) -> Result<(), PipelineError> {
+    render_outputs_with(
+        model,
+        jobs,
+        background,
+        out,
+        &RenderOutputs::default(),
+        each,
+    )?;
+    Ok(())
+}
+
+/// Renders every job into `out` as `what` asks: colour frames `out/<name>`, depth maps under
+/// `out/depth/` (`render::depth`).
+pub fn render_outputs(
+    model: &Model,
+    jobs: &[Job],
+    background: [f32; 3],
+    out: &Path,
+    what: &RenderOutputs,
+) -> Result<RenderedJobs, PipelineError> {
+    let mut frames = Vec::with_capacity(jobs.len());
+    let depth = render_outputs_with(model, jobs, background, out, what, &mut |img| {
+        frames.push(img.clone());
+        Ok(())
+    })?;
+    Ok(RenderedJobs { frames, depth })
+}
+
+/// The one render loop: every job into `out` as `what` asks, each colour frame handed to
+/// `each` as it is written; the depth record when depth was asked for.
+pub fn render_outputs_with(
+    model: &Model,
+    jobs: &[Job],
+    background: [f32; 3],
+    out: &Path,
+    what: &RenderOutputs,
+    each: &mut dyn FnMut(&RgbImage) -> Result<(), PipelineError>,
+) -> Result<Option<DepthRecord>, PipelineError> {
+    crate::fsutil::ensure_dir(out)?;
+    let bar = crate::progress::bar(jobs.len() as u64, "render");
+    let (render, method) = frame_renderer(model, background, what.outputs);
+    let mut depth_writer = what
+        .outputs
+        .depth
         .then(|| DepthWriter::new(out, what.depth_scale, method))
         .transpose()
         .with_context(|| {
@@ -127,7 +316,7 @@ pub fn render_outputs(
         let (img, depth_map) = render(camera, pose).with_context(|| format!("rendering {name}"))?;
         if let Some(img) = img {
             crate::image::save_rgb(&img, &out.join(name))?;
-            frames.push(img);
+            each(&img)?;
         }
         if let (Some(writer), Some(map)) = (depth_writer.as_mut(), depth_map) {
             writer
@@ -137,11 +326,10 @@ pub fn render_outputs(
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let depth = depth_writer
+    depth_writer
         .map(DepthWriter::finish)
         .transpose()
-        .context("writing the depth record")?;
-    Ok(RenderedJobs { frames, depth })
+        .context("writing the depth record")
 }
 
 /// The test views of `scene`, each named as its render is (`<stem>.png`).

@@ -2,16 +2,19 @@
 //! when asked), the points a splat run starts from, the removal of prompted objects in memory,
 //! the trainer on the chosen device, the held-out views rendered and scored, and every output
 //! written (`model.ply` and `model.spz`, or `model`, `renders/test/`, one test view's depth map in
-//! `renders/depth/` for the report, `metrics.json`, `run.json`, `report.html`, `checkpoint.bin`).
-//! The depth sits beside `renders/test/`, not in it, so that folder holds exactly the scored
-//! renders. `homer train` and `homer demo` call [`train`]; the two backends differ only
+//! `renders/depth/` for the report, `before_after.mp4`, `metrics.json`, `run.json`, `report.html`,
+//! `checkpoint.bin`). The depth sits beside `renders/test/`, not in it, so that folder holds
+//! exactly the scored renders. `homer train` and `homer demo` call [`train`]; the two backends differ only
 //! in their trainer, model file and metrics, so the rest is written once.
 
 use std::path::{Path, PathBuf};
 
 use super::error::{Context, PipelineError, bail};
 use super::remove::{RemovalOutcome, remove_and_write};
-use super::render::{Model, RenderOutputs, render_jobs, render_outputs, test_jobs};
+use super::render::{
+    BEFORE_AFTER_FILE, BEFORE_AFTER_FPS, Model, RenderOutputs, before_after_video, render_jobs,
+    render_outputs, test_jobs,
+};
 use super::score::{score_test_renders, test_masks, write_train_metrics};
 use crate::compute::{ComputeDevice, DeviceRequest};
 use crate::config::Config;
@@ -158,6 +161,7 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
         test_views.len(),
         &mut report,
     )?;
+    write_before_after(&model, &scene, config, &request.out, &mut report);
     report.metric("history", &history);
     report.write(&request.out.join("run.json"))?;
     super::pages::train_page(
@@ -177,6 +181,40 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
         device,
         scene,
     })
+}
+
+/// `out/before_after.mp4` (see [`before_after_video`]), recorded in the run record. The model and
+/// its scores are already written: a failure here is a warning in the log and the record, not a
+/// failed run.
+fn write_before_after(
+    model: &Model,
+    scene: &Scene,
+    config: &Config,
+    out: &Path,
+    report: &mut RunReport,
+) {
+    let path = out.join(BEFORE_AFTER_FILE);
+    let made = report.stage("before/after video", || {
+        before_after_video(model, scene, config.gs.background, &path, BEFORE_AFTER_FPS)
+    });
+    match made {
+        Ok(info) => {
+            tracing::info!(
+                "{}: {} training views beside their renders ({:.1} ms a frame to encode)",
+                path.display(),
+                info.frames,
+                1000.0 * info.encode_seconds / info.frames.max(1) as f64
+            );
+            report.metric("before_after_video", &info);
+        }
+        Err(e) => {
+            tracing::warn!("no {}: {e}", path.display());
+            report.metric(
+                "before_after_video",
+                serde_json::json!({"error": e.to_string()}),
+            );
+        }
+    }
 }
 
 /// A trained model, its metrics so far, its step history and its summary line.
