@@ -18,13 +18,15 @@ use burn::tensor::{Device, Tensor, TensorData};
 
 use super::lpips::{Lpips, NORM_EPS, SCALE, SHIFT, Stage};
 
+struct ConvTensors {
+    weight: Tensor<4>,
+    bias: Tensor<1>,
+    stride: usize,
+    padding: usize,
+}
+
 enum Layer {
-    Conv {
-        weight: Tensor<4>,
-        bias: Tensor<1>,
-        stride: usize,
-        padding: usize,
-    },
+    Conv(Box<ConvTensors>),
     Pool(usize, usize),
     Tap,
 }
@@ -55,7 +57,7 @@ impl LpipsTensors {
             .stages()
             .iter()
             .map(|stage| match stage {
-                Stage::Conv(c) => Layer::Conv {
+                Stage::Conv(c) => Layer::Conv(Box::new(ConvTensors {
                     weight: Tensor::<4>::from_data(
                         TensorData::new(c.weight.clone(), c.shape),
                         device,
@@ -66,7 +68,7 @@ impl LpipsTensors {
                     ),
                     stride: c.stride,
                     padding: c.padding,
-                },
+                })),
                 Stage::Pool(k, s) => Layer::Pool(*k, *s),
                 Stage::Tap => Layer::Tap,
             })
@@ -103,17 +105,12 @@ impl LpipsTensors {
         let mut taps = Vec::with_capacity(self.lins.len());
         for layer in &self.layers {
             match layer {
-                Layer::Conv {
-                    weight,
-                    bias,
-                    stride,
-                    padding,
-                } => {
+                Layer::Conv(c) => {
                     x = relu(conv2d(
                         x,
-                        weight.clone(),
-                        Some(bias.clone()),
-                        ConvOptions::new([*stride; 2], [*padding; 2], [1, 1], 1),
+                        c.weight.clone(),
+                        Some(c.bias.clone()),
+                        ConvOptions::new([c.stride; 2], [c.padding; 2], [1, 1], 1),
                     ))
                 }
                 Layer::Pool(k, s) => {
