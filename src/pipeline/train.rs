@@ -255,6 +255,7 @@ fn train_splats(
     let metrics = serde_json::json!({
         "steps": trained.steps_done,
         "splats": trained.splats.len(),
+        "mask_loss_views": trained.perceptual_views,
         "train_seconds": trained.seconds,
         "seconds_per_step": trained.seconds / (trained.steps_done - trained.resumed_from.unwrap_or(0)).max(1) as f64,
         "init": trained.init,

@@ -63,6 +63,8 @@ pub struct Trained {
     pub history: Vec<StepLog>,
     /// The refinement schedule this run used (recomputed for the run's length on resume).
     pub schedule: Schedule,
+    /// Views whose fill the LPIPS term of `gs.mask_loss` trained (0 with `l1`).
+    pub perceptual_views: usize,
 }
 
 #[derive(Debug, thiserror::Error)]

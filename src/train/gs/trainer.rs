@@ -353,7 +353,9 @@ impl<'a> GsTrainer<'a> {
             self.steps_done.max(1) - 1,
             self.cfg.sh_degree.min(sh::MAX_DEGREE),
         );
+        let perceptual_views = self.views.iter().filter(|v| v.perceptual.is_some()).count();
         Ok(Trained {
+            perceptual_views,
             splats: self.splats,
             sh_degree: degree,
             steps_done: self.steps_done,
