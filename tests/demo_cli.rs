@@ -111,6 +111,15 @@ fn demo_runs_every_stage_and_never_overwrites() {
         Some("patchmatch") => assert!(check.is_null(), "{check}"),
         other => panic!("inpainter {other:?}"),
     }
+    // The generated scene has poses and points, so every other view's hole lies on the prompted
+    // view's hidden surface (`inpaint.depth.shared_surface`, the default).
+    for view in run["metrics"]["view_fill"].as_array().expect("view_fill") {
+        let on_surface = &view["on_source_surface_px"];
+        match view["role"].as_str() {
+            Some("source") => assert!(on_surface.is_null(), "{view}"),
+            _ => assert!(on_surface.as_u64().is_some_and(|n| n > 0), "{view}"),
+        }
+    }
     let stages: Vec<&str> = demo["timings"]
         .as_array()
         .unwrap()

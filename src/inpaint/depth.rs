@@ -19,6 +19,11 @@
 //! do not give. Too few points (fewer than `min_support` cells) and the view keeps the
 //! homography path.
 //!
+//! **One surface for the carried fill** (`shared_surface`): each hole's fit rests on the points
+//! around that hole, which differ from view to view, so the source's fill would lie on a slightly
+//! different surface in each; [`on_source_surface`] gives every other view the depth where its
+//! rays meet the source view's surface instead (its own fit where they miss it).
+//!
 //! **Seeding splats**: [`unproject_fill`] turns the filled pixels of the holes into coloured
 //! points at their depth, so a splat run starts the removed region on the surface the fill
 //! describes (as InFusion does) instead of leaving it to densification and random splats.
@@ -43,6 +48,10 @@ pub struct DepthFillConfig {
     pub min_support: usize,
     /// At most this many points unprojected from the fills seed a splat run (0: none).
     pub seed_points: usize,
+    /// Every other view's hole depth is where its rays meet the source view's hidden surface
+    /// ([`on_source_surface`]), so all views see the source's fill on one surface; off: each
+    /// view keeps the surface fitted to its own surroundings.
+    pub shared_surface: bool,
 }
 
 impl Default for DepthFillConfig {
@@ -52,6 +61,7 @@ impl Default for DepthFillConfig {
             exclusion_px: 3,
             min_support: 12,
             seed_points: 1000,
+            shared_surface: true,
         }
     }
 }
@@ -89,6 +99,8 @@ pub struct HoleDepth {
     inverse: Vec<f32>,
     /// Cells with a point that the estimate rests on.
     pub support: usize,
+    /// Pixels whose depth was taken from the source view's surface ([`on_source_surface`]).
+    pub on_source_surface: usize,
 }
 
 impl HoleDepth {
@@ -104,6 +116,103 @@ impl HoleDepth {
     pub fn dimensions(&self) -> (u32, u32) {
         (self.width, self.height)
     }
+
+    /// Inverse depth at continuous pixel coordinates, bilinear between pixel centres; `None`
+    /// unless all four neighbours were estimated.
+    fn inverse_at(&self, u: f64, v: f64) -> Option<f64> {
+        let (gx, gy) = (u - 0.5, v - 0.5);
+        if gx < 0.0 || gy < 0.0 {
+            return None;
+        }
+        let (x, y) = (gx.floor() as u32, gy.floor() as u32);
+        if x + 1 >= self.width || y + 1 >= self.height {
+            return None;
+        }
+        let at = |a: u32, b: u32| self.inverse[(b * self.width + a) as usize] as f64;
+        let corners = [at(x, y), at(x + 1, y), at(x, y + 1), at(x + 1, y + 1)];
+        if corners.iter().any(|&c| c <= 0.0) {
+            return None;
+        }
+        let (tx, ty) = (gx.fract(), gy.fract());
+        let top = corners[0] * (1.0 - tx) + corners[1] * tx;
+        let bottom = corners[2] * (1.0 - tx) + corners[3] * tx;
+        Some(top * (1.0 - ty) + bottom * ty)
+    }
+}
+
+/// Samples along each ray in the search for where it meets the source's surface.
+const RAY_SAMPLES: usize = 64;
+
+/// View `to`'s hole depth `own`, replaced wherever `to`'s ray meets the hidden surface that
+/// `source` describes in view `from` (the prompted view, whose fill every view carries).
+///
+/// Why: each hole's depth is fitted to the points around that hole, and the points around
+/// different views' holes differ (parallax shows other leaves, other edges), so each view would
+/// lay the source's fill on a slightly different surface and the views disagree about where
+/// each filled colour is in 3D: the splats trained on them average the disagreement into a blur.
+/// On the source's own surface the fill is one texture on one surface, seen from every view, as
+/// the splats seeded from it are. Each ray is searched from near to far, in steps of inverse
+/// depth over twice the range of `own`, for its first crossing of the surface (the nearer
+/// face, as a z-buffer would keep); rays that miss it (it is only known around the source's
+/// hole) keep `own`.
+pub fn on_source_surface(
+    own: &HoleDepth,
+    to: &PosedCamera,
+    source: &HoleDepth,
+    from: &PosedCamera,
+) -> HoleDepth {
+    let (lo, hi) = own
+        .inverse
+        .iter()
+        .filter(|&&r| r > 0.0)
+        .fold((f64::MAX, 0.0f64), |(lo, hi), &r| {
+            (lo.min(r as f64), hi.max(r as f64))
+        });
+    if hi <= 0.0 {
+        return own.clone();
+    }
+    let (near, far) = (2.0 * hi, 0.5 * lo);
+    let width = own.width as usize;
+    let crossing = |x: usize, y: usize| -> Option<f64> {
+        let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
+        // Signed gap between the ray's point and the surface, both as inverse depths in `from`.
+        let gap = |rho: f64| {
+            let (su, sv, sz) = from.project(&to.unproject(u, v, 1.0 / rho))?;
+            (sz > 0.0).then_some(())?;
+            Some(1.0 / sz - source.inverse_at(su, sv)?)
+        };
+        let mut previous: Option<(f64, f64)> = None;
+        for k in 0..=RAY_SAMPLES {
+            let rho = near + (far - near) * k as f64 / RAY_SAMPLES as f64;
+            let g = gap(rho);
+            if let (Some((rho_p, g_p)), Some(g)) = (previous, g)
+                && g_p > 0.0
+                && g <= 0.0
+            {
+                return Some(rho_p + (rho - rho_p) * g_p / (g_p - g));
+            }
+            previous = g.map(|g| (rho, g));
+        }
+        None
+    };
+    let adopted: Vec<Option<f32>> = (0..own.inverse.len())
+        .into_par_iter()
+        .map(|i| {
+            (own.inverse[i] > 0.0)
+                .then(|| crossing(i % width, i / width))
+                .flatten()
+                .map(|rho| rho as f32)
+        })
+        .collect();
+    let mut out = own.clone();
+    out.on_source_surface = 0;
+    for (value, found) in out.inverse.iter_mut().zip(adopted) {
+        if let Some(rho) = found {
+            *value = rho;
+            out.on_source_surface += 1;
+        }
+    }
+    out
 }
 
 const CELL: u32 = 4;
@@ -186,6 +295,7 @@ pub fn hole_depth(
         height: h,
         inverse,
         support: support.len(),
+        on_source_surface: 0,
     })
 }
 

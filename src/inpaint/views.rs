@@ -29,7 +29,9 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::blend::seamless_paste;
-use super::depth::{FillGeometry, HoleDepth, hole_depth, warp_mask_by_depth, warp_rgb_by_depth};
+use super::depth::{
+    FillGeometry, HoleDepth, hole_depth, on_source_surface, warp_mask_by_depth, warp_rgb_by_depth,
+};
 use super::{InpaintConfig, InpaintError, Inpainter, Propagation, SourceMode};
 use crate::geometry::Homography;
 use crate::geometry::warp::{warp_mask, warp_rgb};
@@ -85,6 +87,9 @@ pub struct ViewFillReport {
     /// With `propagation = "depth"`: the 4-px cells with a point that the hole's depth rests on
     /// (`None`: no depth, the view kept the homography path).
     pub depth_support: Option<usize>,
+    /// With `inpaint.depth.shared_surface`: pixels of the hole and its band whose depth is where
+    /// their rays meet the source view's hidden surface.
+    pub on_source_surface_px: Option<usize>,
     /// Invented by the inpainter.
     pub invented_px: usize,
     pub fraction_invented: f64,
@@ -265,6 +270,23 @@ fn hole_depths(set: &ViewSet, config: &InpaintConfig) -> Vec<Option<HoleDepth>> 
             hole_depth(&geometry.cameras[v], hole, &geometry.points, &config.depth)
         })
         .collect();
+    let s = set.source_index;
+    let depths = match depths[s].clone() {
+        Some(source) if config.depth.shared_surface => depths
+            .into_par_iter()
+            .enumerate()
+            .map(|(v, own)| match own {
+                Some(own) if v != s => Some(on_source_surface(
+                    &own,
+                    &geometry.cameras[v],
+                    &source,
+                    &geometry.cameras[s],
+                )),
+                other => other,
+            })
+            .collect(),
+        _ => depths,
+    };
     let without = (0..n)
         .filter(|&v| depths[v].is_none() && !set.union_masks[v].is_empty())
         .count();
@@ -340,6 +362,10 @@ fn fill_one(
             "homography"
         },
         depth_support: depths[v].as_ref().map(|d| d.support),
+        on_source_surface_px: depths[v]
+            .as_ref()
+            .filter(|_| config.depth.shared_surface && v != set.source_index)
+            .map(|d| d.on_source_surface),
         invented_px: 0,
         fraction_invented: 0.0,
         seconds: 0.0,

@@ -227,3 +227,63 @@ fn seeds_lie_on_the_hidden_surface_and_respect_the_budget() {
     assert!(off < 0.15, "seeds off the wall by {off:.3} on average");
     assert!(unproject_fill(&images, &holes, &depths, &cams, 0).is_empty());
 }
+
+/// View 1's own estimate is made wrong on purpose (its points pushed 0.8 behind the wall, as a
+/// different set of neighbours can pull a fit); on the source's surface its hole's rays land on
+/// the surface view 0 describes, so a colour carried from view 0 has one place in 3D, and that
+/// place is the wall's (view 0's estimate is the good one here).
+#[test]
+fn on_the_source_surface_every_ray_meets_the_source_views_hidden_surface() {
+    let (source_cam, cam) = (camera(0.0), camera(0.5));
+    let config = DepthFillConfig::default();
+    let source = hole_depth(&source_cam, &hole(), &wall_points(), &config).unwrap();
+    let pushed: Vec<[f32; 3]> = wall_points()
+        .iter()
+        .map(|p| [p[0], p[1], p[2] + 0.8])
+        .collect();
+    let own = hole_depth(&cam, &hole(), &pushed, &config).unwrap();
+    let shared = on_source_surface(&own, &cam, &source, &source_cam);
+    let mask = hole();
+    let (mut gap, mut err_own, mut err_shared, mut n) = (0.0, 0.0, 0.0, 0usize);
+    for y in 0..H {
+        for x in 0..W {
+            if !mask.get(x as i64, y as i64) {
+                continue;
+            }
+            let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
+            let z = shared.depth(x, y).expect("the hole keeps a depth");
+            let (su, sv, sz) = source_cam.project(&cam.unproject(u, v, z)).unwrap();
+            let on_surface = source.inverse_at(su, sv).expect("inside view 0's estimate");
+            gap += ((1.0 / sz - on_surface) / on_surface).abs();
+            let truth = true_depth(&cam, u, v);
+            err_own += (own.depth(x, y).unwrap() - truth).abs() / truth;
+            err_shared += (z - truth).abs() / truth;
+            n += 1;
+        }
+    }
+    let (gap, err_own, err_shared) = (gap / n as f64, err_own / n as f64, err_shared / n as f64);
+    assert!(
+        shared.on_source_surface >= mask.count(),
+        "{} pixels on the source's surface",
+        shared.on_source_surface
+    );
+    assert!(gap < 1e-3, "relative gap to view 0's surface {gap:.2e}");
+    assert!(err_own > 0.08, "the pushed estimate is off by {err_own:.4}");
+    assert!(
+        err_shared < 0.03,
+        "on the source's surface: {err_shared:.4}"
+    );
+
+    // Rays that never meet the source's surface (its estimate covers only view 0's hole and
+    // band) keep their own depth: from x = 3 the hole's right side looks past it.
+    let aside = camera(3.0);
+    let aside_own = hole_depth(&aside, &hole(), &pushed, &config).expect("points around it");
+    let partly = on_source_surface(&aside_own, &aside, &source, &source_cam);
+    let region = aside_own.inverse.iter().filter(|&&r| r > 0.0).count();
+    assert!(
+        partly.on_source_surface > 0 && partly.on_source_surface < region,
+        "{} of {region} pixels on the source's surface",
+        partly.on_source_surface
+    );
+    assert_eq!(partly.depth(103, 60), aside_own.depth(103, 60));
+}
