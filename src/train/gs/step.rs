@@ -73,6 +73,10 @@ impl StepTarget {
 pub struct LossTerms<'a> {
     pub ssim_lambda: f32,
     pub perceptual: Option<(&'a LpipsTensors, f32)>,
+    /// Weights of the mean opacity and the mean scale over all splats (3DGS-MCMC's
+    /// regularisers); 0 leaves a term out.
+    pub opacity_reg: f32,
+    pub scale_reg: f32,
 }
 
 impl LossTerms<'_> {
@@ -81,7 +85,22 @@ impl LossTerms<'_> {
         Self {
             ssim_lambda,
             perceptual: None,
+            opacity_reg: 0.0,
+            scale_reg: 0.0,
         }
+    }
+
+    /// `loss` plus the regularisers on the splats' opacities and scales, where they are on.
+    fn regularised(&self, loss: Tensor<1>, splats: &SplatTensors) -> Tensor<1> {
+        let mut loss = loss;
+        if self.opacity_reg > 0.0 {
+            let opacity = burn::tensor::activation::sigmoid(splats.opacity_logits.clone());
+            loss = loss + opacity.mean() * self.opacity_reg;
+        }
+        if self.scale_reg > 0.0 {
+            loss = loss + splats.log_scales.clone().exp().mean() * self.scale_reg;
+        }
+        loss
     }
 
     /// The photometric loss of `render` against `target`, plus the LPIPS term where it applies.
@@ -125,7 +144,7 @@ pub fn loss_and_gradients(
     };
     let render = leaves.render(&settings);
     let rendered = tensor_values(render.clone().detach());
-    let loss = terms.loss(render, target);
+    let loss = terms.regularised(terms.loss(render, target), &leaves);
     let loss_value = tensor_values(loss.clone().detach())[0];
     let grads = leaves.gradients(&loss.backward());
     Ok(StepOutput {
@@ -186,7 +205,7 @@ pub fn resident_loss_and_gradients(
         Some(v) => (squared * v.clone()).sum() / (v.clone().sum() * 3.0).clamp_min(1.0),
         None => squared.mean(),
     };
-    let loss = terms.loss(render, target);
+    let loss = terms.regularised(terms.loss(render, target), &tensors);
     let loss_value = loss.clone().detach().inner();
     let grads = loss.backward();
     let group_grads: Vec<Option<Tensor<1>>> = leaves.iter().map(|l| l.grad(&grads)).collect();
@@ -275,6 +294,58 @@ mod tests {
             }
         }
         assert_eq!(out.grads.visible, want.visible);
+    }
+
+    /// The regularisers add their analytic gradients to the photometric loss's: λ σ(1 − σ) / N
+    /// per opacity logit, λ e^s / 3N per log-scale (N splats), and touch no other group.
+    #[test]
+    fn opacity_and_scale_regularisers_add_their_gradients() {
+        let splats = smooth_scene(3);
+        let (cam, pose) = test_camera(24, 20, 20.0);
+        let camera = RenderCamera::new(&cam, &pose).unwrap();
+        let target: Vec<f32> = (0..24 * 20 * 3).map(|i| (i % 7) as f32 / 7.0).collect();
+        let device = Device::flex();
+        let st = StepTarget::new(camera, target, None, &device.clone().autodiff());
+        let bg = [0.0; 3];
+        let plain = LossTerms::photometric(0.2);
+        let (lo, ls) = (0.3f32, 0.7f32);
+        let terms = LossTerms {
+            opacity_reg: lo,
+            scale_reg: ls,
+            ..plain
+        };
+        let a = loss_and_gradients(&splats, &st, 3, bg, plain, &device).unwrap();
+        let b = loss_and_gradients(&splats, &st, 3, bg, terms, &device).unwrap();
+        let n = splats.len() as f32;
+        let logits = splats.group(Group::OpacityLogits);
+        let sigmoid = |x: f32| 1.0 / (1.0 + (-x).exp());
+        let mean_opacity = logits.iter().map(|&x| sigmoid(x)).sum::<f32>() / n;
+        let log_scales = splats.group(Group::LogScales);
+        let mean_scale = log_scales.iter().map(|s| s.exp()).sum::<f32>() / (3.0 * n);
+        let want_loss = a.loss + lo * mean_opacity + ls * mean_scale;
+        assert!(
+            (b.loss - want_loss).abs() < 1e-5,
+            "{} vs {want_loss}",
+            b.loss
+        );
+        for g in Group::ALL {
+            let (ga, gb) = (a.grads.group(g), b.grads.group(g));
+            for (i, (x, y)) in ga.iter().zip(gb).enumerate() {
+                let extra = match g {
+                    Group::OpacityLogits => {
+                        let s = sigmoid(logits[i]);
+                        lo * s * (1.0 - s) / n
+                    }
+                    Group::LogScales => ls * log_scales[i].exp() / (3.0 * n),
+                    _ => 0.0,
+                };
+                assert!(
+                    (y - x - extra).abs() < 1e-5 * (1.0 + extra.abs()),
+                    "{} [{i}]: {y} − {x} vs {extra}",
+                    g.name()
+                );
+            }
+        }
     }
 
     /// The device-resident step (here on flex, where every build can run it; on lavapipe in the

@@ -210,6 +210,8 @@ impl<'a> GsTrainer<'a> {
                 .perceptual
                 .as_ref()
                 .map(|net| (net, cfg.mask_lpips.weight)),
+            opacity_reg: cfg.opacity_reg,
+            scale_reg: cfg.scale_reg,
         };
         // A GPU step that fails (out of device memory, a lost device) panics inside wgpu; the
         // host copy is saved for `--resume` and the error says what did not fit.
