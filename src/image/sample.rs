@@ -26,6 +26,29 @@ pub fn sample_bilinear(img: &RgbImage, fx: f64, fy: f64) -> [f32; 3] {
     out
 }
 
+/// The four grid cells and weights of a bilinear sample of a row-major `width`×`height` grid at
+/// continuous pixel coordinates (pixel centres at integer + 0.5); `None` where a neighbour
+/// would leave the grid. For scalar grids (luminance, depth) whose callers decide what a
+/// missing or invalid cell means.
+pub fn bilinear_taps(width: usize, height: usize, x: f64, y: f64) -> Option<[(usize, f32); 4]> {
+    let (x, y) = (x - 0.5, y - 0.5);
+    if x < 0.0 || y < 0.0 {
+        return None;
+    }
+    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+    if x0 + 1 >= width || y0 + 1 >= height {
+        return None;
+    }
+    let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+    let i = y0 * width + x0;
+    Some([
+        (i, (1.0 - fx) * (1.0 - fy)),
+        (i + 1, fx * (1.0 - fy)),
+        (i + width, (1.0 - fx) * fy),
+        (i + width + 1, fx * fy),
+    ])
+}
+
 /// Bilinear colour at continuous pixel coordinates (pixel centres at integer + 0.5, COLMAP's
 /// convention), clamped to the image.
 pub fn sample_at(img: &RgbImage, p: [f64; 2]) -> [f32; 3] {

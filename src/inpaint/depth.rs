@@ -120,23 +120,17 @@ impl HoleDepth {
     /// Inverse depth at continuous pixel coordinates, bilinear between pixel centres; `None`
     /// unless all four neighbours were estimated.
     fn inverse_at(&self, u: f64, v: f64) -> Option<f64> {
-        let (gx, gy) = (u - 0.5, v - 0.5);
-        if gx < 0.0 || gy < 0.0 {
-            return None;
+        let (w, h) = (self.width as usize, self.height as usize);
+        let taps = crate::image::sample::bilinear_taps(w, h, u, v)?;
+        let mut value = 0.0;
+        for (i, weight) in taps {
+            let rho = self.inverse[i] as f64;
+            if rho <= 0.0 {
+                return None;
+            }
+            value += rho * weight as f64;
         }
-        let (x, y) = (gx.floor() as u32, gy.floor() as u32);
-        if x + 1 >= self.width || y + 1 >= self.height {
-            return None;
-        }
-        let at = |a: u32, b: u32| self.inverse[(b * self.width + a) as usize] as f64;
-        let corners = [at(x, y), at(x + 1, y), at(x, y + 1), at(x + 1, y + 1)];
-        if corners.iter().any(|&c| c <= 0.0) {
-            return None;
-        }
-        let (tx, ty) = (gx.fract(), gy.fract());
-        let top = corners[0] * (1.0 - tx) + corners[1] * tx;
-        let bottom = corners[2] * (1.0 - tx) + corners[3] * tx;
-        Some(top * (1.0 - ty) + bottom * ty)
+        Some(value)
     }
 }
 

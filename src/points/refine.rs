@@ -51,19 +51,8 @@ impl GrayView {
     /// Bilinear luminance at continuous pixel coordinates (pixel centres at +0.5); `None`
     /// where the sample's neighbours leave the image.
     fn at(&self, x: f64, y: f64) -> Option<f32> {
-        let (x, y) = (x - 0.5, y - 0.5);
-        if x < 0.0 || y < 0.0 {
-            return None;
-        }
-        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-        if x0 + 1 >= self.width || y0 + 1 >= self.height {
-            return None;
-        }
-        let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-        let i = y0 * self.width + x0;
-        let (a, b) = (self.data[i], self.data[i + 1]);
-        let (c, d) = (self.data[i + self.width], self.data[i + self.width + 1]);
-        Some((a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy)
+        let taps = crate::image::sample::bilinear_taps(self.width, self.height, x, y)?;
+        Some(taps.iter().map(|&(i, w)| self.data[i] * w).sum())
     }
 
     /// The patch around `centre`, zero-mean and unit-norm; `None` off the image or where the
