@@ -9,53 +9,23 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use homer::homm::{ObjectPrompt, Prompts};
-use homer::scene::Split;
-use homer::synth::{SynthConfig, generate, write};
+mod removal_util;
+use removal_util::BUILTIN_REMOVAL;
+
+/// The shared scene and prompts (the training-view count is not needed here).
+fn scene_and_prompts(dir: &Path, test_views: u32) -> (PathBuf, PathBuf) {
+    let (scene, prompts, _) = removal_util::scene_and_prompts(dir, test_views);
+    (scene, prompts)
+}
 
 fn homer() -> Command {
     Command::new(env!("CARGO_BIN_EXE_homer"))
 }
 
-/// A small generated scene with one object, and a prompt file selecting it.
-fn scene_and_prompts(dir: &Path, test_views: u32) -> (PathBuf, PathBuf) {
-    let scene = dir.join("scene");
-    let synth = generate(&SynthConfig {
-        views: 6,
-        test_views,
-        width: 96,
-        height: 72,
-        objects: 1,
-        seed: 5,
-        points: 300,
-        ..Default::default()
-    })
-    .unwrap();
-    write(&synth, &scene).unwrap();
-    let source = synth
-        .views
-        .iter()
-        .filter(|v| v.split == Split::Train)
-        .max_by_key(|v| v.object_masks[0].count())
-        .expect("a training view");
-    let prompts = Prompts {
-        view: source.name.clone(),
-        objects: vec![ObjectPrompt::from_mask(&source.object_masks[0]).unwrap()],
-        keep_points: vec![],
-    };
-    let prompt_file = dir.join("prompts.json");
-    std::fs::write(&prompt_file, serde_json::to_string(&prompts).unwrap()).unwrap();
-    (scene, prompt_file)
-}
-
 fn remove_args(scene: &Path, prompts: &Path, out: &Path) -> Vec<String> {
     let s = |p: &Path| p.to_str().unwrap().to_string();
-    vec![
-        // The built-in segmenter and inpainter: no model weights, and seconds on two cores.
-        "--set".into(),
-        "homm.segmenter=builtin".into(),
-        "--set".into(),
-        "inpaint.method=patchmatch".into(),
+    let mut args: Vec<String> = BUILTIN_REMOVAL.iter().map(|a| a.to_string()).collect();
+    args.extend([
         "remove".into(),
         "--scene".into(),
         s(scene),
@@ -63,7 +33,8 @@ fn remove_args(scene: &Path, prompts: &Path, out: &Path) -> Vec<String> {
         s(prompts),
         "--out".into(),
         s(out),
-    ]
+    ]);
+    args
 }
 
 fn train_args(scene: &Path, out: &Path) -> Vec<String> {

@@ -3,58 +3,17 @@
 //! record says how many and which loss); without the LPIPS weights the run stops with an error
 //! naming the setting, not a silent L1.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-use homer::homm::{ObjectPrompt, Prompts};
-use homer::scene::Split;
-use homer::synth::{SynthConfig, generate, write};
-
-/// A small generated scene with one object, and a prompt file selecting it.
-fn scene_and_prompts(dir: &Path) -> (PathBuf, PathBuf, usize) {
-    let scene = dir.join("scene");
-    let synth = generate(&SynthConfig {
-        views: 6,
-        test_views: 1,
-        width: 96,
-        height: 72,
-        objects: 1,
-        seed: 5,
-        points: 300,
-        ..Default::default()
-    })
-    .unwrap();
-    write(&synth, &scene).unwrap();
-    let train: Vec<_> = synth
-        .views
-        .iter()
-        .filter(|v| v.split == Split::Train)
-        .collect();
-    let source = train
-        .iter()
-        .max_by_key(|v| v.object_masks[0].count())
-        .expect("a training view");
-    let prompts = Prompts {
-        view: source.name.clone(),
-        objects: vec![ObjectPrompt::from_mask(&source.object_masks[0]).unwrap()],
-        keep_points: vec![],
-    };
-    let prompt_file = dir.join("prompts.json");
-    std::fs::write(&prompt_file, serde_json::to_string(&prompts).unwrap()).unwrap();
-    (scene, prompt_file, train.len())
-}
+mod removal_util;
+use removal_util::{BUILTIN_REMOVAL, scene_and_prompts};
 
 fn train(scene: &Path, prompts: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
     let fast = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fast.toml");
     Command::new(env!("CARGO_BIN_EXE_homer"))
         .args(["--config", fast])
-        // The built-in segmenter and inpainter: no model weights, and seconds on two cores.
-        .args([
-            "--set",
-            "homm.segmenter=builtin",
-            "--set",
-            "inpaint.method=patchmatch",
-        ])
+        .args(BUILTIN_REMOVAL)
         .args(["--set", "gs.init_random_count=500"])
         .args(extra)
         .args([
@@ -89,7 +48,7 @@ fn the_lpips_mask_loss_trains_every_fill_from_the_command_line() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let (scene, prompts, train_views) = scene_and_prompts(dir.path());
+    let (scene, prompts, train_views) = scene_and_prompts(dir.path(), 1);
     let out = dir.path().join("lpips");
     let run = train(&scene, &prompts, &out, &["--set", "gs.mask_loss=l1+lpips"]);
     assert!(
