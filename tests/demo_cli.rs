@@ -120,6 +120,16 @@ fn demo_runs_every_stage_and_never_overwrites() {
             _ => assert!(on_surface.as_u64().is_some_and(|n| n > 0), "{view}"),
         }
     }
+    // With poses, HoMM's masks are checked against each object's plane (`homm.posed`): the
+    // generated objects' masks are good, so each object's plane is found from them.
+    let planes = run["metrics"]["mask_posed_check"]
+        .as_array()
+        .expect("mask_posed_check");
+    assert!(!planes.is_empty());
+    for plane in planes {
+        assert!(plane["depth"].as_f64().is_some_and(|d| d > 0.0), "{plane}");
+        assert!(plane["support_iou"].as_f64().unwrap() >= 0.5, "{plane}");
+    }
     let stages: Vec<&str> = demo["timings"]
         .as_array()
         .unwrap()

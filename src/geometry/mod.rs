@@ -18,5 +18,5 @@ pub mod warp;
 pub use homography::{Homography, fit_homography_dlt};
 pub use matches::Match;
 pub use ransac::{Degeneracy, HomographyError, HomographyFit, RansacParams, estimate_homography};
-pub use reproject::PosedCamera;
+pub use reproject::{Plane, PosedCamera};
 pub use shape_context::{ShapeContextParams, shape_context_distance};

@@ -13,8 +13,13 @@
 //! homographies composed since, so it is re-acquired through that chain when it comes back; a
 //! refined mask that disagrees with its coarse mask (IoU below `min_refined_iou`) is replaced by
 //! the coarse mask and flagged.
+//!
+//! Where the caller has the views' cameras (a posed scene), [`check_by_cameras`] then checks
+//! every mask against the source's mask carried through the object's plane and segments the
+//! views that disagree again from it (`posed`).
 
 pub mod anchor;
+pub mod posed;
 pub mod prompts;
 mod propagate;
 
@@ -29,6 +34,7 @@ use crate::models::sam2::Sam2Config;
 use crate::models::segment_builtin::BuiltinSegmenterConfig;
 
 pub use anchor::{AnchorConfig, AnchorResult};
+pub use posed::{ObjectPlane, PosedCheckConfig, check_by_cameras};
 pub use prompts::{ObjectPrompt, PromptError, Prompts};
 pub use propagate::{SourceMask, propagate_masks, segment_source};
 
@@ -81,6 +87,8 @@ pub struct HommConfig {
     /// At most this many direct fits are tried per gap before falling back.
     pub max_direct_fits: usize,
     pub anchor: AnchorConfig,
+    /// The check of the masks by the cameras, where the scene has them (`posed`).
+    pub posed: PosedCheckConfig,
     /// The built-in segmenter.
     pub builtin: BuiltinSegmenterConfig,
     /// The built-in matcher.
@@ -108,6 +116,7 @@ impl Default for HommConfig {
             direct_window: 3,
             max_direct_fits: 6,
             anchor: AnchorConfig::default(),
+            posed: PosedCheckConfig::default(),
             builtin: BuiltinSegmenterConfig::default(),
             builtin_matcher: Default::default(),
             xfeat: Default::default(),
@@ -171,6 +180,15 @@ pub enum ObjectStatus {
     CoarseFallback { pixels: usize, iou_coarse: f64 },
     /// The coarse mask was empty: out of frame or lost.
     NotVisible,
+    /// HoMM's mask overlapped the source's mask carried through the object's plane (`posed`)
+    /// only `iou_before`; segmented again from the carried mask (`refined`: the refinement was
+    /// kept, else the carried mask itself), which it overlaps `iou_carried`.
+    Posed {
+        pixels: usize,
+        iou_carried: f64,
+        iou_before: f64,
+        refined: bool,
+    },
 }
 
 /// Status of one view.
@@ -215,6 +233,9 @@ pub struct MaskPropagation {
     /// `[i]`: view i → view i+1 (len = views − 1); `None` where the fit failed.
     pub pair_homographies: Vec<Option<Homography>>,
     pub view_status: Vec<ViewStatus>,
+    /// The objects' planes and what the check by the cameras did (`posed`); empty when it did
+    /// not run (no cameras, or `homm.posed.enabled = false`).
+    pub posed: Vec<ObjectPlane>,
 }
 
 #[derive(Debug, thiserror::Error)]

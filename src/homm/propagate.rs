@@ -12,7 +12,7 @@ use crate::geometry::warp::warp_mask;
 use crate::geometry::{Homography, estimate_homography};
 use crate::image::{Mask, RgbImage};
 use crate::models::matcher::Matcher;
-use crate::models::segmenter::{PreparedImage, SegmentError, Segmenter};
+use crate::models::segmenter::{PreparedImage, PropagationPrompts, SegmentError, Segmenter};
 
 /// One object's mask on the source view.
 #[derive(Clone, Debug)]
@@ -451,39 +451,9 @@ pub fn propagate_masks(
                 object_masks[view].push(Mask::new(w, h));
                 continue;
             }
-            let (bbox, negative) = anchor::extra_prompts(&coarse, &style, &config.anchor);
-            let refined = anchor::refine(
-                prepared.as_ref(),
-                &coarse,
-                &negative,
-                bbox,
-                style.points_inside_coarse,
-                &config.anchor,
-            )
-            .map_err(seg_err(view))?;
-            let (mask, st) = match refined {
-                Some(r) if r.iou_coarse >= config.min_refined_iou && !r.mask.is_empty() => {
-                    let st = ObjectStatus::Refined {
-                        pixels: r.mask.count(),
-                        iou_coarse: r.iou_coarse,
-                        radius_px: r.radius_px,
-                        radius_rel: r.radius_rel,
-                        cost: r.cost,
-                        reacquired: track.lost,
-                        disagrees: r.iou_coarse < config.flag_refined_iou,
-                        box_grown: r.box_grown,
-                    };
-                    (r.mask, st)
-                }
-                other => {
-                    let iou = other.map_or(0.0, |r| r.iou_coarse);
-                    let st = ObjectStatus::CoarseFallback {
-                        pixels: coarse.count(),
-                        iou_coarse: iou,
-                    };
-                    (coarse, st)
-                }
-            };
+            let (mask, st) =
+                segment_from_coarse(prepared.as_ref(), &coarse, &style, config, track.lost)
+                    .map_err(seg_err(view))?;
             track.last_seen = canvas.replace_frame(&coarse_canvas, &mask);
             track.since = Homography::identity();
             track.lost = false;
@@ -538,6 +508,51 @@ pub fn propagate_masks(
             .into_iter()
             .map(|s| s.expect("every view is visited once"))
             .collect(),
+        posed: Vec::new(),
+    })
+}
+
+/// One object in one view from its coarse mask: the anchor-circle refinement, kept when it
+/// agrees with the coarse mask well enough (`homm.min_refined_iou`), else the coarse mask, with
+/// the status saying which. `reacquired`: the object was not visible in the view it came from.
+pub(super) fn segment_from_coarse(
+    prepared: &dyn PreparedImage,
+    coarse: &Mask,
+    style: &PropagationPrompts,
+    config: &HommConfig,
+    reacquired: bool,
+) -> Result<(Mask, ObjectStatus), SegmentError> {
+    let (bbox, negative) = anchor::extra_prompts(coarse, style, &config.anchor);
+    let refined = anchor::refine(
+        prepared,
+        coarse,
+        &negative,
+        bbox,
+        style.points_inside_coarse,
+        &config.anchor,
+    )?;
+    Ok(match refined {
+        Some(r) if r.iou_coarse >= config.min_refined_iou && !r.mask.is_empty() => {
+            let st = ObjectStatus::Refined {
+                pixels: r.mask.count(),
+                iou_coarse: r.iou_coarse,
+                radius_px: r.radius_px,
+                radius_rel: r.radius_rel,
+                cost: r.cost,
+                reacquired,
+                disagrees: r.iou_coarse < config.flag_refined_iou,
+                box_grown: r.box_grown,
+            };
+            (r.mask, st)
+        }
+        other => {
+            let iou = other.map_or(0.0, |r| r.iou_coarse);
+            let st = ObjectStatus::CoarseFallback {
+                pixels: coarse.count(),
+                iou_coarse: iou,
+            };
+            (coarse.clone(), st)
+        }
     })
 }
 

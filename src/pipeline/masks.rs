@@ -54,7 +54,7 @@ pub fn propagate_and_write(
         matcher.name(),
         segmenter.name()
     );
-    let propagation = report.stage("propagate", || {
+    let mut propagation = report.stage("propagate", || {
         homm::propagate_masks(
             &views.images,
             &views.names,
@@ -64,6 +64,38 @@ pub fn propagate_and_write(
             cfg,
         )
     })?;
+    if cfg.posed.enabled {
+        let geometry = views.fill_geometry();
+        let source = propagation.source_index;
+        // Without points the scene's own bounds for the source view (LLFF) say where to look.
+        let near_far = homm::posed::depth_range(&geometry.cameras[source], &geometry.points)
+            .or_else(|| {
+                let (near, far) = views.scene.views[views.indices[source]].near_far?;
+                Some((0.5 * near, 1.5 * far))
+            });
+        match (
+            geometry.cameras.iter().all(|c| c.camera.is_pinhole()),
+            near_far,
+        ) {
+            (false, _) => tracing::info!("masks not checked by the cameras: not all are pinholes"),
+            (true, None) => tracing::info!(
+                "masks not checked by the cameras: no points or depth bounds for the source view"
+            ),
+            (true, Some(near_far)) => {
+                let posed = report.stage("posed_check", || {
+                    homm::check_by_cameras(
+                        &views.images,
+                        &geometry.cameras,
+                        near_far,
+                        &mut propagation,
+                        segmenter.as_ref(),
+                        cfg,
+                    )
+                })?;
+                propagation.posed = posed;
+            }
+        }
+    }
     let evaluation = if evaluate {
         Some(evaluate_against_scene(
             &views.scene,
@@ -141,6 +173,8 @@ pub fn write_masks(
         // mask (homm.flag_refined_iou), the coarse mask kept, or an empty source segmentation.
         "flagged_views": result.view_status.iter().filter(|s| !s.is_ok()).map(|s| &s.view).collect::<Vec<_>>(),
         "views": result.view_status,
+        // The objects' planes from the cameras and the views they re-segmented (homm.posed).
+        "posed": result.posed,
         "pairs": result.pair_homographies.iter().map(|h| h.as_ref().map(|h| {
             let m = h.matrix();
             (0..3).map(|r| (0..3).map(|c| m[(r, c)]).collect::<Vec<f64>>()).collect::<Vec<_>>()

@@ -122,6 +122,7 @@ pub fn remove_and_write(
     report.metric("propagation", config.inpaint.propagation);
     report.metric("view_fill", reports);
     report.metric("mask_status", &removal.masks.view_status);
+    report.metric("mask_posed_check", &removal.masks.posed);
     super::pages::removal_page(out, images, &removal, report)?;
     Ok(RemovalOutcome {
         removal,

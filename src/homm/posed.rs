@@ -1,0 +1,506 @@
+//! HoMM's masks checked, and where needed carried, by the cameras (`homm.posed`).
+//!
+//! HoMM needs no poses, which is its point; but `homer remove` and `homer train --prompts` on a
+//! posed scene have them, and the homographies fitted from matches are what fails on real
+//! captures: between far-apart views of a building the pairs keep 8–11 inliers, a failed pair
+//! borrows its neighbour's homography, and the coarse mask lands beside the object (the view
+//! keeps it) or off it (the object stays in the view). With the cameras, each object gets a
+//! plane, and every view's mask is compared with the source's mask carried through it.
+//!
+//! **The plane** faces the source camera at the depth where the source's mask, carried into the
+//! views whose masks came from a fitted homography and were refined without disagreement,
+//! overlaps those masks best, on average over the better-agreeing half of them (a fitted
+//! homography can still be wrong for the object: on dtu_scan24 a third of those masks are): a
+//! sweep over inverse depth (the caller's near–far range), then a finer sweep around the best. Why one plane facing the source: the mask
+//! is all HoMM knows of the object, and a compact object's silhouette moves, to first order,
+//! like a plane through its middle; one depth is what a few good masks determine robustly (wrong
+//! masks are wrong in different ways and do not agree on a depth), and the segmenter's
+//! refinement corrects the shape the plane gets wrong.
+//!
+//! **The check**: a view whose mask overlaps the carried mask less than `min_iou` (an empty mask
+//! included, where the carried one is not) is segmented again from the carried mask as its
+//! coarse mask (the same anchor-circle refinement), and the new mask replaces the old only when
+//! it overlaps the carried mask better than the old one did. Views whose carried mask is empty
+//! or cannot be formed (the plane behind the camera) keep what HoMM gave them.
+
+use serde::{Deserialize, Serialize};
+
+use super::propagate::segment_from_coarse;
+use super::{HommConfig, HommError, HomographyStatus, MaskPropagation, ObjectStatus};
+use crate::geometry::warp::warp_mask;
+use crate::geometry::{Plane, PosedCamera};
+use crate::image::{Mask, RgbImage};
+use crate::models::segmenter::Segmenter;
+
+/// Config section `[homm.posed]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PosedCheckConfig {
+    /// Check the masks by the cameras when the caller has them (a posed scene).
+    pub enabled: bool,
+    /// A mask overlapping the source's mask carried through the object's plane less than this
+    /// is segmented again from the carried mask.
+    pub min_iou: f64,
+    /// The plane is trusted only when its carried masks overlap the fitted views' masks at least
+    /// this much on average over the better-agreeing half of those views.
+    pub min_support_iou: f64,
+    /// Steps of the coarse sweep over inverse depth (a finer sweep follows around the best).
+    pub depth_steps: usize,
+    /// At most this many fitted views (spread over the capture) take part in the sweep.
+    pub max_support_views: usize,
+}
+
+impl Default for PosedCheckConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            min_iou: 0.5,
+            min_support_iou: 0.5,
+            depth_steps: 48,
+            max_support_views: 12,
+        }
+    }
+}
+
+/// One object's plane and what the check did with it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObjectPlane {
+    pub object: usize,
+    /// Depth of the plane in the source camera; `None` when no plane was found (too few fitted
+    /// views, or none overlapping well enough): then nothing was checked.
+    pub depth: Option<f64>,
+    /// Mean IoU of the carried masks with the fitted views' masks at that depth, over the
+    /// better-agreeing half of those views (up to half of them may be wrong).
+    pub support_iou: f64,
+    pub support_views: usize,
+    /// Views whose mask overlapped the carried mask less than `min_iou`.
+    pub checked: Vec<String>,
+    /// Of those, the views whose mask was replaced.
+    pub replaced: Vec<String>,
+}
+
+/// Checks `masks` (HoMM's result on `images`) by `cameras` (one per view, pinhole) and replaces
+/// the masks that disagree with the objects' planes (see the module documentation). The planes
+/// are looked for between the depths `near_far` in the source camera ([`depth_range`] makes
+/// them from the scene's points); nothing is checked (an empty result) without a camera for
+/// every view.
+pub fn check_by_cameras(
+    images: &[RgbImage],
+    cameras: &[PosedCamera],
+    near_far: (f64, f64),
+    masks: &mut MaskPropagation,
+    segmenter: &dyn Segmenter,
+    config: &HommConfig,
+) -> Result<Vec<ObjectPlane>, HommError> {
+    let cfg = &config.posed;
+    let n = masks.view_names.len();
+    let source = masks.source_index;
+    if cameras.len() != n || images.len() != n {
+        return Ok(Vec::new());
+    }
+    let (w, h) = images[source].dimensions();
+    let k = masks.object_masks[source].len();
+    let style = segmenter.propagation_prompts();
+    let mut planes = Vec::with_capacity(k);
+    for object in 0..k {
+        let source_mask = masks.object_masks[source][object].clone();
+        let support = support_views(masks, object, cfg.max_support_views);
+        let carried_to = |plane: &Plane, v: usize| -> Option<Mask> {
+            let hom = cameras[source].plane_homography(&cameras[v], plane)?;
+            Some(warp_mask(&source_mask, &hom, w, h))
+        };
+        let fit = if source_mask.is_empty() || support.is_empty() {
+            None
+        } else {
+            fit_depth(&cameras[source], near_far, cfg.depth_steps, |plane| {
+                let ious = support.iter().map(|&v| {
+                    carried_to(plane, v).map_or(0.0, |m| m.iou(&masks.object_masks[v][object]))
+                });
+                mean_of_better_half(ious.collect())
+            })
+        };
+        if let Some((depth, _)) = fit {
+            let plane = Plane::facing(&cameras[source], depth);
+            for &v in &support {
+                let iou =
+                    carried_to(&plane, v).map_or(-1.0, |m| m.iou(&masks.object_masks[v][object]));
+                tracing::debug!(
+                    "object {object} at depth {depth:.3}: {} {iou:.3}",
+                    masks.view_names[v]
+                );
+            }
+        }
+        let mut record = ObjectPlane {
+            object,
+            depth: None,
+            support_iou: fit.map_or(0.0, |f| f.1),
+            support_views: support.len(),
+            checked: Vec::new(),
+            replaced: Vec::new(),
+        };
+        let Some((depth, support_iou)) = fit.filter(|f| f.1 >= cfg.min_support_iou) else {
+            tracing::info!(
+                "object {object}: no plane from the cameras (best support IoU {:.2} over {} views); masks not checked",
+                record.support_iou,
+                support.len()
+            );
+            planes.push(record);
+            continue;
+        };
+        record.depth = Some(depth);
+        tracing::info!(
+            "object {object}: plane at depth {depth:.3} in the source camera (support IoU {support_iou:.2} over {} views)",
+            support.len()
+        );
+        let plane = Plane::facing(&cameras[source], depth);
+        for v in (0..n).filter(|&v| v != source) {
+            let Some(carried) = carried_to(&plane, v) else {
+                continue;
+            };
+            if carried.count() < config.min_coarse_pixels {
+                continue;
+            }
+            let before = &masks.object_masks[v][object];
+            let iou_before = before.iou(&carried);
+            if iou_before >= cfg.min_iou {
+                continue;
+            }
+            record.checked.push(masks.view_names[v].clone());
+            let segment_error = |source| HommError::Segment {
+                view: masks.view_names[v].clone(),
+                source,
+            };
+            let prepared = segmenter.prepare(&images[v]).map_err(segment_error)?;
+            let (mask, refined) =
+                segment_from_coarse(prepared.as_ref(), &carried, &style, config, false)
+                    .map_err(segment_error)?;
+            let iou_carried = mask.iou(&carried);
+            tracing::info!(
+                "view {}: object {object}'s mask overlaps the plane's {iou_before:.2}; segmented again from it: {iou_carried:.2}",
+                masks.view_names[v]
+            );
+            if iou_carried > iou_before {
+                masks.view_status[v].objects[object] = ObjectStatus::Posed {
+                    pixels: mask.count(),
+                    iou_carried,
+                    iou_before,
+                    refined: matches!(refined, ObjectStatus::Refined { .. }),
+                };
+                masks.object_masks[v][object] = mask;
+                record.replaced.push(masks.view_names[v].clone());
+            }
+        }
+        planes.push(record);
+    }
+    for v in 0..n {
+        masks.union_masks[v] = masks.object_masks[v]
+            .iter()
+            .fold(Mask::new(w, h), |acc, m| acc.union(m));
+    }
+    Ok(planes)
+}
+
+/// The depths an object seen by `camera` may lie at: from half the 5th percentile to twice the
+/// 95th of the depths of the scene's points in its frame (an object stands in front of, or among,
+/// what the points saw); `None` with fewer than 8 points in view.
+pub fn depth_range(camera: &PosedCamera, points: &[[f32; 3]]) -> Option<(f64, f64)> {
+    let (w, h) = (camera.camera.width as f64, camera.camera.height as f64);
+    let mut depths: Vec<f64> = points
+        .iter()
+        .filter_map(|p| {
+            let world = nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let (u, v, z) = camera.project(&world)?;
+            (u >= 0.0 && v >= 0.0 && u < w && v < h).then_some(z)
+        })
+        .collect();
+    if depths.len() < 8 {
+        return None;
+    }
+    depths.sort_by(f64::total_cmp);
+    let at = |q: f64| depths[((depths.len() - 1) as f64 * q).round() as usize];
+    Some((0.5 * at(0.05), 2.0 * at(0.95)))
+}
+
+/// The views whose mask of `object` the plane is fitted to: reached through a fitted homography
+/// (its own pair's or a direct fit) and refined without disagreeing with the coarse mask; at
+/// most `max` of them, spread evenly over the capture.
+fn support_views(masks: &MaskPropagation, object: usize, max: usize) -> Vec<usize> {
+    let good: Vec<usize> = masks
+        .view_status
+        .iter()
+        .enumerate()
+        .filter(|&(v, st)| {
+            v != masks.source_index
+                && matches!(
+                    st.homography,
+                    HomographyStatus::Estimated { .. } | HomographyStatus::Direct { .. }
+                )
+                && matches!(
+                    st.objects.get(object),
+                    Some(ObjectStatus::Refined {
+                        disagrees: false,
+                        ..
+                    })
+                )
+                && !masks.object_masks[v][object].is_empty()
+        })
+        .map(|(v, _)| v)
+        .collect();
+    if good.len() <= max || max == 0 {
+        return good;
+    }
+    (0..max)
+        .map(|i| good[i * (good.len() - 1) / (max - 1).max(1)])
+        .collect()
+}
+
+/// The mean of the larger half of `values` (the middle one counted when odd): how well a plane
+/// explains the fitted views' masks when up to half of them are wrong, as far-apart views'
+/// masks are where the homographies failed quietly.
+fn mean_of_better_half(mut values: Vec<f64>) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(|a, b| b.total_cmp(a));
+    let half = values.len().div_ceil(2);
+    values[..half].iter().sum::<f64>() / half as f64
+}
+
+/// The depth in `source` (over `near_far`) whose facing plane scores best, and its score: a
+/// sweep of `steps` in inverse depth, then as many again between the best step's neighbours.
+fn fit_depth(
+    source: &PosedCamera,
+    near_far: (f64, f64),
+    steps: usize,
+    score: impl Fn(&Plane) -> f64,
+) -> Option<(f64, f64)> {
+    let (near, far) = near_far;
+    if !(near > 0.0 && far > near) || steps < 2 {
+        return None;
+    }
+    let sweep = |lo: f64, hi: f64| -> (f64, f64) {
+        (0..steps)
+            .map(|i| {
+                let inverse = lo + (hi - lo) * i as f64 / (steps - 1) as f64;
+                let depth = 1.0 / inverse;
+                (depth, score(&Plane::facing(source, depth)))
+            })
+            .fold((far, f64::NEG_INFINITY), |best, c| {
+                if c.1 > best.1 { c } else { best }
+            })
+    };
+    let (lo, hi) = (1.0 / far, 1.0 / near);
+    let (coarse_depth, _) = sweep(lo, hi);
+    let step = (hi - lo) / (steps - 1) as f64;
+    let centre = 1.0 / coarse_depth;
+    let best = sweep((centre - step).max(lo), (centre + step).min(hi));
+    best.1.is_finite().then_some(best)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::homm::ViewStatus;
+    use crate::models::segment_builtin::BuiltinSegmenter;
+    use crate::scene::{Camera, Pose};
+    use nalgebra::{Point3, Vector3};
+
+    const SPHERE: ([f64; 3], f64) = ([0.2, 0.1, 3.5], 0.5);
+    const WALL_Z: f64 = 6.0;
+
+    fn camera(x: f64) -> PosedCamera {
+        PosedCamera {
+            camera: Camera::pinhole(1, 200, 140, 170.0, 170.0, 100.0, 70.0),
+            pose: Pose::look_at(
+                Point3::new(x, 0.0, 0.0),
+                Point3::new(0.0, 0.0, 5.0),
+                Vector3::new(0.0, -1.0, 0.0),
+            ),
+        }
+    }
+
+    fn hits_sphere(origin: Point3<f64>, dir: Vector3<f64>) -> bool {
+        let (c, r) = (Vector3::from(SPHERE.0), SPHERE.1);
+        let oc = origin.coords - c;
+        let (a, b, q) = (dir.dot(&dir), 2.0 * oc.dot(&dir), oc.dot(&oc) - r * r);
+        b * b - 4.0 * a * q >= 0.0 && -b > 0.0
+    }
+
+    /// A red ball in front of a wall of grey-blue blocks, seen by `cam`, and the ball's mask.
+    fn render(cam: &PosedCamera) -> (RgbImage, Mask) {
+        let (w, h) = (cam.camera.width, cam.camera.height);
+        let ray = |x: u32, y: u32| {
+            cam.camera
+                .ray_direction(&cam.pose, x as f64 + 0.5, y as f64 + 0.5)
+        };
+        let truth = Mask::from_fn(w, h, |x, y| hits_sphere(cam.pose.center(), ray(x, y)));
+        let image = RgbImage::from_fn(w, h, |x, y| {
+            if truth.get(x as i64, y as i64) {
+                return image::Rgb([0.85, 0.2, 0.15]);
+            }
+            let d = ray(x, y);
+            let t = (WALL_Z - cam.pose.center().z) / d.z;
+            let p = cam.pose.center() + d * t;
+            let block = ((p.x * 4.0).floor() as i64 * 31 + (p.y * 4.0).floor() as i64 * 17)
+                .rem_euclid(7) as f32
+                / 7.0;
+            image::Rgb([0.2 + 0.4 * block, 0.3 + 0.3 * block, 0.6 - 0.3 * block])
+        });
+        (image, truth)
+    }
+
+    fn status(name: &str, homography: HomographyStatus, pixels: usize) -> ViewStatus {
+        ViewStatus {
+            view: name.into(),
+            homography,
+            objects: vec![ObjectStatus::Refined {
+                pixels,
+                iou_coarse: 0.9,
+                radius_px: 10.0,
+                radius_rel: 0.5,
+                cost: 0.1,
+                reacquired: false,
+                disagrees: false,
+                box_grown: 0,
+            }],
+            matching_ms: 0.0,
+            segmentation_ms: 0.0,
+        }
+    }
+
+    struct Capture {
+        images: Vec<RgbImage>,
+        cameras: Vec<PosedCamera>,
+        truths: Vec<Mask>,
+        masks: MaskPropagation,
+        points: Vec<[f32; 3]>,
+    }
+
+    impl Capture {
+        /// The check with the default configuration over the wall's depth range.
+        fn check(&mut self, cameras: &[PosedCamera]) -> Vec<ObjectPlane> {
+            let near_far = depth_range(&self.cameras[3], &self.points).unwrap();
+            check_by_cameras(
+                &self.images,
+                cameras,
+                near_far,
+                &mut self.masks,
+                &BuiltinSegmenter::default(),
+                &HommConfig::default(),
+            )
+            .unwrap()
+        }
+    }
+
+    /// Seven views along an arc; HoMM's result is exact except in views 0 (the ball left in:
+    /// empty mask) and 1 (the mask beside the ball), both reached through failed pairs.
+    fn scene() -> Capture {
+        let cameras: Vec<PosedCamera> = (0..7).map(|i| camera(-1.2 + 0.4 * i as f64)).collect();
+        let (images, truths): (Vec<_>, Vec<_>) = cameras.iter().map(render).unzip();
+        let names: Vec<String> = (0..7).map(|i| format!("v{i}.png")).collect();
+        let (w, h) = (200, 140);
+        let mut object_masks: Vec<Vec<Mask>> = truths.iter().map(|t| vec![t.clone()]).collect();
+        object_masks[0][0] = Mask::new(w, h);
+        object_masks[1][0] = Mask::from_fn(w, h, |x, y| truths[1].get(x as i64 - 45, y as i64));
+        let failed = HomographyStatus::Fallback {
+            reason: "only 9 inliers".into(),
+            used: "homography of pair 2→3".into(),
+        };
+        let estimated = HomographyStatus::Estimated {
+            matches: 80,
+            inliers: 60,
+            rms_px: 0.5,
+        };
+        let view_status = (0..7)
+            .map(|v| {
+                let kind = match v {
+                    3 => HomographyStatus::Source,
+                    0 | 1 => failed.clone(),
+                    _ => estimated.clone(),
+                };
+                status(&names[v], kind, object_masks[v][0].count())
+            })
+            .collect();
+        let masks = MaskPropagation {
+            view_names: names,
+            source_index: 3,
+            union_masks: object_masks.iter().map(|m| m[0].clone()).collect(),
+            object_masks,
+            pair_homographies: vec![None; 6],
+            view_status,
+            posed: Vec::new(),
+        };
+        let points: Vec<[f32; 3]> = (0..400)
+            .map(|i| {
+                [
+                    (i % 20) as f32 * 0.3 - 3.0,
+                    (i / 20) as f32 * 0.2 - 2.0,
+                    WALL_Z as f32,
+                ]
+            })
+            .collect();
+        Capture {
+            images,
+            cameras,
+            truths,
+            masks,
+            points,
+        }
+    }
+
+    #[test]
+    fn views_that_lost_the_object_get_it_back_from_its_plane_and_good_views_are_left_alone() {
+        let mut capture = scene();
+        let before = capture.masks.object_masks.clone();
+        // The wall is at depth 6: the ball is looked for from half of it to twice it.
+        let near_far = depth_range(&capture.cameras[3], &capture.points).unwrap();
+        assert!(
+            (near_far.0 - 3.0).abs() < 0.1 && (near_far.1 - 12.0).abs() < 0.1,
+            "{near_far:?}"
+        );
+        let cameras = capture.cameras.clone();
+        let planes = capture.check(&cameras);
+        assert_eq!(planes.len(), 1);
+        let plane = &planes[0];
+        // The ball's centre is at depth 3.5 (its front at 3.0) along the source's axis.
+        let depth = plane.depth.expect("a plane from four exact masks");
+        assert!((3.0..=3.7).contains(&depth), "depth {depth}");
+        assert!(plane.support_iou > 0.9, "{plane:?}");
+        assert_eq!(plane.support_views, 4);
+        assert_eq!(plane.checked, vec!["v0.png", "v1.png"]);
+        assert_eq!(plane.replaced, vec!["v0.png", "v1.png"]);
+        let masks = &capture.masks;
+        for v in [0, 1] {
+            let iou = masks.object_masks[v][0].iou(&capture.truths[v]);
+            assert!(iou > 0.85, "view {v}: IoU {iou:.3} against the ball");
+            assert!(matches!(
+                masks.view_status[v].objects[0],
+                ObjectStatus::Posed { .. }
+            ));
+            assert_eq!(masks.union_masks[v], masks.object_masks[v][0]);
+        }
+        for (v, (now, was)) in masks.object_masks.iter().zip(&before).enumerate().skip(2) {
+            assert_eq!(now, was, "view {v} was right and is kept");
+        }
+    }
+
+    #[test]
+    fn without_a_plane_the_fitted_views_agree_on_nothing_is_checked() {
+        let mut capture = scene();
+        // The fitted views' masks moved to random places: no depth explains them.
+        let (w, h) = (200, 140);
+        for (v, dx) in [(2, -60i64), (4, 50), (5, -20), (6, 70)] {
+            let moved = &capture.masks.object_masks[v][0];
+            let shifted = Mask::from_fn(w, h, |x, y| moved.get(x as i64 - dx, y as i64 + dx / 2));
+            capture.masks.object_masks[v][0] = shifted;
+        }
+        let before = capture.masks.object_masks.clone();
+        let cameras = capture.cameras.clone();
+        let planes = capture.check(&cameras);
+        assert_eq!(planes[0].depth, None, "{:?}", planes[0]);
+        assert!(planes[0].support_iou < 0.5);
+        assert_eq!(capture.masks.object_masks, before);
+        // No camera for every view: nothing runs.
+        assert!(capture.check(&cameras[..3]).is_empty());
+    }
+}
