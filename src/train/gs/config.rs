@@ -31,10 +31,11 @@ pub struct GsConfig {
     pub mask_loss: MaskLoss,
     pub mask_lpips: MaskLpipsConfig,
     /// Weight of the mean opacity over all splats in the loss (3DGS-MCMC's `opacity_reg`,
-    /// 0.01 there; 0 = off): splats that earn no opacity sink below `prune_opacity` and free
-    /// their place under `max_splats`.
+    /// 0.01 there and here; 0 = off): splats that earn no opacity sink below `prune_opacity` and
+    /// free their place under `max_splats`. On by default since both plain trainings and
+    /// removals on fern and dtu_scan24 gained with it (docs/BENCHMARKS.md).
     pub opacity_reg: f32,
-    /// Weight of the mean scale (world units) in the loss (3DGS-MCMC's `scale_reg`; 0 = off).
+    /// Weight of the mean scale (world units) in the loss (3DGS-MCMC's `scale_reg`, 0.01; 0 = off).
     pub scale_reg: f32,
     /// Means' learning rate, multiplied by the scene scale; decays to `lr_means_final` × itself.
     pub lr_means: f32,
@@ -108,8 +109,8 @@ impl Default for GsConfig {
             sh_degree_interval: 1000,
             ssim_lambda: 0.2,
             mask_loss: MaskLoss::L1,
-            opacity_reg: 0.0,
-            scale_reg: 0.0,
+            opacity_reg: 0.01,
+            scale_reg: 0.01,
             mask_lpips: MaskLpipsConfig::default(),
             lr_means: 1.6e-4,
             lr_means_final: 0.01,
