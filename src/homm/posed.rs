@@ -101,7 +101,9 @@ pub fn check_by_cameras(
     let (w, h) = images[source].dimensions();
     let k = masks.object_masks[source].len();
     let style = segmenter.propagation_prompts();
-    let mut planes = Vec::with_capacity(k);
+    let mut planes: Vec<ObjectPlane> = Vec::with_capacity(k);
+    // Per view: the objects to segment again, with their carried masks and HoMM's overlap.
+    let mut to_segment: Vec<Vec<(usize, Mask, f64)>> = vec![Vec::new(); n];
     for object in 0..k {
         let source_mask = masks.object_masks[source][object].clone();
         let support = support_views(masks, object, cfg.max_support_views);
@@ -160,17 +162,25 @@ pub fn check_by_cameras(
             if carried.count() < config.min_coarse_pixels {
                 continue;
             }
-            let before = &masks.object_masks[v][object];
-            let iou_before = before.iou(&carried);
-            if iou_before >= cfg.min_iou {
-                continue;
+            let iou_before = masks.object_masks[v][object].iou(&carried);
+            if iou_before < cfg.min_iou {
+                record.checked.push(masks.view_names[v].clone());
+                to_segment[v].push((object, carried, iou_before));
             }
-            record.checked.push(masks.view_names[v].clone());
-            let segment_error = |source| HommError::Segment {
-                view: masks.view_names[v].clone(),
-                source,
-            };
-            let prepared = segmenter.prepare(&images[v]).map_err(segment_error)?;
+        }
+        planes.push(record);
+    }
+    // Each view is prepared for the segmenter once, for all its objects that disagree.
+    for (v, objects) in to_segment.into_iter().enumerate() {
+        if objects.is_empty() {
+            continue;
+        }
+        let segment_error = |source| HommError::Segment {
+            view: masks.view_names[v].clone(),
+            source,
+        };
+        let prepared = segmenter.prepare(&images[v]).map_err(segment_error)?;
+        for (object, carried, iou_before) in objects {
             let (mask, refined) =
                 segment_from_coarse(prepared.as_ref(), &carried, &style, config, false)
                     .map_err(segment_error)?;
@@ -187,10 +197,9 @@ pub fn check_by_cameras(
                     refined: matches!(refined, ObjectStatus::Refined { .. }),
                 };
                 masks.object_masks[v][object] = mask;
-                record.replaced.push(masks.view_names[v].clone());
+                planes[object].replaced.push(masks.view_names[v].clone());
             }
         }
-        planes.push(record);
     }
     for v in 0..n {
         masks.union_masks[v] = masks.object_masks[v]
