@@ -88,6 +88,12 @@ fn masks_command_writes_masks_and_summary() {
     assert_eq!(summary["views"].as_array().unwrap().len(), train.len());
     assert_eq!(summary["source_view"], source.name.as_str());
     assert!(summary["evaluation"]["mean"].as_f64().unwrap() > 0.7);
+    // The scene has cameras and points: each object's masks were checked against its plane.
+    let planes = summary["posed"].as_array().expect("summary.json \"posed\"");
+    assert_eq!(planes.len(), 2, "{planes:?}");
+    for plane in planes {
+        assert!(plane["depth"].as_f64().is_some_and(|d| d > 0.0), "{plane}");
+    }
 
     // A prompt on a view the scene lacks: a failure that names the view.
     std::fs::write(
@@ -171,4 +177,14 @@ fn llff_held_out_views_get_masks() {
         let iou = mask.iou(&view.union_mask);
         assert!(iou > 0.7, "view {v}: IoU {iou:.3}");
     }
+    // No points here: the plane is looked for within poses_bounds.npy's near/far.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("masks/summary.json")).unwrap())
+            .unwrap();
+    let planes = summary["posed"].as_array().expect("summary.json \"posed\"");
+    assert_eq!(planes.len(), 1, "{planes:?}");
+    assert!(
+        planes[0]["depth"].as_f64().is_some_and(|d| d > 0.0),
+        "{planes:?}"
+    );
 }

@@ -34,7 +34,7 @@ use crate::models::sam2::Sam2Config;
 use crate::models::segment_builtin::BuiltinSegmenterConfig;
 
 pub use anchor::{AnchorConfig, AnchorResult};
-pub use posed::{ObjectPlane, PosedCheckConfig, check_by_cameras};
+pub use posed::{ObjectPlane, PosedCheckConfig, check_by_cameras, check_where_posed};
 pub use prompts::{ObjectPrompt, PromptError, Prompts};
 pub use propagate::{SourceMask, propagate_masks, segment_source};
 

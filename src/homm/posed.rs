@@ -79,6 +79,51 @@ pub struct ObjectPlane {
     pub replaced: Vec<String>,
 }
 
+/// The check as the pipeline runs it (`homer masks`, `homer remove`, `train --prompts`): when
+/// `homm.posed.enabled` and every view has a pinhole camera, over the depths of the scene's
+/// `points` in the source view ([`depth_range`]), else over `bounds` (the scene's own near/far
+/// for the source view, as LLFF gives them: from half the near to 1.5 × the far). Where it cannot
+/// run, the log says why and the result is empty.
+#[allow(clippy::too_many_arguments)]
+pub fn check_where_posed(
+    images: &[RgbImage],
+    cameras: &[PosedCamera],
+    points: &[[f32; 3]],
+    bounds: Option<(f64, f64)>,
+    masks: &mut MaskPropagation,
+    segmenter: &dyn Segmenter,
+    config: &HommConfig,
+) -> Result<Vec<ObjectPlane>, HommError> {
+    if !config.posed.enabled {
+        return Ok(Vec::new());
+    }
+    let why_not = if cameras.len() != masks.view_names.len() {
+        Some(format!(
+            "{} cameras for {} views",
+            cameras.len(),
+            masks.view_names.len()
+        ))
+    } else {
+        cameras
+            .iter()
+            .find(|c| !c.camera.is_pinhole())
+            .map(|c| format!("camera {} is not a pinhole", c.camera.id))
+    };
+    if let Some(why) = why_not {
+        tracing::info!("masks not checked by the cameras: {why}");
+        return Ok(Vec::new());
+    }
+    let near_far = depth_range(&cameras[masks.source_index], points)
+        .or_else(|| bounds.map(|(near, far)| (0.5 * near, 1.5 * far)));
+    let Some(near_far) = near_far else {
+        tracing::info!(
+            "masks not checked by the cameras: no points or depth bounds for the source view"
+        );
+        return Ok(Vec::new());
+    };
+    check_by_cameras(images, cameras, near_far, masks, segmenter, config)
+}
+
 /// Checks `masks` (HoMM's result on `images`) by `cameras` (one per view, pinhole) and replaces
 /// the masks that disagree with the objects' planes (see the module documentation). The planes
 /// are looked for between the depths `near_far` in the source camera ([`depth_range`] makes
@@ -121,17 +166,6 @@ pub fn check_by_cameras(
                 mean_of_better_half(ious.collect())
             })
         };
-        if let Some((depth, _)) = fit {
-            let plane = Plane::facing(&cameras[source], depth);
-            for &v in &support {
-                let iou =
-                    carried_to(&plane, v).map_or(-1.0, |m| m.iou(&masks.object_masks[v][object]));
-                tracing::debug!(
-                    "object {object} at depth {depth:.3}: {} {iou:.3}",
-                    masks.view_names[v]
-                );
-            }
-        }
         let mut record = ObjectPlane {
             object,
             depth: None,

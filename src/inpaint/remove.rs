@@ -7,7 +7,9 @@ use std::time::Instant;
 use super::{
     FillGeometry, InpaintConfig, InpaintError, Inpainter, MultiViewFill, ViewSet, fill_views,
 };
-use crate::homm::{HommConfig, HommError, MaskPropagation, Prompts, posed, propagate_masks};
+use crate::homm::{
+    HommConfig, HommError, MaskPropagation, Prompts, check_where_posed, propagate_masks,
+};
 use crate::image::RgbImage;
 use crate::models::matcher::Matcher;
 use crate::models::segmenter::Segmenter;
@@ -64,23 +66,10 @@ pub fn remove(
 ) -> Result<Removal, RemoveError> {
     let start = Instant::now();
     let mut masks = propagate_masks(images, view_names, prompts, matcher, segmenter, homm)?;
-    if let Some(g) = geometry.filter(|_| homm.posed.enabled) {
-        match g.unusable_because(images.len()) {
-            Some(why) => tracing::info!("masks not checked by the cameras: {why}"),
-            None => {
-                let source = &g.cameras[masks.source_index];
-                match posed::depth_range(source, &g.points) {
-                    Some(near_far) => {
-                        masks.posed = posed::check_by_cameras(
-                            images, &g.cameras, near_far, &mut masks, segmenter, homm,
-                        )?;
-                    }
-                    None => tracing::info!(
-                        "masks not checked by the cameras: too few of the scene's points in the source view"
-                    ),
-                }
-            }
-        }
+    if let Some(g) = geometry {
+        masks.posed = check_where_posed(
+            images, &g.cameras, &g.points, None, &mut masks, segmenter, homm,
+        )?;
     }
     let masks_seconds = start.elapsed().as_secs_f64();
     let start = Instant::now();

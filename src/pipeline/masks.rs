@@ -66,35 +66,19 @@ pub fn propagate_and_write(
     })?;
     if cfg.posed.enabled {
         let geometry = views.fill_geometry();
-        let source = propagation.source_index;
-        // Without points the scene's own bounds for the source view (LLFF) say where to look.
-        let near_far = homm::posed::depth_range(&geometry.cameras[source], &geometry.points)
-            .or_else(|| {
-                let (near, far) = views.scene.views[views.indices[source]].near_far?;
-                Some((0.5 * near, 1.5 * far))
-            });
-        match (
-            geometry.cameras.iter().all(|c| c.camera.is_pinhole()),
-            near_far,
-        ) {
-            (false, _) => tracing::info!("masks not checked by the cameras: not all are pinholes"),
-            (true, None) => tracing::info!(
-                "masks not checked by the cameras: no points or depth bounds for the source view"
-            ),
-            (true, Some(near_far)) => {
-                let posed = report.stage("posed_check", || {
-                    homm::check_by_cameras(
-                        &views.images,
-                        &geometry.cameras,
-                        near_far,
-                        &mut propagation,
-                        segmenter.as_ref(),
-                        cfg,
-                    )
-                })?;
-                propagation.posed = posed;
-            }
-        }
+        let source = views.indices[propagation.source_index];
+        let posed = report.stage("posed_check", || {
+            homm::check_where_posed(
+                &views.images,
+                &geometry.cameras,
+                &geometry.points,
+                views.scene.views[source].near_far,
+                &mut propagation,
+                segmenter.as_ref(),
+                cfg,
+            )
+        })?;
+        propagation.posed = posed;
     }
     let evaluation = if evaluate {
         Some(evaluate_against_scene(
