@@ -4,36 +4,9 @@
 //! naming the setting, not a silent L1.
 
 use std::path::Path;
-use std::process::Command;
 
 mod removal_util;
-use removal_util::{BUILTIN_REMOVAL, scene_and_prompts};
-
-fn train(scene: &Path, prompts: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
-    let fast = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fast.toml");
-    Command::new(env!("CARGO_BIN_EXE_homer"))
-        .args(["--config", fast])
-        .args(BUILTIN_REMOVAL)
-        .args(["--set", "gs.init_random_count=500"])
-        .args(extra)
-        .args([
-            "train",
-            "--backend",
-            "gs",
-            "--device",
-            "cpu",
-            "--steps",
-            "20",
-        ])
-        .arg("--scene")
-        .arg(scene)
-        .arg("--prompts")
-        .arg(prompts)
-        .arg("--out")
-        .arg(out)
-        .output()
-        .expect("run homer")
-}
+use removal_util::{scene_and_prompts, train_removed as train};
 
 #[test]
 fn the_lpips_mask_loss_trains_every_fill_from_the_command_line() {

@@ -37,6 +37,7 @@ impl Remover for TestRemover {
         &self,
         images: &[RgbImage],
         names: &[String],
+        _geometry: Option<&homer::inpaint::FillGeometry>,
         _prompts: &Prompts,
         out: &Path,
         progress: &JobProgress,

@@ -28,6 +28,7 @@ pub fn run(common: &super::CommonArgs, args: RemoveArgs) -> anyhow::Result<()> {
         &views.names,
         &views.prompts,
         Some(&geometry),
+        None,
         out,
         &mut report,
     )?;

@@ -8,6 +8,8 @@
 //! - [`candidates`]: several fills per hole and the ring-validation rule that picks one.
 //! - [`depth`]: the depth of the surface behind each hole, from the scene's points, for carrying
 //!   fills in 3D (`propagation = "depth"`) and seeding splats with the fill.
+//! - [`seen`]: which masked pixels other views saw, from a first reconstruction's depths, so
+//!   that only the rest is invented (`inpaint.seen`).
 //! - [`views`]: the multi-view fill — source view (sequential per object or merged), real
 //!   background seen in other views, warping-based propagation with key views, the inpainter
 //!   for what is left — and the per-view report of where each pixel came from.
@@ -25,6 +27,7 @@ pub mod migan;
 pub mod modes;
 pub mod patchmatch;
 pub mod remove;
+pub mod seen;
 pub mod views;
 
 use std::sync::Arc;
@@ -38,8 +41,9 @@ pub use fill_check::{CheckedInpainter, FillCheckSummary};
 pub use lama::LamaInpainter;
 pub use migan::{MiganConfig, MiganInpainter, MiganMode};
 pub use patchmatch::{PatchMatchConfig, PatchMatchInpainter};
-pub use remove::{Removal, RemoveError, remove, view_set};
-pub use views::{FillRole, MultiViewFill, ViewFillReport, ViewSet, fill_views};
+pub use remove::{Removal, RemoveError, fill_masked, remove, remove_masks, view_set};
+pub use seen::SeenConfig;
+pub use views::{CarryCheck, FillRole, MultiViewFill, ViewFillReport, ViewSet, fill_views};
 
 /// Fills the masked pixels of an image.
 pub trait Inpainter: Send + Sync {
@@ -150,6 +154,8 @@ pub struct InpaintConfig {
     pub candidates: Vec<CandidateKind>,
     /// The hole depths of `propagation = "depth"` and the splat seeds from the fill.
     pub depth: DepthFillConfig,
+    /// Reconstruct without the masked pixels first and fill only what no other view saw.
+    pub seen: SeenConfig,
     pub patchmatch: PatchMatchConfig,
     /// MI-GAN (file from `scripts/fetch_models.sh`).
     pub migan: MiganConfig,
@@ -174,6 +180,7 @@ impl Default for InpaintConfig {
             mask_dilation_px: 2,
             candidates: Vec::new(),
             depth: DepthFillConfig::default(),
+            seen: SeenConfig::default(),
             patchmatch: PatchMatchConfig::default(),
             migan: MiganConfig::default(),
             learned_max_foreign: DEFAULT_MAX_FOREIGN,

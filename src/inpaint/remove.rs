@@ -10,7 +10,7 @@ use super::{
 use crate::homm::{
     HommConfig, HommError, MaskPropagation, Prompts, check_where_posed, propagate_masks,
 };
-use crate::image::RgbImage;
+use crate::image::{Mask, RgbImage};
 use crate::models::matcher::Matcher;
 use crate::models::segmenter::Segmenter;
 
@@ -20,6 +20,9 @@ pub struct Removal {
     pub masks: MaskPropagation,
     /// `fill.images[v]`: view v without the objects; `fill.reports[v]`: where its pixels came from.
     pub fill: MultiViewFill,
+    /// With `inpaint.seen`: each view's masked pixels that other views saw, left to their
+    /// photographs rather than filled (the fill keeps the first reconstruction's colours there).
+    pub seen: Option<Vec<Mask>>,
     pub masks_seconds: f64,
     pub inpaint_seconds: f64,
 }
@@ -65,29 +68,86 @@ pub fn remove(
     geometry: Option<&FillGeometry>,
 ) -> Result<Removal, RemoveError> {
     let start = Instant::now();
+    let masks = remove_masks(
+        images, view_names, prompts, matcher, segmenter, homm, geometry,
+    )?;
+    let masks_seconds = start.elapsed().as_secs_f64();
+    let start = Instant::now();
+    let fill = fill_masked(images, &masks, None, inpainter, config, geometry)?;
+    Ok(Removal {
+        masks,
+        fill,
+        seen: None,
+        masks_seconds,
+        inpaint_seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// The removal's first half: HoMM's masks from the prompts, checked by the cameras where
+/// `geometry` gives them (`homm.posed`).
+pub fn remove_masks(
+    images: &[RgbImage],
+    view_names: &[String],
+    prompts: &Prompts,
+    matcher: &dyn Matcher,
+    segmenter: &dyn Segmenter,
+    homm: &HommConfig,
+    geometry: Option<&FillGeometry>,
+) -> Result<MaskPropagation, HommError> {
     let mut masks = propagate_masks(images, view_names, prompts, matcher, segmenter, homm)?;
     if let Some(g) = geometry {
         masks.posed = check_where_posed(
             images, &g.cameras, &g.points, None, &mut masks, segmenter, homm,
         )?;
     }
-    let masks_seconds = start.elapsed().as_secs_f64();
-    let start = Instant::now();
-    let fill = if config.mask_dilation_px > 0 {
-        let r = config.mask_dilation_px;
-        let mut grown = masks.clone();
-        grown.union_masks.iter_mut().for_each(|m| *m = m.dilated(r));
-        for objects in &mut grown.object_masks {
-            objects.iter_mut().for_each(|m| *m = m.dilated(r));
+    Ok(masks)
+}
+
+/// The removal's second half: every view's masks (grown by `inpaint.mask_dilation_px`) filled,
+/// except the pixels of `seen[v]` (what other views saw, `inpaint::seen`), which keep
+/// `images`' colours.
+pub fn fill_masked(
+    images: &[RgbImage],
+    masks: &MaskPropagation,
+    seen: Option<&[Mask]>,
+    inpainter: &dyn Inpainter,
+    config: &InpaintConfig,
+    geometry: Option<&FillGeometry>,
+) -> Result<MultiViewFill, InpaintError> {
+    if config.mask_dilation_px == 0 && seen.is_none() {
+        return fill_views(&view_set(images, masks, geometry), inpainter, config);
+    }
+    let hole = |v: usize, m: &Mask| {
+        let grown = m.dilated(config.mask_dilation_px);
+        match seen.and_then(|s| s.get(v)) {
+            Some(s) => grown.difference(s),
+            None => grown,
         }
-        fill_views(&view_set(images, &grown, geometry), inpainter, config)?
-    } else {
-        fill_views(&view_set(images, &masks, geometry), inpainter, config)?
     };
-    Ok(Removal {
-        masks,
-        fill,
-        masks_seconds,
-        inpaint_seconds: start.elapsed().as_secs_f64(),
-    })
+    let mut holes = masks.clone();
+    for (v, m) in holes.union_masks.iter_mut().enumerate() {
+        *m = hole(v, m);
+    }
+    for (v, objects) in holes.object_masks.iter_mut().enumerate() {
+        objects.iter_mut().for_each(|m| *m = hole(v, m));
+    }
+    fill_views(&view_set(images, &holes, geometry), inpainter, config)
+}
+
+/// The pixels each view's fill replaced: its masks grown by `inpaint.mask_dilation_px`, less what
+/// other views saw.
+pub fn filled_masks(removal: &Removal, config: &InpaintConfig) -> Vec<Mask> {
+    removal
+        .masks
+        .union_masks
+        .iter()
+        .enumerate()
+        .map(|(v, m)| {
+            let grown = m.dilated(config.mask_dilation_px);
+            match removal.seen.as_ref().and_then(|s| s.get(v)) {
+                Some(s) => grown.difference(s),
+                None => grown,
+            }
+        })
+        .collect()
 }

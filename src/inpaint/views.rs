@@ -90,10 +90,23 @@ pub struct ViewFillReport {
     /// With `inpaint.depth.shared_surface`: pixels of the hole and its band whose depth is where
     /// their rays meet the source view's hidden surface.
     pub on_source_surface_px: Option<usize>,
+    /// Per view whose fill was carried here by depth: the mean absolute colour difference
+    /// between that view, carried the same way, and this one on the ring around the hole
+    /// (`None`: too little of the ring to judge), and whether it was refused for exceeding
+    /// `inpaint.depth.carry_max_ring_error`.
+    pub carry_checks: Vec<CarryCheck>,
     /// Invented by the inpainter.
     pub invented_px: usize,
     pub fraction_invented: f64,
     pub seconds: f64,
+}
+
+/// How well a view carried by depth agrees with the view it is carried into, around the hole.
+#[derive(Clone, Debug, Serialize)]
+pub struct CarryCheck {
+    pub from: String,
+    pub ring_error: Option<f32>,
+    pub refused: bool,
 }
 
 /// The filled views and their reports, in the input order.
@@ -366,6 +379,7 @@ fn fill_one(
             .as_ref()
             .filter(|_| config.depth.shared_surface && v != set.source_index)
             .map(|d| d.on_source_surface),
+        carry_checks: Vec::new(),
         invented_px: 0,
         fraction_invented: 0.0,
         seconds: 0.0,
@@ -402,11 +416,27 @@ fn fill_one(
         }
     }
 
+    let ring = mask.dilated(config.ring_px.max(1)).difference(mask);
     for &(p, carry, prev_image) in carried {
         if empty.is_empty() {
             break;
         }
         let (warped, valid) = carry_rgb(set, depths, carry, p, v, prev_image);
+        // A surface carried from a view far aside can be one the hole's surroundings here do
+        // not lie on (another face of the scene is behind the object from this side): the
+        // carrier's own surroundings then land beside this view's and disagree with them.
+        if matches!(carry, Carry::Depth) {
+            let ring_error = ring_error(&warped, image, &ring.intersection(&valid), ring.count());
+            let refused = ring_error.is_some_and(|e| e > config.depth.carry_max_ring_error);
+            report.carry_checks.push(CarryCheck {
+                from: set.view_names[p].clone(),
+                ring_error,
+                refused,
+            });
+            if refused {
+                continue;
+            }
+        }
         let region = empty.intersection(&valid);
         let ring_ok = valid.intersection(&empty.inverted());
         let got = region.count();
@@ -502,21 +532,11 @@ fn background_candidates(
         if usable.intersection(mask).is_empty() {
             continue;
         }
-        // Judge alignment on the ring only where this candidate shows background; demand a
-        // good share of the ring so a sliver cannot vouch for the whole view.
-        let judged = ring.intersection(&usable);
-        let judged_px = judged.count();
-        if judged_px < 16.max(ring_px / 4) {
+        // Judge alignment on the ring only where this candidate shows background.
+        let Some(ring_error) = ring_error(&warped, image, &ring.intersection(&usable), ring_px)
+        else {
             continue;
-        }
-        let mut sum = 0.0f64;
-        for (x, y, p) in warped.enumerate_pixels() {
-            if judged.get(x as i64, y as i64) {
-                let q = image.get_pixel(x, y);
-                sum += (0..3).map(|c| (p[c] - q[c]).abs() as f64).sum::<f64>() / 3.0;
-            }
-        }
-        let ring_error = (sum / judged_px as f64) as f32;
+        };
         if ring_error <= config.background_max_ring_error {
             found.push(BackgroundCandidate {
                 view: u,
@@ -528,6 +548,24 @@ fn background_candidates(
     }
     found.sort_by(|a, b| a.ring_error.total_cmp(&b.ring_error));
     found
+}
+
+/// Mean absolute colour difference (over channels, colours in [0, 1]) between `warped` and
+/// `image` on `judged`, part of a ring of `ring_px` pixels; `None` when `judged` is under a quarter
+/// of the ring (or 16 pixels), so that a sliver cannot vouch for the whole view.
+fn ring_error(warped: &RgbImage, image: &RgbImage, judged: &Mask, ring_px: usize) -> Option<f32> {
+    let judged_px = judged.count();
+    if judged_px < 16.max(ring_px / 4) {
+        return None;
+    }
+    let mut sum = 0.0f64;
+    for (x, y, p) in warped.enumerate_pixels() {
+        if judged.get(x as i64, y as i64) {
+            let q = image.get_pixel(x, y);
+            sum += (0..3).map(|c| (p[c] - q[c]).abs() as f64).sum::<f64>() / 3.0;
+        }
+    }
+    Some((sum / judged_px as f64) as f32)
 }
 
 #[cfg(test)]

@@ -20,6 +20,7 @@ pub mod pages;
 pub mod points;
 pub mod remove;
 pub mod render;
+pub mod reveal;
 pub mod score;
 pub mod train;
 pub mod views;

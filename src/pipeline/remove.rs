@@ -5,16 +5,19 @@
 //! the same files, and the result stays in memory for training.
 
 use std::path::Path;
+use std::time::Instant;
 
 use super::error::{Context, PipelineError};
 use super::masks::write_masks;
 use super::models::{build_inpainter, homm_matcher, segmenter, session_options};
 use super::views::mask_file_name;
+use crate::compute::ComputeDevice;
 use crate::config::Config;
 use crate::homm::Prompts;
 use crate::image::RgbImage;
 use crate::inpaint::{self, FillGeometry, Removal};
 use crate::report::{RunReport, StageTiming};
+use crate::train::TrainInput;
 
 /// A removal and its one-line account.
 pub struct RemovalOutcome {
@@ -40,13 +43,17 @@ impl RemovalOutcome {
 /// Builds the matcher, segmenter and inpainter the configuration names, removes the prompted
 /// objects from `images` and writes the inpainted views, the masks and `report.html` under
 /// `out`. Timings and per-view records go into `report`. `geometry` (the views' cameras and
-/// the scene's points) lets `inpaint.propagation = "depth"` carry fills in 3D.
+/// the scene's points) lets `inpaint.propagation = "depth"` carry fills in 3D. `training` (the
+/// training views, in the order of `images`, and the device they train on) lets `inpaint.seen`
+/// reconstruct first and fill only what no other view saw (`pipeline::reveal`).
+#[allow(clippy::too_many_arguments)]
 pub fn remove_and_write(
     config: &Config,
     images: &[RgbImage],
     names: &[String],
     prompts: &Prompts,
     geometry: Option<&FillGeometry>,
+    training: Option<(&TrainInput, &ComputeDevice)>,
     out: &Path,
     report: &mut RunReport,
 ) -> Result<RemovalOutcome, PipelineError> {
@@ -69,26 +76,65 @@ pub fn remove_and_write(
         segmenter.name(),
         inpainter.name()
     );
-    let removal = inpaint::remove(
+    let start = Instant::now();
+    let masks = inpaint::remove_masks(
         images,
         names,
         prompts,
         matcher.as_ref(),
         segmenter.as_ref(),
-        inpainter.as_ref(),
         &config.homm,
+        geometry,
+    )?;
+    let masks_seconds = start.elapsed().as_secs_f64();
+    report.timings.push(StageTiming {
+        stage: "masks".to_string(),
+        seconds: masks_seconds,
+    });
+    let revealed = match training {
+        Some((input, device)) if config.inpaint.seen.enabled => {
+            Some(report.stage("seen by other views", || {
+                super::reveal::reveal_seen(config, input, &masks.union_masks, device)
+            })?)
+        }
+        _ => {
+            if config.inpaint.seen.enabled {
+                tracing::warn!(
+                    "inpaint.seen needs a training run (homer train --prompts); this removal \
+                     fills every masked pixel"
+                );
+            }
+            None
+        }
+    };
+    let start = Instant::now();
+    let (fill_images, seen) = match &revealed {
+        Some(r) => (r.images.as_slice(), Some(r.seen.as_slice())),
+        None => (images, None),
+    };
+    let fill = inpaint::fill_masked(
+        fill_images,
+        &masks,
+        seen,
+        inpainter.as_ref(),
         &config.inpaint,
         geometry,
     )?;
-    for (stage, seconds) in [
-        ("masks", removal.masks_seconds),
-        ("inpaint", removal.inpaint_seconds),
-    ] {
-        report.timings.push(StageTiming {
-            stage: stage.to_string(),
-            seconds,
-        });
+    let inpaint_seconds = start.elapsed().as_secs_f64();
+    report.timings.push(StageTiming {
+        stage: "inpaint".to_string(),
+        seconds: inpaint_seconds,
+    });
+    if let Some(r) = &revealed {
+        report.metric("inpaint_seen", &r.record);
     }
+    let removal = Removal {
+        masks,
+        fill,
+        seen: revealed.map(|r| r.seen),
+        masks_seconds,
+        inpaint_seconds,
+    };
 
     report.stage("write", || -> Result<(), PipelineError> {
         write_masks(
@@ -99,6 +145,15 @@ pub fn remove_and_write(
             None,
             &out.join("masks"),
         )?;
+        if let Some(seen) = &removal.seen {
+            let dir = out.join("seen");
+            crate::fsutil::ensure_dir(&dir)?;
+            for (name, mask) in removal.masks.view_names.iter().zip(seen) {
+                let path = dir.join(mask_file_name(name));
+                crate::image::save_mask(mask, &path)
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+        }
         let dir = out.join("inpainted");
         crate::fsutil::ensure_dir(&dir)?;
         for (name, image) in removal.masks.view_names.iter().zip(&removal.fill.images) {

@@ -99,7 +99,12 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
         )
         .context("choosing the initial points")?;
     }
-    remove_if_prompted(config, request, &mut input, &mut report)?;
+    let what = match request.backend {
+        Backend::Gs => "splat trainer",
+        Backend::Nerf => "NeRF trainer",
+    };
+    let opts = training_options(config, request, what, &mut report)?;
+    remove_if_prompted(config, request, &opts.device, &mut input, &mut report)?;
     let test_views = scene_input::views_from_scene(&scene, Split::Test, Default::default())
         .context("reading the test views")?;
     // SPIn-NeRF's test_label/ masks, when the scene has them, give the bbox scores.
@@ -111,11 +116,6 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
         "scene loaded"
     );
     crate::fsutil::ensure_dir(&request.out)?;
-    let what = match request.backend {
-        Backend::Gs => "splat trainer",
-        Backend::Nerf => "NeRF trainer",
-    };
-    let opts = training_options(config, request, what, &mut report)?;
     let device = opts.device.record(request.device);
     let (model, mut metrics, history, summary) = match request.backend {
         Backend::Gs => train_splats(config, &input, &opts, &request.out, &mut report)?,
@@ -392,12 +392,13 @@ fn load_training_input(
 fn remove_if_prompted(
     config: &Config,
     request: &TrainRequest,
+    device: &ComputeDevice,
     input: &mut TrainInput,
     report: &mut RunReport,
 ) -> Result<(), PipelineError> {
     if let Some(prompts_path) = &request.prompts {
         let prompts = Prompts::load(prompts_path)?;
-        remove_before_training(config, input, &prompts, &request.out, report)
+        remove_before_training(config, input, &prompts, device, &request.out, report)
             .with_context(|| format!("removing the objects of {}", prompts_path.display()))?;
     }
     Ok(())
@@ -405,11 +406,13 @@ fn remove_if_prompted(
 
 /// Runs the removal on the training views (the prompted view must be one of them) and swaps the
 /// inpainted images into `input` in memory (moving them out of the returned removal); the
-/// removal's files go to `out/remove/`.
+/// removal's files go to `out/remove/`. With `inpaint.seen`, the first reconstruction trains on
+/// `device` and the views' pixels it found seen by other views are ignored in training.
 pub fn remove_before_training(
     config: &Config,
     input: &mut TrainInput,
     prompts: &Prompts,
+    device: &ComputeDevice,
     out: &Path,
     report: &mut RunReport,
 ) -> Result<RemovalOutcome, PipelineError> {
@@ -430,6 +433,7 @@ pub fn remove_before_training(
         &names,
         prompts,
         Some(&geometry),
+        Some((input, device)),
         &remove_dir,
         report,
     )?;
@@ -448,9 +452,13 @@ pub fn remove_before_training(
     // front of the surface (dtu_scan24: white floaters; docs/BENCHMARKS.md).
     let fill = &outcome.removal.fill;
     let s = outcome.removal.masks.source_index;
+    let source_hole = match &outcome.removal.seen {
+        Some(seen) => outcome.removal.masks.union_masks[s].difference(&seen[s]),
+        None => outcome.removal.masks.union_masks[s].clone(),
+    };
     let seeds = crate::inpaint::depth::unproject_fill(
         &fill.images[s..=s],
-        &outcome.removal.masks.union_masks[s..=s],
+        std::slice::from_ref(&source_hole),
         &fill.depths[s..=s],
         &geometry.cameras[s..=s],
         config.inpaint.depth.seed_points,
@@ -463,15 +471,23 @@ pub fn remove_before_training(
     }
     report.metric("points_seeded_from_fill", seeds.len());
     input.points.extend(seeds);
-    // The pixels the fill replaced (the masks as the inpainter was given them), for a
-    // trainer's `mask_loss`.
-    let filled = outcome
+    // The pixels the fill replaced, for a trainer's `mask_loss`.
+    let filled = crate::inpaint::remove::filled_masks(&outcome.removal, &config.inpaint);
+    // What other views saw is trained from their photographs, not from this view's copy of the
+    // first reconstruction.
+    if let Some(seen) = outcome
         .removal
-        .masks
-        .union_masks
-        .iter()
-        .map(|m| m.dilated(config.inpaint.mask_dilation_px))
-        .collect();
+        .seen
+        .as_ref()
+        .filter(|_| config.inpaint.seen.ignore_seen)
+    {
+        for (view, seen) in input.views.iter_mut().zip(seen) {
+            view.ignore = Some(match view.ignore.take() {
+                Some(ignored) => ignored.union(seen),
+                None => seen.clone(),
+            });
+        }
+    }
     input.replace_with_fills(std::mem::take(&mut outcome.removal.fill.images), filled)?;
     Ok(outcome)
 }

@@ -47,29 +47,30 @@ impl LoadedViews {
     /// The views' cameras (scaled to the images as loaded) and the scene's points, for the
     /// depth-based fill (`inpaint.propagation = "depth"`).
     pub fn fill_geometry(&self) -> FillGeometry {
-        FillGeometry {
-            cameras: self
-                .indices
-                .iter()
-                .zip(&self.images)
-                .map(|(&i, image)| {
-                    let view = &self.scene.views[i];
-                    PosedCamera {
-                        camera: self
-                            .scene
-                            .camera(view)
-                            .scaled_to(image.width(), image.height()),
-                        pose: view.cam_to_world,
-                    }
-                })
-                .collect(),
-            points: self
-                .scene
-                .points
-                .iter()
-                .map(|p| [p.xyz.x as f32, p.xyz.y as f32, p.xyz.z as f32])
-                .collect(),
-        }
+        scene_geometry(&self.scene, &self.indices, &self.images)
+    }
+}
+
+/// The cameras of the scene's views `indices` (scaled to `images`, one per index) and the scene's
+/// points: what the depth-based fill and HoMM's check by the cameras take.
+pub fn scene_geometry(scene: &Scene, indices: &[usize], images: &[RgbImage]) -> FillGeometry {
+    FillGeometry {
+        cameras: indices
+            .iter()
+            .zip(images)
+            .map(|(&i, image)| {
+                let view = &scene.views[i];
+                PosedCamera {
+                    camera: scene.camera(view).scaled_to(image.width(), image.height()),
+                    pose: view.cam_to_world,
+                }
+            })
+            .collect(),
+        points: scene
+            .points
+            .iter()
+            .map(|p| [p.xyz.x as f32, p.xyz.y as f32, p.xyz.z as f32])
+            .collect(),
     }
 }
 

@@ -96,6 +96,11 @@ pub struct Workspace {
     pub images: Vec<RgbImage>,
     /// The prompt file the page starts from, when one was given or is already saved.
     pub initial_prompts: Option<crate::homm::Prompts>,
+    /// The views' cameras and the scene's points, so the page's masks are checked by the
+    /// cameras (`homm.posed`) and its fills carried by depth as `homer masks` / `homer remove` do.
+    pub geometry: crate::inpaint::FillGeometry,
+    /// Each view's near/far bounds (LLFF), for the check when the scene has no points.
+    pub near_far: Vec<Option<(f64, f64)>>,
 }
 
 /// Where `Save` writes the prompt file (and where a later start picks it up).
@@ -153,12 +158,16 @@ impl Workspace {
                 view: p.view.clone(),
             });
         }
+        let geometry = crate::pipeline::views::scene_geometry(&scene, &indices, &images);
+        let near_far = indices.iter().map(|&i| scene.views[i].near_far).collect();
         Ok(Self {
             scene_dir: scene_dir.to_path_buf(),
             out_dir: out_dir.to_path_buf(),
             names,
             images,
             initial_prompts: initial.map(|(_, p)| p),
+            geometry,
+            near_far,
         })
     }
 
@@ -218,10 +227,12 @@ pub struct RemoveOutcome {
 /// Runs a removal for the page: the prompted objects out of every view, outputs under `out`.
 /// [`PipelineRemover`] is `homer remove`'s own function; tests pass their own.
 pub trait Remover: Send + Sync {
+    #[allow(clippy::too_many_arguments)]
     fn remove(
         &self,
         images: &[RgbImage],
         names: &[String],
+        geometry: Option<&crate::inpaint::FillGeometry>,
         prompts: &crate::homm::Prompts,
         out: &Path,
         progress: &JobProgress,
@@ -233,6 +244,7 @@ where
     F: Fn(
             &[RgbImage],
             &[String],
+            Option<&crate::inpaint::FillGeometry>,
             &crate::homm::Prompts,
             &Path,
             &JobProgress,
@@ -244,11 +256,12 @@ where
         &self,
         images: &[RgbImage],
         names: &[String],
+        geometry: Option<&crate::inpaint::FillGeometry>,
         prompts: &crate::homm::Prompts,
         out: &Path,
         progress: &JobProgress,
     ) -> Result<RemoveOutcome, Box<dyn std::error::Error + Send + Sync>> {
-        self(images, names, prompts, out, progress)
+        self(images, names, geometry, prompts, out, progress)
     }
 }
 

@@ -1,5 +1,6 @@
-//! The page's Remove: the pipeline's own removal (`pipeline::remove`), so the page writes exactly
-//! what `homer remove --out OUT` writes (OUT/inpainted, OUT/masks, OUT/report.json,
+//! The page's Remove: the pipeline's own removal (`pipeline::remove`), with the scene's cameras
+//! and points as `homer remove` has them, so the page writes exactly what `homer remove --out OUT`
+//! writes (OUT/inpainted, OUT/masks, OUT/report.json,
 //! OUT/report.html). Tests hand the server other [`Remover`]s to exercise failures.
 
 use std::path::{Path, PathBuf};
@@ -8,6 +9,7 @@ use super::{JobProgress, RemoveOutcome, Remover};
 use crate::config::Config;
 use crate::homm::Prompts;
 use crate::image::RgbImage;
+use crate::inpaint::FillGeometry;
 use crate::pipeline::remove::remove_and_write;
 use crate::pipeline::views::mask_file_name;
 use crate::report::RunReport;
@@ -22,6 +24,7 @@ impl Remover for PipelineRemover {
         &self,
         images: &[RgbImage],
         names: &[String],
+        geometry: Option<&FillGeometry>,
         prompts: &Prompts,
         out: &Path,
         progress: &JobProgress,
@@ -32,8 +35,16 @@ impl Remover for PipelineRemover {
             "removing from {} views: masks (HoMM), then inpainting",
             names.len()
         ));
-        let outcome =
-            remove_and_write(&self.config, images, names, prompts, None, out, &mut report)?;
+        let outcome = remove_and_write(
+            &self.config,
+            images,
+            names,
+            prompts,
+            geometry,
+            None,
+            out,
+            &mut report,
+        )?;
         progress.phase("writing the report");
         report.write(&out.join("report.json"))?;
         let removal = &outcome.removal;

@@ -195,7 +195,7 @@ impl<'a> State<'a> {
         ));
         let start = Instant::now();
         let segmenter = CachedSegmenter { cache: &self.cache };
-        let result = crate::homm::propagate_masks(
+        let mut result = crate::homm::propagate_masks(
             &self.ws.images,
             &self.ws.names,
             &prompts,
@@ -204,6 +204,20 @@ impl<'a> State<'a> {
             &self.models.homm,
         )
         .map_err(|e| e.to_string())?;
+        // As `homer masks` does: views that lost the object get it back from its plane.
+        if self.models.homm.posed.enabled {
+            let source = result.source_index;
+            result.posed = crate::homm::check_where_posed(
+                &self.ws.images,
+                &self.ws.geometry.cameras,
+                &self.ws.geometry.points,
+                self.ws.near_far.get(source).copied().flatten(),
+                &mut result,
+                &segmenter,
+                &self.models.homm,
+            )
+            .map_err(|e| e.to_string())?;
+        }
         let seconds = start.elapsed().as_secs_f64();
         let summary = propagation_summary(progress.id(), &result, seconds);
         let mut slot = self.propagated.write().unwrap_or_else(|p| p.into_inner());
@@ -228,6 +242,7 @@ impl<'a> State<'a> {
             .remove(
                 &self.ws.images,
                 &self.ws.names,
+                Some(&self.ws.geometry),
                 &prompts,
                 &self.ws.out_dir,
                 progress,

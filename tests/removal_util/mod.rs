@@ -1,10 +1,11 @@
-//! Shared by the CLI tests that remove an object before training (`durable_cli`, `mask_loss_cli`):
-//! one small generated scene with one object and a prompt file selecting it, and the settings
-//! that keep the removal weight-free and fast.
+//! Shared by the CLI tests that remove an object before training (`durable_cli`, `mask_loss_cli`,
+//! `seen_cli`): one small generated scene with one object and a prompt file selecting it, the
+//! settings that keep the removal weight-free and fast, and the short training run on it.
 
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use homer::homm::{ObjectPrompt, Prompts};
 use homer::scene::Split;
@@ -51,4 +52,37 @@ pub fn scene_and_prompts(dir: &Path, test_views: u32) -> (PathBuf, PathBuf, usiz
     let prompt_file = dir.join("prompts.json");
     std::fs::write(&prompt_file, serde_json::to_string(&prompts).unwrap()).unwrap();
     (scene, prompt_file, train.len())
+}
+
+/// `homer train --prompts` on the CPU for 20 steps of `configs/fast.toml`, with the built-in
+/// removal and `extra` settings before the command.
+pub fn train_removed(
+    scene: &Path,
+    prompts: &Path,
+    out: &Path,
+    extra: &[&str],
+) -> std::process::Output {
+    let fast = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fast.toml");
+    Command::new(env!("CARGO_BIN_EXE_homer"))
+        .args(["--config", fast])
+        .args(BUILTIN_REMOVAL)
+        .args(["--set", "gs.init_random_count=500"])
+        .args(extra)
+        .args([
+            "train",
+            "--backend",
+            "gs",
+            "--device",
+            "cpu",
+            "--steps",
+            "20",
+        ])
+        .arg("--scene")
+        .arg(scene)
+        .arg("--prompts")
+        .arg(prompts)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("run homer")
 }

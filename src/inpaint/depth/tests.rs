@@ -287,3 +287,63 @@ fn on_the_source_surface_every_ray_meets_the_source_views_hidden_surface() {
     );
     assert_eq!(partly.depth(103, 60), aside_own.depth(103, 60));
 }
+
+/// Two views of the wall, the fill of view 0's hole carried into view 1's by depth: accepted
+/// where view 1's surroundings lie on the surface the carry assumes, refused (and view 1's hole
+/// invented afresh) where they do not, here because view 1 was really taken from elsewhere.
+#[test]
+fn a_carried_fill_is_refused_where_the_surroundings_disagree_with_its_surface() {
+    use crate::inpaint::{InpaintConfig, PatchMatchInpainter, Propagation, ViewSet, fill_views};
+    let cameras = vec![camera(0.0), camera(0.5)];
+    let geometry = FillGeometry {
+        cameras: cameras.clone(),
+        points: wall_points(),
+    };
+    let names = vec!["a.png".to_string(), "b.png".to_string()];
+    let masks = vec![hole(), hole()];
+    let objects: Vec<Vec<Mask>> = masks.iter().map(|m| vec![m.clone()]).collect();
+    let config = InpaintConfig {
+        propagation: Propagation::Depth,
+        background_from_views: false,
+        depth: DepthFillConfig {
+            carry_max_ring_error: 0.05,
+            ..DepthFillConfig::default()
+        },
+        ..InpaintConfig::default()
+    };
+    let fill = |images: &[RgbImage]| {
+        let set = ViewSet {
+            images,
+            view_names: &names,
+            source_index: 0,
+            object_masks: &objects,
+            union_masks: &masks,
+            pair_homographies: &[None],
+            geometry: Some(&geometry),
+        };
+        fill_views(&set, &PatchMatchInpainter::new(Default::default()), &config).unwrap()
+    };
+
+    let right = fill(&[render(&cameras[0]), render(&cameras[1])]);
+    let report = &right.reports[1];
+    let check = &report.carry_checks[0];
+    assert_eq!(check.from, "a.png");
+    let error = check.ring_error.expect("the ring is judged");
+    assert!(error < 0.04 && !check.refused, "{check:?}");
+    assert_eq!(
+        (report.from_previous_px, report.invented_px),
+        (masks[1].count(), 0)
+    );
+
+    // View 1's photograph actually from 1.5 to the side: its surroundings are not where the
+    // surface puts view 0's.
+    let wrong = fill(&[render(&cameras[0]), render(&camera(1.5))]);
+    let report = &wrong.reports[1];
+    let check = &report.carry_checks[0];
+    assert!(check.refused, "{check:?}");
+    assert!(check.ring_error.unwrap() > 0.05, "{check:?}");
+    assert_eq!(
+        (report.from_previous_px, report.invented_px),
+        (0, masks[1].count())
+    );
+}
