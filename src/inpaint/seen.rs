@@ -29,7 +29,9 @@ use crate::image::depth::DepthMap;
 #[serde(default, deny_unknown_fields)]
 pub struct SeenConfig {
     /// Reconstruct first and leave to the inpainter only what no other view saw; needs the
-    /// views' cameras (a training run: `homer train --prompts`, the demo).
+    /// views' cameras (a training run: `homer train --prompts`, the demo). Off: on the box
+    /// benchmark's fern and dtu_scan24 the rest of each hole was filled worse next to the
+    /// reconstruction's blurred colours and the box lost 0.4–1.4 dB (docs/BENCHMARKS.md).
     pub enabled: bool,
     /// Steps of the first reconstruction (a splat run with `[gs]`'s settings otherwise).
     pub steps: u64,

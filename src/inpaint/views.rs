@@ -17,7 +17,9 @@
 //!    step 1's) goes through the depth of the hidden surface instead ([`super::depth`]), and the
 //!    source view's fill is carried to each view directly, then the previous view's: no error
 //!    accumulates, so no key views; a view whose hole has too few points around it keeps the
-//!    homography path.
+//!    homography path. A carrier whose whole view, carried the same way, disagrees with this view
+//!    on the ring around the hole (`depth.carry_max_ring_error`) is refused: from this side the
+//!    hole's surface is not the one the carrier's fill lies on, and its fill would land as a smear.
 //! 3. **The inpainter** invents what is left. In the source view and key views the objects are
 //!    removed one after another (`source_mode = "sequential"`) or in one pass (`"merged"`).
 //!
