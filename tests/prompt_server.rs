@@ -513,6 +513,15 @@ fn jobs_run_off_the_request_threads_one_at_a_time() {
     assert_eq!(summary["views"].as_array().unwrap().len(), r.names.len());
     assert_eq!(summary["source"], prompts.view.as_str());
     assert_eq!(summary["prompts"]["view"], prompts.view.as_str());
+    // The masks were checked by the cameras, as `homer masks` checks them: the object's plane,
+    // agreed on by the views (the generated scene's masks all agree, so none is replaced).
+    let planes = summary["posed"].as_array().expect("the check's planes");
+    assert_eq!(planes.len(), 1, "{summary}");
+    assert!(planes[0]["depth"].as_f64().unwrap() > 0.0, "{summary}");
+    assert!(
+        planes[0]["support_iou"].as_f64().unwrap() >= 0.5,
+        "{summary}"
+    );
     let (homm, s, m) = reference_models();
     let reference = propagate_masks(&r.images, &r.names, &prompts, &m, &s, &homm).unwrap();
     for (v, name) in r.names.iter().enumerate() {

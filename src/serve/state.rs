@@ -310,6 +310,8 @@ pub fn propagation_summary(job: u64, r: &MaskPropagation, seconds: f64) -> serde
         "seconds": seconds,
         "flagged": r.view_status.iter().filter(|s| !s.is_ok()).count(),
         "views": views,
+        // Each object's plane from the check by the cameras, as `homer masks`' summary.json has it.
+        "posed": r.posed,
     })
 }
 
