@@ -55,9 +55,10 @@ pub struct DepthFillConfig {
     /// A fill carried by depth is refused in a view where the view it comes from, carried the
     /// same way, differs from this one on the ring around the hole by more than this (mean
     /// absolute colour error, colours in [0, 1]); the pixels then come from the next carrier or
-    /// the inpainter. 1 never refuses. 0.2 parts dtu_scan24's views where the prompted view's
-    /// fill lands as a smear (ring errors 0.20–0.52, fills 9.5–12.9 dB against the photographs)
-    /// from the rest (0.05–0.19, 12.8–16.3 dB); fern's views stay below 0.14 (docs/BENCHMARKS.md).
+    /// the inpainter. 1 never refuses. On dtu_scan24 the views where the prompted view's fill lands
+    /// as a smear have ring errors 0.20–0.52 (fills 9.5–12.9 dB against the photographs), the rest
+    /// 0.05–0.19 (12.8–16.3 dB); 0.15 did better than 0.2 on both of its seeds, and fern's views stay
+    /// below 0.14 (docs/BENCHMARKS.md).
     pub carry_max_ring_error: f32,
 }
 
@@ -69,7 +70,7 @@ impl Default for DepthFillConfig {
             min_support: 12,
             seed_points: 1000,
             shared_surface: true,
-            carry_max_ring_error: 0.2,
+            carry_max_ring_error: 0.15,
         }
     }
 }
