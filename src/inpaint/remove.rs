@@ -117,19 +117,14 @@ pub fn fill_masked(
     if config.mask_dilation_px == 0 && seen.is_none() {
         return fill_views(&view_set(images, masks, geometry), inpainter, config);
     }
-    let hole = |v: usize, m: &Mask| {
-        let grown = m.dilated(config.mask_dilation_px);
-        match seen.and_then(|s| s.get(v)) {
-            Some(s) => grown.difference(s),
-            None => grown,
-        }
-    };
     let mut holes = masks.clone();
     for (v, m) in holes.union_masks.iter_mut().enumerate() {
-        *m = hole(v, m);
+        *m = hole(m, v, seen, config);
     }
     for (v, objects) in holes.object_masks.iter_mut().enumerate() {
-        objects.iter_mut().for_each(|m| *m = hole(v, m));
+        objects
+            .iter_mut()
+            .for_each(|m| *m = hole(m, v, seen, config));
     }
     fill_views(&view_set(images, &holes, geometry), inpainter, config)
 }
@@ -137,17 +132,18 @@ pub fn fill_masked(
 /// The pixels each view's fill replaced: its masks grown by `inpaint.mask_dilation_px`, less what
 /// other views saw.
 pub fn filled_masks(removal: &Removal, config: &InpaintConfig) -> Vec<Mask> {
-    removal
-        .masks
-        .union_masks
-        .iter()
-        .enumerate()
-        .map(|(v, m)| {
-            let grown = m.dilated(config.mask_dilation_px);
-            match removal.seen.as_ref().and_then(|s| s.get(v)) {
-                Some(s) => grown.difference(s),
-                None => grown,
-            }
-        })
+    let seen = removal.seen.as_deref();
+    (removal.masks.union_masks.iter().enumerate())
+        .map(|(v, m)| hole(m, v, seen, config))
         .collect()
+}
+
+/// What the fill replaces of view `v`'s `mask`: the mask grown by `inpaint.mask_dilation_px`,
+/// less the view's seen pixels.
+fn hole(mask: &Mask, v: usize, seen: Option<&[Mask]>, config: &InpaintConfig) -> Mask {
+    let grown = mask.dilated(config.mask_dilation_px);
+    match seen.and_then(|s| s.get(v)) {
+        Some(s) => grown.difference(s),
+        None => grown,
+    }
 }

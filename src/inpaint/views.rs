@@ -392,8 +392,10 @@ fn fill_one(
         return Ok((result, report));
     }
 
+    // The ring just outside the hole, on which carried pixels are judged against this view.
+    let ring = mask.dilated(config.ring_px.max(1)).difference(mask);
     if config.background_from_views {
-        for candidate in background_candidates(set, depths, v, config) {
+        for candidate in background_candidates(set, depths, v, &ring, config) {
             let region = empty.intersection(&candidate.usable);
             let got = region.count();
             if got == 0 {
@@ -418,7 +420,6 @@ fn fill_one(
         }
     }
 
-    let ring = mask.dilated(config.ring_px.max(1)).difference(mask);
     for &(p, carry, prev_image) in carried {
         if empty.is_empty() {
             break;
@@ -487,18 +488,18 @@ struct BackgroundCandidate {
     ring_error: f32,
 }
 
-/// The views 1, 2, 4, … steps away that agree with view `v` on the ring around its mask, best
-/// first.
+/// The views 1, 2, 4, … steps away that agree with view `v` on `ring`, the ring around its mask,
+/// best first.
 fn background_candidates(
     set: &ViewSet,
     depths: &[Option<HoleDepth>],
     v: usize,
+    ring: &Mask,
     config: &InpaintConfig,
 ) -> Vec<BackgroundCandidate> {
     let n = set.images.len();
     let image = &set.images[v];
     let mask = &set.union_masks[v];
-    let ring = mask.dilated(config.ring_px.max(1)).difference(mask);
     let ring_px = ring.count();
     let mut views = Vec::new();
     let mut step = 1usize;

@@ -204,20 +204,19 @@ impl<'a> State<'a> {
             &self.models.homm,
         )
         .map_err(|e| e.to_string())?;
-        // As `homer masks` does: views that lost the object get it back from its plane.
-        if self.models.homm.posed.enabled {
-            let source = result.source_index;
-            result.posed = crate::homm::check_where_posed(
-                &self.ws.images,
-                &self.ws.geometry.cameras,
-                &self.ws.geometry.points,
-                self.ws.near_far.get(source).copied().flatten(),
-                &mut result,
-                &segmenter,
-                &self.models.homm,
-            )
-            .map_err(|e| e.to_string())?;
-        }
+        // As `homer masks` does: views that lost the object get it back from its plane (nothing
+        // happens with `homm.posed` off).
+        let source_bounds = self.ws.near_far.get(result.source_index).copied().flatten();
+        result.posed = crate::homm::check_where_posed(
+            &self.ws.images,
+            &self.ws.geometry.cameras,
+            &self.ws.geometry.points,
+            source_bounds,
+            &mut result,
+            &segmenter,
+            &self.models.homm,
+        )
+        .map_err(|e| e.to_string())?;
         let seconds = start.elapsed().as_secs_f64();
         let summary = propagation_summary(progress.id(), &result, seconds);
         let mut slot = self.propagated.write().unwrap_or_else(|p| p.into_inner());
