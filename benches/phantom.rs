@@ -284,13 +284,24 @@ fn candidate_rule(
     base: &InpaintConfig,
 ) {
     use homer::inpaint::Candidate;
-    let mut candidates = vec![Candidate {
-        label: "patchmatch".into(),
-        inpainter: std::sync::Arc::new(homer::inpaint::PatchMatchInpainter::new(
-            base.patchmatch.clone(),
-        )),
-        flipped: false,
-    }];
+    let lines = std::sync::Arc::new(homer::inpaint::LineGuidedInpainter::new(
+        homer::inpaint::PatchMatchInpainter::new(base.patchmatch.clone()),
+        base.lines.clone(),
+    ));
+    let mut candidates = vec![
+        Candidate {
+            label: "patchmatch".into(),
+            inpainter: std::sync::Arc::new(homer::inpaint::PatchMatchInpainter::new(
+                base.patchmatch.clone(),
+            )),
+            flipped: false,
+        },
+        Candidate {
+            label: "patchmatch_lines".into(),
+            inpainter: lines.clone(),
+            flipped: false,
+        },
+    ];
     if let Some(m) = learned {
         for flipped in [false, true] {
             candidates.push(Candidate {
@@ -334,9 +345,18 @@ fn candidate_rule(
         hits += (pick == best) as usize;
     }
     let n = images.len() as f64;
+    // Every other entry is a real hole (the rest are the rule's grown ones).
+    let lines_found: Vec<String> = lines
+        .lines_per_fill()
+        .iter()
+        .step_by(2)
+        .map(|l| l.to_string())
+        .collect();
     println!(
-        "fill candidates, per view (PSNR inside the mask, mean over {} views):",
-        images.len()
+        "fill candidates, per view (PSNR inside the mask, mean over {} views; straight edges \
+         continued per view: {}):",
+        images.len(),
+        lines_found.join(" ")
     );
     for (c, sum) in candidates.iter().zip(&sums) {
         println!("  {:<24} {:>7.2} dB", c.label, sum / n);

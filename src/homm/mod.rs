@@ -22,6 +22,7 @@ pub mod anchor;
 pub mod posed;
 pub mod prompts;
 mod propagate;
+pub mod shadow;
 
 use std::path::PathBuf;
 
@@ -37,6 +38,7 @@ pub use anchor::{AnchorConfig, AnchorResult};
 pub use posed::{ObjectPlane, PosedCheckConfig, check_by_cameras, check_where_posed};
 pub use prompts::{ObjectPrompt, PromptError, Prompts};
 pub use propagate::{SourceMask, propagate_masks, segment_source};
+pub use shadow::ShadowConfig;
 
 /// Which segmenter HoMM uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -89,6 +91,8 @@ pub struct HommConfig {
     pub anchor: AnchorConfig,
     /// The check of the masks by the cameras, where the scene has them (`posed`).
     pub posed: PosedCheckConfig,
+    /// The object's shadow added to its source-view mask (`shadow`, off).
+    pub shadow: ShadowConfig,
     /// The built-in segmenter.
     pub builtin: BuiltinSegmenterConfig,
     /// The built-in matcher.
@@ -117,6 +121,7 @@ impl Default for HommConfig {
             max_direct_fits: 6,
             anchor: AnchorConfig::default(),
             posed: PosedCheckConfig::default(),
+            shadow: ShadowConfig::default(),
             builtin: BuiltinSegmenterConfig::default(),
             builtin_matcher: Default::default(),
             xfeat: Default::default(),
@@ -159,7 +164,12 @@ pub enum HomographyStatus {
 pub enum ObjectStatus {
     /// Segmented from the user's prompts; `fallback` when the segmenter gave nothing and the
     /// marked region (polygon or box) was used.
-    Source { pixels: usize, fallback: bool },
+    /// `shadow_px` of them are the object's shadow (`homm.shadow`).
+    Source {
+        pixels: usize,
+        fallback: bool,
+        shadow_px: usize,
+    },
     /// Refined by the anchor circle.
     Refined {
         pixels: usize,

@@ -77,6 +77,14 @@ pub struct ObjectPlane {
     pub checked: Vec<String>,
     /// Of those, the views whose mask was replaced.
     pub replaced: Vec<String>,
+    /// The depths (10th and 90th percentiles) of the scene's points inside the source's mask:
+    /// the object's own relief, or what it hides; `None` with fewer than 8 points there.
+    #[serde(default)]
+    pub relief: Option<(f64, f64)>,
+    /// Views left unchecked because the relief alone moves the carried mask more than the
+    /// check tolerates (the planes at its two ends overlap less than `min_iou` there).
+    #[serde(default)]
+    pub beyond_relief: Vec<String>,
 }
 
 /// The check as the pipeline runs it (`homer masks`, `homer remove`, `train --prompts`): when
@@ -121,18 +129,21 @@ pub fn check_where_posed(
         );
         return Ok(Vec::new());
     };
-    check_by_cameras(images, cameras, near_far, masks, segmenter, config)
+    check_by_cameras(images, cameras, near_far, points, masks, segmenter, config)
 }
 
 /// Checks `masks` (HoMM's result on `images`) by `cameras` (one per view, pinhole) and replaces
 /// the masks that disagree with the objects' planes (see the module documentation). The planes
 /// are looked for between the depths `near_far` in the source camera ([`depth_range`] makes
 /// them from the scene's points); nothing is checked (an empty result) without a camera for
-/// every view.
+/// every view. `points` (the scene's, may be empty) give each object's relief ([`relief`]):
+/// a view where the planes at its two ends disagree by more than the check tolerates is left
+/// as HoMM gave it, since there a disagreement with one plane says nothing about the mask.
 pub fn check_by_cameras(
     images: &[RgbImage],
     cameras: &[PosedCamera],
     near_far: (f64, f64),
+    points: &[[f32; 3]],
     masks: &mut MaskPropagation,
     segmenter: &dyn Segmenter,
     config: &HommConfig,
@@ -173,6 +184,8 @@ pub fn check_by_cameras(
             support_views: support.len(),
             checked: Vec::new(),
             replaced: Vec::new(),
+            relief: relief(&cameras[source], &source_mask, points),
+            beyond_relief: Vec::new(),
         };
         let Some((depth, support_iou)) = fit.filter(|f| f.1 >= cfg.min_support_iou) else {
             tracing::info!(
@@ -195,6 +208,18 @@ pub fn check_by_cameras(
             };
             if carried.count() < config.min_coarse_pixels {
                 continue;
+            }
+            if let Some((front, back)) = record.relief {
+                let ends = (
+                    carried_to(&Plane::facing(&cameras[source], front), v),
+                    carried_to(&Plane::facing(&cameras[source], back), v),
+                );
+                if let (Some(a), Some(b)) = ends
+                    && a.iou(&b) < cfg.min_iou
+                {
+                    record.beyond_relief.push(masks.view_names[v].clone());
+                    continue;
+                }
             }
             let iou_before = masks.object_masks[v][object].iou(&carried);
             if iou_before < cfg.min_iou {
@@ -262,6 +287,28 @@ pub fn depth_range(camera: &PosedCamera, points: &[[f32; 3]]) -> Option<(f64, f6
     depths.sort_by(f64::total_cmp);
     let at = |q: f64| depths[((depths.len() - 1) as f64 * q).round() as usize];
     Some((0.5 * at(0.05), 2.0 * at(0.95)))
+}
+
+/// The depths of the scene's points that `camera` sees inside `mask`, 10th and 90th
+/// percentiles: a solid object's own front and back where the points are on it (a real
+/// building), or the background it hides where they are not (a thin or painted-in object);
+/// `None` with fewer than 8 such points. Percentiles, not the extremes, because a few points
+/// seen through the object's edge belong to neither.
+pub fn relief(camera: &PosedCamera, mask: &Mask, points: &[[f32; 3]]) -> Option<(f64, f64)> {
+    let mut depths: Vec<f64> = points
+        .iter()
+        .filter_map(|p| {
+            let world = nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let (u, v, z) = camera.project(&world)?;
+            (z > 0.0 && u >= 0.0 && v >= 0.0 && mask.get(u as i64, v as i64)).then_some(z)
+        })
+        .collect();
+    if depths.len() < 8 {
+        return None;
+    }
+    depths.sort_by(f64::total_cmp);
+    let at = |q: f64| depths[((depths.len() - 1) as f64 * q).round() as usize];
+    Some((at(0.1), at(0.9)))
 }
 
 /// The views whose mask of `object` the plane is fitted to: reached through a fitted homography
@@ -427,6 +474,7 @@ mod tests {
                 &self.images,
                 cameras,
                 near_far,
+                &self.points,
                 &mut self.masks,
                 &BuiltinSegmenter::default(),
                 &HommConfig::default(),
@@ -525,6 +573,32 @@ mod tests {
         for (v, (now, was)) in masks.object_masks.iter().zip(&before).enumerate().skip(2) {
             assert_eq!(now, was, "view {v} was right and is kept");
         }
+    }
+
+    /// Points inside the source's mask from depth 2 to 8 (a deep object, as a building seen
+    /// from its front is): one plane cannot vouch for the far views, so none is re-segmented.
+    #[test]
+    fn an_object_deeper_than_the_check_tolerates_is_left_as_homm_gave_it() {
+        let mut capture = scene();
+        let source = capture.cameras[3].clone();
+        let centre = Point3::from(Vector3::from(SPHERE.0));
+        let direction = (centre - source.pose.center()).normalize();
+        for i in 0..25 {
+            let p = source.pose.center() + direction * (2.0 + 0.25 * i as f64);
+            capture.points.push([p.x as f32, p.y as f32, p.z as f32]);
+        }
+        let before = capture.masks.object_masks.clone();
+        let cameras = capture.cameras.clone();
+        let planes = capture.check(&cameras);
+        let plane = &planes[0];
+        // The wall's points behind the ball are inside the mask too (depth 6).
+        let (front, back) = plane.relief.expect("points inside the ball's mask");
+        assert!(front < 3.6 && back > 6.0, "{plane:?}");
+        assert!(plane.checked.is_empty(), "{plane:?}");
+        for v in ["v0.png", "v1.png"] {
+            assert!(plane.beyond_relief.iter().any(|b| b == v), "{plane:?}");
+        }
+        assert_eq!(capture.masks.object_masks, before);
     }
 
     #[test]

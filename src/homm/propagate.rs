@@ -5,6 +5,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::anchor;
+use super::shadow::{ShadowConfig, shadow_of};
 use super::{
     HommConfig, HommError, HomographyStatus, MaskPropagation, ObjectStatus, Prompts, ViewStatus,
 };
@@ -20,18 +21,22 @@ pub struct SourceMask {
     pub mask: Mask,
     /// The segmenter gave nothing; the marked region (box or polygon) stands in.
     pub fallback: bool,
+    /// Pixels of the object's shadow included in `mask` (`homm.shadow`).
+    pub shadow_px: usize,
 }
 
 /// HoMM's first step, on the source view already prepared for the segmenter: each object from
 /// its own box, polygon and points, with the keep points and the *other* objects' points as
 /// negatives, and the marked region where the segmenter returns nothing. The prompt page's
 /// overlay calls this too, so what a person sees while clicking is what propagation starts from.
+/// With `shadow.enabled`, each object's shadow is added to its mask (`homm::shadow`).
 pub fn segment_source(
     prepared: &dyn PreparedImage,
+    image: &RgbImage,
     prompts: &Prompts,
-    w: u32,
-    h: u32,
+    shadow: &ShadowConfig,
 ) -> Result<Vec<SourceMask>, SegmentError> {
+    let (w, h) = image.dimensions();
     let mut out = Vec::with_capacity(prompts.objects.len());
     for obj in 0..prompts.objects.len() {
         let mut prompt = prompts.segment_prompt(obj, w, h);
@@ -45,16 +50,24 @@ pub fn segment_source(
             }
         }
         let m = prepared.segment(&prompt)?;
-        out.push(if m.is_empty() {
-            SourceMask {
-                mask: prompts.marked_region(obj, w, h),
-                fallback: true,
-            }
+        let (mask, fallback) = if m.is_empty() {
+            (prompts.marked_region(obj, w, h), true)
         } else {
-            SourceMask {
-                mask: m,
-                fallback: false,
-            }
+            (m, false)
+        };
+        let cast = if shadow.enabled {
+            shadow_of(image, &mask, prepared, shadow)?
+        } else {
+            None
+        };
+        let shadow_px = cast.as_ref().map_or(0, Mask::count);
+        out.push(SourceMask {
+            mask: match cast {
+                Some(c) => mask.union(&c),
+                None => mask,
+            },
+            fallback,
+            shadow_px,
         });
     }
     Ok(out)
@@ -261,12 +274,17 @@ pub fn propagate_masks(
         .prepare(&images[source])
         .map_err(seg_err(source))?;
     let mut source_status = Vec::with_capacity(k);
-    for SourceMask { mask, fallback } in
-        segment_source(prepared.as_ref(), prompts, w, h).map_err(seg_err(source))?
+    for SourceMask {
+        mask,
+        fallback,
+        shadow_px,
+    } in segment_source(prepared.as_ref(), &images[source], prompts, &config.shadow)
+        .map_err(seg_err(source))?
     {
         source_status.push(ObjectStatus::Source {
             pixels: mask.count(),
             fallback,
+            shadow_px,
         });
         object_masks[source].push(mask);
     }

@@ -30,6 +30,8 @@ pub enum CandidateKind {
     MethodFlipped,
     /// PatchMatch (built in).
     Patchmatch,
+    /// PatchMatch continuing the straight edges that cross the hole (`inpaint::lines`).
+    PatchmatchLines,
 }
 
 /// A candidate: a label for the record, the inpainter, and whether it sees the mirrored image.

@@ -6,6 +6,7 @@
 //! - [`remove`]: the whole removal (HoMM masks, then the fill) as one call.
 //! - [`blend`]: seam-free pasting of fills that come from elsewhere.
 //! - [`candidates`]: several fills per hole and the ring-validation rule that picks one.
+//! - [`lines`]: straight edges that cross a hole, and a PatchMatch fill that continues them.
 //! - [`depth`]: the depth of the surface behind each hole, from the scene's points, for carrying
 //!   fills in 3D (`propagation = "depth"`) and seeding splats with the fill.
 //! - [`seen`]: which masked pixels other views saw, from a first reconstruction's depths, so
@@ -22,6 +23,7 @@ pub mod depth;
 pub mod fill_check;
 pub mod harmonic;
 pub mod lama;
+pub mod lines;
 pub mod migan;
 #[doc(hidden)]
 pub mod modes;
@@ -39,6 +41,7 @@ pub use candidates::{Candidate, CandidateChoice, CandidateKind, ChosenInpainter}
 pub use depth::{DepthFillConfig, FillGeometry};
 pub use fill_check::{CheckedInpainter, FillCheckSummary};
 pub use lama::LamaInpainter;
+pub use lines::{LineConfig, LineGuidedInpainter};
 pub use migan::{MiganConfig, MiganInpainter, MiganMode};
 pub use patchmatch::{PatchMatchConfig, PatchMatchInpainter};
 pub use remove::{Removal, RemoveError, fill_masked, remove, remove_masks, view_set};
@@ -157,6 +160,8 @@ pub struct InpaintConfig {
     /// Reconstruct without the masked pixels first and fill only what no other view saw.
     pub seen: SeenConfig,
     pub patchmatch: PatchMatchConfig,
+    /// The straight-edge search of the `patchmatch_lines` candidate.
+    pub lines: LineConfig,
     /// MI-GAN (file from `scripts/fetch_models.sh`).
     pub migan: MiganConfig,
     /// A learned inpainter's fill (MI-GAN, LaMa) whose share of colours the hole's surroundings
@@ -182,6 +187,7 @@ impl Default for InpaintConfig {
             depth: DepthFillConfig::default(),
             seen: SeenConfig::default(),
             patchmatch: PatchMatchConfig::default(),
+            lines: LineConfig::default(),
             migan: MiganConfig::default(),
             learned_max_foreign: DEFAULT_MAX_FOREIGN,
         }

@@ -71,7 +71,23 @@ impl Inpainter for PatchMatchInpainter {
     }
 
     fn inpaint(&self, image: &RgbImage, mask: &Mask) -> Result<RgbImage, InpaintError> {
+        self.inpaint_from(image, mask, None)
+    }
+}
+
+impl PatchMatchInpainter {
+    /// [`Inpainter::inpaint`] copying only from `sources` where given: a patch that covers a pixel
+    /// outside it is never copied (structure guidance keeps each side of an edge to its own side).
+    pub fn inpaint_from(
+        &self,
+        image: &RgbImage,
+        mask: &Mask,
+        sources: Option<&Mask>,
+    ) -> Result<RgbImage, InpaintError> {
         check_sizes(image, mask)?;
+        if let Some(sources) = sources {
+            check_sizes(image, sources)?;
+        }
         let Some(bbox) = mask.bounding_box() else {
             return Ok(image.clone());
         };
@@ -90,12 +106,16 @@ impl Inpainter for PatchMatchInpainter {
             h,
             rgb: Vec::with_capacity(3 * w * h),
             hole: Vec::with_capacity(w * h),
+            blocked: Vec::with_capacity(w * h),
         };
         for y in y0..=y1 {
             let row = &raw[3 * (y * iw + x0)..3 * (y * iw + x1 + 1)];
             level.rgb.extend_from_slice(row);
             for x in x0..=x1 {
                 level.hole.push(mask.get(x as i64, y as i64));
+                level
+                    .blocked
+                    .push(sources.is_some_and(|s| !s.get(x as i64, y as i64)));
             }
         }
         let filled = complete(level, &self.config);
@@ -114,13 +134,15 @@ impl Inpainter for PatchMatchInpainter {
     }
 }
 
-/// One pyramid level of the crop: RGB interleaved, and which pixels are to be filled.
+/// One pyramid level of the crop: RGB interleaved, which pixels are to be filled, and which
+/// known pixels no copied patch may cover.
 #[derive(Clone)]
 struct Level {
     w: usize,
     h: usize,
     rgb: Vec<f32>,
     hole: Vec<bool>,
+    blocked: Vec<bool>,
 }
 
 impl Level {
@@ -130,6 +152,7 @@ impl Level {
         let (w, h) = (self.w.div_ceil(2), self.h.div_ceil(2));
         let mut rgb = vec![0.0; 3 * w * h];
         let mut hole = vec![false; w * h];
+        let mut blocked = vec![false; w * h];
         for y in 0..h {
             for x in 0..w {
                 let (mut sum, mut n, mut any_hole) = ([0.0f32; 3], 0, false);
@@ -139,6 +162,7 @@ impl Level {
                         continue;
                     }
                     let i = fy * self.w + fx;
+                    blocked[y * w + x] |= self.blocked[i];
                     if self.hole[i] {
                         any_hole = true;
                     } else {
@@ -157,7 +181,13 @@ impl Level {
                 }
             }
         }
-        Level { w, h, rgb, hole }
+        Level {
+            w,
+            h,
+            rgb,
+            hole,
+            blocked,
+        }
     }
 
     fn hole_extent(&self) -> usize {
@@ -211,15 +241,20 @@ const NO_SLOT: u32 = u32::MAX;
 impl Roles {
     fn of(level: &Level, r: usize) -> Roles {
         let (w, h) = (level.w, level.h);
-        // Summed-area table of hole pixels: the hole count of any patch in O(1).
-        let mut sat = vec![0u32; (w + 1) * (h + 1)];
-        for y in 0..h {
-            let mut row = 0u32;
-            for x in 0..w {
-                row += level.hole[y * w + x] as u32;
-                sat[(y + 1) * (w + 1) + x + 1] = sat[y * (w + 1) + x + 1] + row;
+        // Summed-area tables of hole and of unusable pixels: either count of any patch in O(1).
+        let table = |of: &dyn Fn(usize) -> bool| {
+            let mut sat = vec![0u32; (w + 1) * (h + 1)];
+            for y in 0..h {
+                let mut row = 0u32;
+                for x in 0..w {
+                    row += of(y * w + x) as u32;
+                    sat[(y + 1) * (w + 1) + x + 1] = sat[y * (w + 1) + x + 1] + row;
+                }
             }
-        }
+            sat
+        };
+        let sat = table(&|i| level.hole[i]);
+        let unusable = table(&|i| level.hole[i] || level.blocked[i]);
         let mut roles = Roles {
             valid_source: vec![false; w * h],
             sources: Vec::new(),
@@ -232,16 +267,18 @@ impl Roles {
         for y in r..h - r {
             for x in r..w - r {
                 let (xa, ya, xb, yb) = (x - r, y - r, x + r + 1, y + r + 1);
-                let holes = sat[yb * (w + 1) + xb] + sat[ya * (w + 1) + xa]
-                    - sat[ya * (w + 1) + xb]
-                    - sat[yb * (w + 1) + xa];
+                let count = |sat: &[u32]| {
+                    sat[yb * (w + 1) + xb] + sat[ya * (w + 1) + xa]
+                        - sat[ya * (w + 1) + xb]
+                        - sat[yb * (w + 1) + xa]
+                };
                 let i = y * w + x;
-                if holes == 0 {
-                    roles.valid_source[i] = true;
-                    roles.sources.push(i as u32);
-                } else {
+                if count(&sat) > 0 {
                     roles.target_slot[i] = roles.targets.len() as u32;
                     roles.targets.push(i as u32);
+                } else if count(&unusable) == 0 {
+                    roles.valid_source[i] = true;
+                    roles.sources.push(i as u32);
                 }
             }
         }
@@ -631,6 +668,7 @@ mod tests {
                 h: 120,
                 rgb: diffused.as_raw().clone(),
                 hole: mask.as_slice().to_vec(),
+                blocked: vec![false; 160 * 120],
             };
             level.fill_harmonic();
             diffused = RgbImage::from_raw(160, 120, level.rgb).unwrap();
@@ -640,6 +678,38 @@ mod tests {
             diffusion_err > 4.0 * err,
             "patch copying {err} should beat diffusion {diffusion_err} by far"
         );
+    }
+
+    /// Copying only from the allowed sources: a hole across a red/blue boundary, sources limited
+    /// to the red half, is filled with red alone; unrestricted, it takes blue too.
+    #[test]
+    fn copies_only_from_the_allowed_sources() {
+        let img = RgbImage::from_fn(96, 64, |x, y| {
+            let grain = ((x * 7 + y * 3) % 5) as f32 * 0.04;
+            if x < 48 {
+                ::image::Rgb([0.8 + grain, 0.1, 0.1])
+            } else {
+                ::image::Rgb([0.1, 0.1, 0.8 + grain])
+            }
+        });
+        let mask = square_mask(96, 64, 36, 20, 24);
+        let red_side = Mask::from_fn(96, 64, |x, _| x < 48);
+        let blue_fill = |out: &RgbImage| {
+            out.enumerate_pixels()
+                .filter(|(x, y, p)| mask.get(*x as i64, *y as i64) && p[2] > p[0])
+                .count()
+        };
+        let inpainter = PatchMatchInpainter::default();
+        let restricted = inpainter
+            .inpaint_from(&img, &mask, Some(&red_side))
+            .unwrap();
+        assert_eq!(blue_fill(&restricted), 0);
+        assert!(blue_fill(&inpainter.inpaint(&img, &mask).unwrap()) > 100);
+        for (x, y, p) in restricted.enumerate_pixels() {
+            if !mask.get(x as i64, y as i64) {
+                assert_eq!(p, img.get_pixel(x, y));
+            }
+        }
     }
 
     #[test]

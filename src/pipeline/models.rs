@@ -20,7 +20,8 @@ use serde::Serialize;
 use crate::homm::{HommConfig, MatcherKind, SegmenterKind};
 use crate::inpaint::{
     Candidate, CandidateKind, CheckedInpainter, ChosenInpainter, InpaintConfig, InpaintError,
-    Inpainter, InpainterKind, LamaInpainter, MiganInpainter, PatchMatchInpainter,
+    Inpainter, InpainterKind, LamaInpainter, LineGuidedInpainter, MiganInpainter,
+    PatchMatchInpainter,
 };
 use crate::models::matcher::{Matcher, MatcherError};
 use crate::models::onnx::{OnnxError, SessionOptions, locate, runtime_status};
@@ -413,6 +414,14 @@ impl BuiltInpainter {
                     label: "patchmatch".into(),
                     inpainter: std::sync::Arc::new(PatchMatchInpainter::new(
                         config.patchmatch.clone(),
+                    )),
+                    flipped: false,
+                },
+                CandidateKind::PatchmatchLines => Candidate {
+                    label: "patchmatch_lines".into(),
+                    inpainter: std::sync::Arc::new(LineGuidedInpainter::new(
+                        PatchMatchInpainter::new(config.patchmatch.clone()),
+                        config.lines.clone(),
                     )),
                     flipped: false,
                 },

@@ -133,9 +133,13 @@ impl<'a> State<'a> {
             .get(v)
             .map_err(|e| segment_error(&self.ws.names[v], e))?;
         let start = Instant::now();
-        let (w, h) = self.ws.images[v].dimensions();
-        let masks = segment_source(lookup.prepared.as_ref(), prompts, w, h)
-            .map_err(|e| segment_error(&self.ws.names[v], e))?;
+        let masks = segment_source(
+            lookup.prepared.as_ref(),
+            &self.ws.images[v],
+            prompts,
+            &self.models.homm.shadow,
+        )
+        .map_err(|e| segment_error(&self.ws.names[v], e))?;
         Ok((
             masks,
             SegmentTiming {
