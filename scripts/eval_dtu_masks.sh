@@ -17,7 +17,7 @@ if [[ ! -x "$HOMER" ]]; then
   exit 1
 fi
 OUT="$(mktemp -d)"
-trap 'rm -rf "$OUT"' EXIT
+trap '[ -n "${KEEP:-}" ] && cp -r "$OUT" "$KEEP"; rm -rf "$OUT"' EXIT
 start=$(date +%s.%N)
 "$HOMER" masks --scene "$SCENE" --prompt-from-mask "$SOURCE" --all-views --evaluate --out "$OUT" "$@" \
   2> "$OUT/log.txt" | tee "$OUT/result.txt"

@@ -21,7 +21,7 @@ pub fn run(common: &super::CommonArgs, args: RemoveArgs) -> anyhow::Result<()> {
     let mut report = RunReport::new("remove", &config);
     let views = load_views(&args.views.request()?, &mut report)?;
     let out = &args.views.out;
-    let geometry = views.fill_geometry();
+    let geometry = homer::pipeline::points::removal_geometry(&config, &views, &mut report)?;
     let outcome = homer::pipeline::remove::remove_and_write(
         &config,
         &views.images,

@@ -48,6 +48,12 @@ pub struct PosedCheckConfig {
     pub depth_steps: usize,
     /// At most this many fitted views (spread over the capture) take part in the sweep.
     pub max_support_views: usize,
+    /// Where the scene's points give the object's relief: a disagreeing mask is left as HoMM
+    /// gave it when at least this share of it lies inside the source's mask swept through the
+    /// relief's depths (where a solid object of that depth projects) ...
+    pub relief_inside: f64,
+    /// ... and it covers at least this share of the plane's carried mask.
+    pub relief_cover: f64,
 }
 
 impl Default for PosedCheckConfig {
@@ -58,6 +64,8 @@ impl Default for PosedCheckConfig {
             min_support_iou: 0.5,
             depth_steps: 48,
             max_support_views: 12,
+            relief_inside: 0.7,
+            relief_cover: 0.8,
         }
     }
 }
@@ -209,23 +217,37 @@ pub fn check_by_cameras(
             if carried.count() < config.min_coarse_pixels {
                 continue;
             }
+            let homm_mask = &masks.object_masks[v][object];
+            let iou_before = homm_mask.iou(&carried);
+            if iou_before >= cfg.min_iou {
+                continue;
+            }
             if let Some((front, back)) = record.relief {
-                let ends = (
-                    carried_to(&Plane::facing(&cameras[source], front), v),
-                    carried_to(&Plane::facing(&cameras[source], back), v),
+                let sweep = (0..RELIEF_STEPS)
+                    .filter_map(|i| {
+                        let t = i as f64 / (RELIEF_STEPS - 1) as f64;
+                        let depth = 1.0 / ((1.0 - t) / front + t / back);
+                        carried_to(&Plane::facing(&cameras[source], depth), v)
+                    })
+                    .fold(Mask::new(w, h), |acc, m| acc.union(&m));
+                let inside =
+                    homm_mask.intersection(&sweep).count() as f64 / homm_mask.count().max(1) as f64;
+                let covered =
+                    homm_mask.intersection(&carried).count() as f64 / carried.count().max(1) as f64;
+                tracing::debug!(
+                    "view {}: object {object}'s mask {inside:.3} inside the relief's sweep, covers {covered:.3} of the plane's",
+                    masks.view_names[v],
                 );
-                if let (Some(a), Some(b)) = ends
-                    && a.iou(&b) < cfg.min_iou
+                if !homm_mask.is_empty()
+                    && inside >= cfg.relief_inside
+                    && covered >= cfg.relief_cover
                 {
                     record.beyond_relief.push(masks.view_names[v].clone());
                     continue;
                 }
             }
-            let iou_before = masks.object_masks[v][object].iou(&carried);
-            if iou_before < cfg.min_iou {
-                record.checked.push(masks.view_names[v].clone());
-                to_segment[v].push((object, carried, iou_before));
-            }
+            record.checked.push(masks.view_names[v].clone());
+            to_segment[v].push((object, carried, iou_before));
         }
         planes.push(record);
     }
@@ -248,12 +270,15 @@ pub fn check_by_cameras(
                 "view {}: object {object}'s mask overlaps the plane's {iou_before:.2}; segmented again from it: {iou_carried:.2}",
                 masks.view_names[v]
             );
-            if iou_carried > iou_before {
+            // A carried mask the segmenter did not refine is the plane's guess, not a
+            // segmentation: on dtu_scan24 it replaced good masks (000038, 000039) by a sliver.
+            let refined = matches!(refined, ObjectStatus::Refined { .. });
+            if refined && iou_carried > iou_before {
                 masks.view_status[v].objects[object] = ObjectStatus::Posed {
                     pixels: mask.count(),
                     iou_carried,
                     iou_before,
-                    refined: matches!(refined, ObjectStatus::Refined { .. }),
+                    refined,
                 };
                 masks.object_masks[v][object] = mask;
                 planes[object].replaced.push(masks.view_names[v].clone());
@@ -288,6 +313,9 @@ pub fn depth_range(camera: &PosedCamera, points: &[[f32; 3]]) -> Option<(f64, f6
     let at = |q: f64| depths[((depths.len() - 1) as f64 * q).round() as usize];
     Some((0.5 * at(0.05), 2.0 * at(0.95)))
 }
+
+/// Planes across the object's relief a view's mask may agree with instead of the fitted one.
+const RELIEF_STEPS: usize = 16;
 
 /// The depths of the scene's points that `camera` sees inside `mask`, 10th and 90th
 /// percentiles: a solid object's own front and back where the points are on it (a real
@@ -575,30 +603,62 @@ mod tests {
         }
     }
 
-    /// Points inside the source's mask from depth 2 to 8 (a deep object, as a building seen
-    /// from its front is): one plane cannot vouch for the far views, so none is re-segmented.
+    /// A deep object (points inside the source's mask from depth 2 to 12, as a building seen
+    /// from its front) whose far view's mask is right but matches no single plane: that mask
+    /// lies inside the source's mask swept through the relief and covers the plane's, so it is
+    /// kept; the masks that lost the ball are still segmented again.
     #[test]
-    fn an_object_deeper_than_the_check_tolerates_is_left_as_homm_gave_it() {
+    fn a_mask_a_deep_object_explains_is_kept_and_lost_ones_are_still_fixed() {
         let mut capture = scene();
         let source = capture.cameras[3].clone();
         let centre = Point3::from(Vector3::from(SPHERE.0));
         let direction = (centre - source.pose.center()).normalize();
-        for i in 0..25 {
-            let p = source.pose.center() + direction * (2.0 + 0.25 * i as f64);
+        for i in 0..80 {
+            let p = source.pose.center() + direction * (2.0 + 0.125 * i as f64);
             capture.points.push([p.x as f32, p.y as f32, p.z as f32]);
         }
-        let before = capture.masks.object_masks.clone();
+        let source_mask = capture.masks.object_masks[3][0].clone();
+        let (front, back) = relief(&source, &source_mask, &capture.points).unwrap();
+        assert!(front < 3.6 && back > 8.0, "relief {front}..{back}");
+        // View 6's mask: the ball's silhouette swept over most of the relief, the outline of
+        // a solid that deep.
+        let carried_at = |depth: f64| {
+            let hom = source
+                .plane_homography(&capture.cameras[6], &Plane::facing(&source, depth))
+                .unwrap();
+            warp_mask(&source_mask, &hom, 200, 140)
+        };
+        let deep = (0..=12)
+            .map(|i| carried_at(front + 0.05 + (back - front - 0.1) * i as f64 / 12.0))
+            .fold(Mask::new(200, 140), |acc, m| acc.union(&m));
+        assert!(
+            deep.iou(&carried_at(3.5)) < 0.5,
+            "a mask the plane check disagrees with"
+        );
+        capture.masks.object_masks[6][0] = deep.clone();
+        let mut without_points = Capture {
+            masks: capture.masks.clone(),
+            points: capture.points.clone(),
+            images: capture.images.clone(),
+            cameras: capture.cameras.clone(),
+            truths: capture.truths.clone(),
+        };
         let cameras = capture.cameras.clone();
-        let planes = capture.check(&cameras);
-        let plane = &planes[0];
-        // The wall's points behind the ball are inside the mask too (depth 6).
-        let (front, back) = plane.relief.expect("points inside the ball's mask");
-        assert!(front < 3.6 && back > 6.0, "{plane:?}");
-        assert!(plane.checked.is_empty(), "{plane:?}");
-        for v in ["v0.png", "v1.png"] {
-            assert!(plane.beyond_relief.iter().any(|b| b == v), "{plane:?}");
-        }
-        assert_eq!(capture.masks.object_masks, before);
+        let plane = capture.check(&cameras).remove(0);
+        assert_eq!(plane.beyond_relief, vec!["v6.png"], "{plane:?}");
+        assert_eq!(capture.masks.object_masks[6][0], deep);
+        assert_eq!(plane.replaced, vec!["v0.png", "v1.png"], "{plane:?}");
+        // Without the points inside the mask there is no relief and view 6 is checked too.
+        without_points
+            .points
+            .retain(|p| (p[2] as f64 - WALL_Z).abs() < 1e-6);
+        let plane = without_points.check(&cameras).remove(0);
+        assert_eq!(
+            plane.relief.map(|_| ()),
+            Some(()),
+            "the wall behind the ball"
+        );
+        assert!(plane.checked.iter().any(|v| v == "v6.png"), "{plane:?}");
     }
 
     #[test]

@@ -65,7 +65,7 @@ pub fn propagate_and_write(
         )
     })?;
     if cfg.posed.enabled {
-        let geometry = views.fill_geometry();
+        let geometry = super::points::removal_geometry(config, views, report)?;
         let source = views.indices[propagation.source_index];
         let posed = report.stage("posed_check", || {
             homm::check_where_posed(

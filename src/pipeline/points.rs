@@ -7,9 +7,12 @@ use std::path::Path;
 
 use super::error::{Context, PipelineError};
 use super::models::{build_points_matcher, session_options};
+use super::views::LoadedViews;
 use crate::config::Config;
+use crate::image::RgbImage;
+use crate::inpaint::FillGeometry;
 use crate::models::matcher::Matcher;
-use crate::points::{PointsOrigin, PosedImage, resolve_points, triangulates};
+use crate::points::{InitMode, PointsOrigin, PosedImage, resolve_points, triangulates};
 use crate::report::RunReport;
 use crate::train::TrainInput;
 
@@ -57,4 +60,60 @@ pub fn choose_points(
     tracing::info!("initial points: {}", origin.describe());
     report.metric("points", &origin);
     Ok(origin)
+}
+
+/// The cameras and points `homer masks` and `homer remove` check and fill by: the views'
+/// cameras and the scene's points, completed by [`complete_for_the_check`].
+pub fn removal_geometry(
+    config: &Config,
+    views: &LoadedViews,
+    report: &mut RunReport,
+) -> Result<FillGeometry, PipelineError> {
+    let mut geometry = views.fill_geometry();
+    complete_for_the_check(config, &views.images, &mut geometry, report)?;
+    Ok(geometry)
+}
+
+/// Where `geometry` has no points and `homm.posed` is on, points homer triangulates from
+/// `images` and its cameras (as `gs.init = "auto"` does before splat training), because the
+/// check by the cameras takes the object's relief from them: without it, dtu_scan24's deep
+/// house disagrees with any one plane in the far views and good masks were re-segmented into
+/// worse ones (docs/BENCHMARKS.md).
+pub fn complete_for_the_check(
+    config: &Config,
+    images: &[RgbImage],
+    geometry: &mut FillGeometry,
+    report: &mut RunReport,
+) -> Result<(), PipelineError> {
+    if !config.homm.posed.enabled || !geometry.points.is_empty() {
+        return Ok(());
+    }
+    let session = session_options(&config.homm);
+    let posed: Vec<PosedImage> = images
+        .iter()
+        .zip(&geometry.cameras)
+        .map(|(image, c)| PosedImage {
+            image,
+            camera: &c.camera,
+            pose: &c.pose,
+        })
+        .collect();
+    let (points, origin) = report.stage("points", || -> Result<_, PipelineError> {
+        let built = build_points_matcher(&config.points, &config.homm, &session)
+            .context("setting up the points matcher (points.matcher)")?;
+        built.choice.log();
+        Ok(resolve_points(
+            InitMode::Auto,
+            Vec::new(),
+            &posed,
+            built.matcher.as_ref(),
+            &config.points,
+            None,
+            true,
+        )?)
+    })?;
+    tracing::info!("points for the check by the cameras: {}", origin.describe());
+    report.metric("check_points", &origin);
+    geometry.points = points.into_iter().map(|(p, _)| p).collect();
+    Ok(())
 }

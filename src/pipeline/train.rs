@@ -426,7 +426,8 @@ pub fn remove_before_training(
     }
     let images: Vec<_> = input.views.iter().map(|v| v.image.clone()).collect();
     let remove_dir = out.join("remove");
-    let geometry = fill_geometry(input);
+    let mut geometry = fill_geometry(input);
+    super::points::complete_for_the_check(config, &images, &mut geometry, report)?;
     let mut outcome = remove_and_write(
         config,
         &images,
