@@ -20,8 +20,18 @@
 //! **The check**: a view whose mask overlaps the carried mask less than `min_iou` (an empty mask
 //! included, where the carried one is not) is segmented again from the carried mask as its
 //! coarse mask (the same anchor-circle refinement), and the new mask replaces the old only when
-//! it overlaps the carried mask better than the old one did. Views whose carried mask is empty
+//! it overlaps the carried mask better than the old one did and the segmenter refined it (an
+//! unrefined carry is the plane's guess, not a segmentation). Views whose carried mask is empty
 //! or cannot be formed (the plane behind the camera) keep what HoMM gave them.
+//!
+//! **Deep objects**: one plane is wrong for an object as deep as it is wide (dtu_scan24's house:
+//! from the far views its outline is twice the carried mask, and the check replaced 21 good
+//! masks by worse ones). Where the scene's points give the object's relief (the depths of those
+//! inside the source's mask), a disagreeing mask is kept when it lies inside the source's mask
+//! swept through that relief (where any solid of that depth inside the source's outline
+//! projects) and covers the plane's carried mask (`relief_inside`, `relief_cover`): such a mask
+//! is what a deep object looks like, and the plane cannot tell it wrong. A mask beside the
+//! object, or one of a much larger region, is still checked.
 
 use serde::{Deserialize, Serialize};
 
@@ -89,10 +99,10 @@ pub struct ObjectPlane {
     /// the object's own relief, or what it hides; `None` with fewer than 8 points there.
     #[serde(default)]
     pub relief: Option<(f64, f64)>,
-    /// Views left unchecked because the relief alone moves the carried mask more than the
-    /// check tolerates (the planes at its two ends overlap less than `min_iou` there).
+    /// Views whose mask disagreed with the plane but was kept because the object's relief
+    /// explains it (see the module documentation).
     #[serde(default)]
-    pub beyond_relief: Vec<String>,
+    pub explained_by_relief: Vec<String>,
 }
 
 /// The check as the pipeline runs it (`homer masks`, `homer remove`, `train --prompts`): when
@@ -193,7 +203,7 @@ pub fn check_by_cameras(
             checked: Vec::new(),
             replaced: Vec::new(),
             relief: relief(&cameras[source], &source_mask, points),
-            beyond_relief: Vec::new(),
+            explained_by_relief: Vec::new(),
         };
         let Some((depth, support_iou)) = fit.filter(|f| f.1 >= cfg.min_support_iou) else {
             tracing::info!(
@@ -242,7 +252,7 @@ pub fn check_by_cameras(
                     && inside >= cfg.relief_inside
                     && covered >= cfg.relief_cover
                 {
-                    record.beyond_relief.push(masks.view_names[v].clone());
+                    record.explained_by_relief.push(masks.view_names[v].clone());
                     continue;
                 }
             }
@@ -645,7 +655,7 @@ mod tests {
         };
         let cameras = capture.cameras.clone();
         let plane = capture.check(&cameras).remove(0);
-        assert_eq!(plane.beyond_relief, vec!["v6.png"], "{plane:?}");
+        assert_eq!(plane.explained_by_relief, vec!["v6.png"], "{plane:?}");
         assert_eq!(capture.masks.object_masks[6][0], deep);
         assert_eq!(plane.replaced, vec!["v0.png", "v1.png"], "{plane:?}");
         // Without the points inside the mask there is no relief and view 6 is checked too.
