@@ -4,6 +4,7 @@
 # mean and worst IoU of the propagated masks against the other 48 views' label masks.
 #
 # Usage: scripts/eval_dtu_masks.sh [SCENE_DIR] [SOURCE_VIEW] [extra homer args, e.g. --set homm.matcher=xfeat]
+# KEEP=DIR keeps the run's folder (masks, summary.json, log) there.
 # Needs the `homer` binary: $HOMER, else $CARGO_TARGET_DIR/debug/homer, else target/debug/homer
 # (build it with `cargo build`).
 set -euo pipefail

@@ -132,11 +132,12 @@ pub fn extra_prompts(
                 (style.box_margin * b.height() as f64) as f32,
             );
             let (w, h) = (coarse.width() as f32, coarse.height() as f32);
+            let [x0, y0, x1, y1] = b.prompt_box();
             [
-                (b.x0 as f32 - mx).max(0.0),
-                (b.y0 as f32 - my).max(0.0),
-                (b.x1 as f32 + 1.0 + mx).min(w),
-                (b.y1 as f32 + 1.0 + my).min(h),
+                (x0 - mx).max(0.0),
+                (y0 - my).max(0.0),
+                (x1 + mx).min(w),
+                (y1 + my).min(h),
             ]
         })
     } else {

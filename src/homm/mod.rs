@@ -191,13 +191,12 @@ pub enum ObjectStatus {
     /// The coarse mask was empty: out of frame or lost.
     NotVisible,
     /// HoMM's mask overlapped the source's mask carried through the object's plane (`posed`)
-    /// only `iou_before`; segmented again from the carried mask (`refined`: the refinement was
-    /// kept, else the carried mask itself), which it overlaps `iou_carried`.
+    /// only `iou_before`; segmented again and refined from the carried mask, which the new mask
+    /// overlaps `iou_carried` (an unrefined carry never replaces a mask).
     Posed {
         pixels: usize,
         iou_carried: f64,
         iou_before: f64,
-        refined: bool,
     },
 }
 

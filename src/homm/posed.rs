@@ -155,8 +155,8 @@ pub fn check_where_posed(
 /// are looked for between the depths `near_far` in the source camera ([`depth_range`] makes
 /// them from the scene's points); nothing is checked (an empty result) without a camera for
 /// every view. `points` (the scene's, may be empty) give each object's relief ([`relief`]):
-/// a view where the planes at its two ends disagree by more than the check tolerates is left
-/// as HoMM gave it, since there a disagreement with one plane says nothing about the mask.
+/// a disagreeing mask that the relief explains is left as HoMM gave it (see the module
+/// documentation).
 pub fn check_by_cameras(
     images: &[RgbImage],
     cameras: &[PosedCamera],
@@ -288,7 +288,6 @@ pub fn check_by_cameras(
                     pixels: mask.count(),
                     iou_carried,
                     iou_before,
-                    refined,
                 };
                 masks.object_masks[v][object] = mask;
                 planes[object].replaced.push(masks.view_names[v].clone());
@@ -308,20 +307,9 @@ pub fn check_by_cameras(
 /// what the points saw); `None` with fewer than 8 points in view.
 pub fn depth_range(camera: &PosedCamera, points: &[[f32; 3]]) -> Option<(f64, f64)> {
     let (w, h) = (camera.camera.width as f64, camera.camera.height as f64);
-    let mut depths: Vec<f64> = points
-        .iter()
-        .filter_map(|p| {
-            let world = nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-            let (u, v, z) = camera.project(&world)?;
-            (u >= 0.0 && v >= 0.0 && u < w && v < h).then_some(z)
-        })
-        .collect();
-    if depths.len() < 8 {
-        return None;
-    }
-    depths.sort_by(f64::total_cmp);
-    let at = |q: f64| depths[((depths.len() - 1) as f64 * q).round() as usize];
-    Some((0.5 * at(0.05), 2.0 * at(0.95)))
+    let in_frame = |u: f64, v: f64, _z: f64| u >= 0.0 && v >= 0.0 && u < w && v < h;
+    let (near, far) = depth_percentiles(camera, points, in_frame, (0.05, 0.95))?;
+    Some((0.5 * near, 2.0 * far))
 }
 
 /// Planes across the object's relief a view's mask may agree with instead of the fitted one.
@@ -333,12 +321,25 @@ const RELIEF_STEPS: usize = 16;
 /// `None` with fewer than 8 such points. Percentiles, not the extremes, because a few points
 /// seen through the object's edge belong to neither.
 pub fn relief(camera: &PosedCamera, mask: &Mask, points: &[[f32; 3]]) -> Option<(f64, f64)> {
+    let inside =
+        |u: f64, v: f64, z: f64| z > 0.0 && u >= 0.0 && v >= 0.0 && mask.get(u as i64, v as i64);
+    depth_percentiles(camera, points, inside, (0.1, 0.9))
+}
+
+/// The `quantiles` of the depths in `camera` of the points whose projection `(u, v, depth)`
+/// `keep` accepts; `None` with fewer than 8 of them.
+fn depth_percentiles(
+    camera: &PosedCamera,
+    points: &[[f32; 3]],
+    keep: impl Fn(f64, f64, f64) -> bool,
+    quantiles: (f64, f64),
+) -> Option<(f64, f64)> {
     let mut depths: Vec<f64> = points
         .iter()
         .filter_map(|p| {
             let world = nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
             let (u, v, z) = camera.project(&world)?;
-            (z > 0.0 && u >= 0.0 && v >= 0.0 && mask.get(u as i64, v as i64)).then_some(z)
+            keep(u, v, z).then_some(z)
         })
         .collect();
     if depths.len() < 8 {
@@ -346,7 +347,7 @@ pub fn relief(camera: &PosedCamera, mask: &Mask, points: &[[f32; 3]]) -> Option<
     }
     depths.sort_by(f64::total_cmp);
     let at = |q: f64| depths[((depths.len() - 1) as f64 * q).round() as usize];
-    Some((at(0.1), at(0.9)))
+    Some((at(quantiles.0), at(quantiles.1)))
 }
 
 /// The views whose mask of `object` the plane is fitted to: reached through a fitted homography
@@ -496,6 +497,7 @@ mod tests {
         }
     }
 
+    #[derive(Clone)]
     struct Capture {
         images: Vec<RgbImage>,
         cameras: Vec<PosedCamera>,
@@ -646,28 +648,19 @@ mod tests {
             "a mask the plane check disagrees with"
         );
         capture.masks.object_masks[6][0] = deep.clone();
-        let mut without_points = Capture {
-            masks: capture.masks.clone(),
-            points: capture.points.clone(),
-            images: capture.images.clone(),
-            cameras: capture.cameras.clone(),
-            truths: capture.truths.clone(),
-        };
+        let mut without_points = capture.clone();
         let cameras = capture.cameras.clone();
         let plane = capture.check(&cameras).remove(0);
         assert_eq!(plane.explained_by_relief, vec!["v6.png"], "{plane:?}");
         assert_eq!(capture.masks.object_masks[6][0], deep);
         assert_eq!(plane.replaced, vec!["v0.png", "v1.png"], "{plane:?}");
-        // Without the points inside the mask there is no relief and view 6 is checked too.
+        // Without the points on the ball the relief is the wall's alone (depth 6), which does
+        // not explain view 6's mask: it is checked too.
         without_points
             .points
             .retain(|p| (p[2] as f64 - WALL_Z).abs() < 1e-6);
         let plane = without_points.check(&cameras).remove(0);
-        assert_eq!(
-            plane.relief.map(|_| ()),
-            Some(()),
-            "the wall behind the ball"
-        );
+        assert!(plane.relief.is_some(), "the wall behind the ball");
         assert!(plane.checked.iter().any(|v| v == "v6.png"), "{plane:?}");
     }
 

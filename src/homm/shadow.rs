@@ -159,12 +159,7 @@ pub fn shadow_of(
     let inner = deepest_point(&dark);
     let mut prompt = SegmentPrompt {
         positive: vec![[inner.0 as f32 + 0.5, inner.1 as f32 + 0.5]],
-        bbox: Some([
-            bbox.x0 as f32,
-            bbox.y0 as f32,
-            bbox.x1 as f32 + 1.0,
-            bbox.y1 as f32 + 1.0,
-        ]),
+        bbox: Some(bbox.prompt_box()),
         ..SegmentPrompt::default()
     };
     let object_point = deepest_point(object);

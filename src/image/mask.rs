@@ -33,6 +33,16 @@ impl BoundingBox {
     pub fn area(&self) -> u64 {
         self.width() as u64 * self.height() as u64
     }
+    /// The box's outer pixel edges `[x0, y0, x1 + 1, y1 + 1]`, as a segmenter's box prompt
+    /// takes it.
+    pub fn prompt_box(&self) -> [f32; 4] {
+        [
+            self.x0 as f32,
+            self.y0 as f32,
+            self.x1 as f32 + 1.0,
+            self.y1 as f32 + 1.0,
+        ]
+    }
 }
 
 impl Mask {

@@ -12,6 +12,8 @@ pub mod pairing;
 pub mod sample;
 #[cfg(test)]
 pub(crate) mod test_files;
+#[cfg(test)]
+pub(crate) mod test_images;
 
 pub use io::{
     ImageInfo, ImageIoError, image_info, is_image_file, load_mask, load_rgb, load_rgba,

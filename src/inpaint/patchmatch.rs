@@ -608,6 +608,7 @@ fn vote(level: &mut Level, roles: &Roles, field: &Field, r: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::image::test_images::mean_abs_error_inside;
 
     fn stripes(w: u32, h: u32, period: u32) -> RgbImage {
         RgbImage::from_fn(w, h, |x, _| {
@@ -624,19 +625,6 @@ mod tests {
         Mask::from_fn(w, h, |x, y| {
             x >= x0 && x < x0 + side && y >= y0 && y < y0 + side
         })
-    }
-
-    fn mean_abs_error_inside(a: &RgbImage, b: &RgbImage, mask: &Mask) -> f64 {
-        let mut sum = 0.0;
-        let mut n = 0;
-        for (x, y, p) in a.enumerate_pixels() {
-            if mask.get(x as i64, y as i64) {
-                let q = b.get_pixel(x, y);
-                sum += (0..3).map(|c| (p[c] - q[c]).abs() as f64).sum::<f64>() / 3.0;
-                n += 1;
-            }
-        }
-        sum / n as f64
     }
 
     #[test]

@@ -582,12 +582,7 @@ mod tests {
         let b = truth.bounding_box().expect("the object is in view 0");
         let prepared = sam.prepare(&view.image).unwrap();
         let prompt = SegmentPrompt {
-            bbox: Some([
-                b.x0 as f32,
-                b.y0 as f32,
-                b.x1 as f32 + 1.0,
-                b.y1 as f32 + 1.0,
-            ]),
+            bbox: Some(b.prompt_box()),
             ..Default::default()
         };
         let m = prepared.segment(&prompt).unwrap();

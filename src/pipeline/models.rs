@@ -551,6 +551,34 @@ pub fn segmenter(
 mod tests {
     use super::*;
 
+    /// `"patchmatch_lines"` in the config builds the line-guided candidate beside the others.
+    #[test]
+    fn the_line_guided_candidate_is_built_from_its_config_name() {
+        let config: crate::config::Config = crate::config::load(
+            None,
+            &[
+                "inpaint.method=\"patchmatch\"".into(),
+                "inpaint.candidates=[\"patchmatch\", \"patchmatch_lines\"]".into(),
+            ],
+        )
+        .unwrap();
+        let built = build_inpainter(&config.inpaint, &SessionOptions::default()).unwrap();
+        let image = crate::image::RgbImage::from_fn(48, 40, |x, y| {
+            ::image::Rgb([x as f32 / 48.0, y as f32 / 40.0, ((x + y) % 7) as f32 / 7.0])
+        });
+        let mask = crate::image::Mask::from_fn(48, 40, |x, y| {
+            (16..28).contains(&x) && (12..24).contains(&y)
+        });
+        built.inpainter.inpaint(&image, &mask).unwrap();
+        let choices = built.chosen.expect("the rule is recorded").choices();
+        let labels: Vec<&str> = choices[0]
+            .ring_errors
+            .iter()
+            .map(|(l, _)| l.as_str())
+            .collect();
+        assert_eq!(labels, ["patchmatch", "patchmatch_lines"]);
+    }
+
     /// `inpaint.candidates` reaches the inpainter the pipeline runs: every fill goes through the
     /// rule, which records one choice per hole among exactly the configured candidates.
     #[test]

@@ -1,14 +1,7 @@
 use super::*;
+use crate::image::test_images::grain;
 use crate::models::segment_builtin::{BuiltinSegmenter, BuiltinSegmenterConfig};
 use crate::models::segmenter::Segmenter;
-
-fn grain(x: u32, y: u32) -> f32 {
-    let mut h = x.wrapping_mul(0x9E37_79B1) ^ y.wrapping_mul(0x85EB_CA77);
-    h ^= h >> 15;
-    h = h.wrapping_mul(0x2C1B_3C6D);
-    h ^= h >> 12;
-    (h % 1000) as f32 / 1000.0
-}
 
 const W: u32 = 160;
 const H: u32 = 120;
@@ -94,4 +87,42 @@ fn the_segmenter_prompted_on_the_dark_region_returns_the_shadow() {
         "{stray} pixels away from the shadow"
     );
     assert_eq!(shadow.intersection(&object()).count(), 0);
+}
+
+/// Wired into HoMM's first step: with `homm.shadow` on, the prompted object's source mask
+/// (the box prompt, built-in segmenter) takes in its shadow and records its size; off, it
+/// does not.
+#[test]
+fn the_source_mask_takes_in_the_shadow_when_enabled() {
+    let image = scene(true);
+    let segmenter = BuiltinSegmenter::new(BuiltinSegmenterConfig::default());
+    let prepared = segmenter.prepare(&image).unwrap();
+    let prompts = crate::homm::Prompts {
+        view: "v.png".into(),
+        objects: vec![crate::homm::ObjectPrompt {
+            bbox: Some([58.0, 38.0, 92.0, 82.0]),
+            polygon: Vec::new(),
+            points: vec![[75.0, 60.0]],
+        }],
+        keep_points: Vec::new(),
+    };
+    let truth = true_shadow();
+    let on = ShadowConfig {
+        enabled: true,
+        ..ShadowConfig::default()
+    };
+    let with = crate::homm::segment_source(prepared.as_ref(), &image, &prompts, &on).unwrap();
+    let covered = with[0].mask.intersection(&truth).count() as f64 / truth.count() as f64;
+    assert!(covered > 0.85, "the mask covers {covered} of the shadow");
+    assert!(
+        with[0].shadow_px > truth.count() / 2,
+        "{}",
+        with[0].shadow_px
+    );
+    let off = ShadowConfig::default();
+    assert!(!off.enabled);
+    let without = crate::homm::segment_source(prepared.as_ref(), &image, &prompts, &off).unwrap();
+    assert_eq!(without[0].shadow_px, 0);
+    let covered = without[0].mask.intersection(&truth).count() as f64 / truth.count() as f64;
+    assert!(covered < 0.2, "without the extension it covers {covered}");
 }

@@ -1,13 +1,5 @@
 use super::*;
-
-/// A pixel-scale grain in [0, 1), the same for a position every time.
-fn grain(x: u32, y: u32) -> f32 {
-    let mut h = x.wrapping_mul(0x9E37_79B1) ^ y.wrapping_mul(0x85EB_CA77);
-    h ^= h >> 15;
-    h = h.wrapping_mul(0x2C1B_3C6D);
-    h ^= h >> 12;
-    (h % 1000) as f32 / 1000.0
-}
+use crate::image::test_images::{grain, mean_abs_error_inside};
 
 const BROWN: [f32; 3] = [0.55, 0.30, 0.20];
 const SLATE: [f32; 3] = [0.35, 0.40, 0.55];
@@ -100,18 +92,6 @@ fn an_edge_that_ends_inside_the_hole_is_not_continued() {
     assert!(edges.is_empty(), "{edges:?}");
 }
 
-fn error_inside(fill: &RgbImage, truth: &RgbImage, hole: &Mask) -> f64 {
-    let (mut error, mut n) = (0.0f64, 0usize);
-    for (x, y, p) in fill.enumerate_pixels() {
-        if hole.get(x as i64, y as i64) {
-            let q = truth.get_pixel(x, y);
-            error += (0..3).map(|c| (p[c] - q[c]).abs() as f64).sum::<f64>() / 3.0;
-            n += 1;
-        }
-    }
-    error / n as f64
-}
-
 /// A slate strip 9 px wide (a window frame, a table's edge) crosses a brown surface and the
 /// hole, at every 15° and two hole sizes: plain PatchMatch breaks or bends it, the guided fill
 /// finds both of its edges and keeps it straight, nearer the truth in every case.
@@ -139,8 +119,8 @@ fn the_fill_continues_a_strip_across_the_hole() {
                 .inpaint(&truth, &hole)
                 .unwrap();
             let (error, plain_error) = (
-                error_inside(&fill, &truth, &hole),
-                error_inside(&plain, &truth, &hole),
+                mean_abs_error_inside(&fill, &truth, &hole),
+                mean_abs_error_inside(&plain, &truth, &hole),
             );
             assert!(
                 error < plain_error,
