@@ -746,3 +746,61 @@ fn load_slow_clients_oversize_bodies_and_disconnects() {
     assert!(took < Duration::from_secs(6), "cut off after {took:?}");
     assert_eq!(get(a, "/api/scene").status, 200);
 }
+
+/// On a scene without points the page triangulates them for the check by the cameras, as `homer
+/// masks` and `homer remove` do, so its Propagate and Remove see the object's relief; a scene
+/// with points, or the check turned off, leaves the geometry as loaded.
+#[test]
+fn the_page_triangulates_points_for_the_check_where_the_scene_has_none() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene_dir = dir.path().join("scene");
+    prompt_util::scene(&scene_dir, 256, 192);
+    let out = dir.path().join("out");
+    let mut config = homer::config::Config::default();
+    config.points.matcher = homer::points::PointsMatcherKind::Builtin;
+
+    let mut ws = Workspace::load(&scene_dir, &out, &WorkspaceOptions::default()).unwrap();
+    let scene_points = ws.geometry.points.clone();
+    assert!(!scene_points.is_empty(), "the generated scene has points");
+    ws.complete_points_for_the_check(&config).unwrap();
+    assert_eq!(
+        ws.geometry.points, scene_points,
+        "the scene's own points are kept"
+    );
+    assert!(ws.check_points.is_none());
+
+    ws.geometry.points.clear();
+    let mut off = config.clone();
+    off.homm.posed.enabled = false;
+    ws.complete_points_for_the_check(&off).unwrap();
+    assert!(ws.geometry.points.is_empty() && ws.check_points.is_none());
+
+    assert!(config.homm.posed.enabled, "the check is on by default");
+    ws.complete_points_for_the_check(&config).unwrap();
+    let count = match &ws.check_points {
+        Some(homer::points::PointsOrigin::Triangulated { count, .. }) => *count,
+        other => panic!("expected triangulated points, got {other:?}"),
+    };
+    assert_eq!(count, ws.geometry.points.len());
+    assert!(count >= 50, "{count} points triangulated from 5 views");
+    // The generated scene's own points span its surfaces: triangulated points lie among them
+    // (within their bounding box grown by a tenth of its diagonal), not scattered by bad matches.
+    let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+    for q in &scene_points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(q[k]);
+            hi[k] = hi[k].max(q[k]);
+        }
+    }
+    let margin = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f32>().sqrt() * 0.1;
+    let inside = ws
+        .geometry
+        .points
+        .iter()
+        .filter(|p| (0..3).all(|k| p[k] >= lo[k] - margin && p[k] <= hi[k] + margin))
+        .count();
+    assert!(
+        inside * 10 >= count * 9,
+        "{inside} of {count} triangulated points among the scene's own"
+    );
+}

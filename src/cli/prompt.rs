@@ -41,9 +41,8 @@ pub struct PromptArgs {
 
 pub fn run(common: &super::CommonArgs, args: PromptArgs) -> anyhow::Result<()> {
     let config = common.load_config(&[])?;
-    let models = Models::from_config(&config)?;
     let out = args.out.clone().unwrap_or_else(|| default_out(&args.scene));
-    let workspace = Workspace::load(
+    let mut workspace = Workspace::load(
         &args.scene,
         &out,
         &WorkspaceOptions {
@@ -53,6 +52,10 @@ pub fn run(common: &super::CommonArgs, args: PromptArgs) -> anyhow::Result<()> {
         },
     )
     .with_context(|| format!("setting up the page for {}", args.scene.display()))?;
+    workspace
+        .complete_points_for_the_check(&config)
+        .with_context(|| format!("setting up the page for {}", args.scene.display()))?;
+    let models = Models::from_config(&config, &workspace)?;
     let listener = Listener::bind(&args.host, args.port)?;
     if !listener.local_addr().ip().is_loopback() {
         tracing::warn!(

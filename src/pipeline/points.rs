@@ -78,16 +78,47 @@ pub fn removal_geometry(
 /// `images` and its cameras (as `gs.init = "auto"` does before splat training), because the
 /// check by the cameras takes the object's relief from them: without it, dtu_scan24's deep
 /// house disagrees with any one plane in the far views and good masks were re-segmented into
-/// worse ones (docs/BENCHMARKS.md).
+/// worse ones (docs/BENCHMARKS.md). Timed as the run's `points` stage and recorded as its
+/// `check_points` metric.
 pub fn complete_for_the_check(
     config: &Config,
     images: &[RgbImage],
     geometry: &mut FillGeometry,
     report: &mut RunReport,
 ) -> Result<(), PipelineError> {
-    if !config.homm.posed.enabled || !geometry.points.is_empty() {
+    if !needs_points_for_the_check(config, geometry) {
         return Ok(());
     }
+    let origin = report.stage("points", || {
+        triangulate_for_the_check(config, images, geometry)
+    })?;
+    report.metric("check_points", &origin);
+    Ok(())
+}
+
+/// [`complete_for_the_check`] without a run record, for the prompt page, which has none until
+/// its Remove runs: the triangulated points' origin when it triangulated, `None` when the
+/// geometry already had points or the check is off.
+pub fn complete_for_the_check_unrecorded(
+    config: &Config,
+    images: &[RgbImage],
+    geometry: &mut FillGeometry,
+) -> Result<Option<PointsOrigin>, PipelineError> {
+    if !needs_points_for_the_check(config, geometry) {
+        return Ok(None);
+    }
+    triangulate_for_the_check(config, images, geometry).map(Some)
+}
+
+fn needs_points_for_the_check(config: &Config, geometry: &FillGeometry) -> bool {
+    config.homm.posed.enabled && geometry.points.is_empty()
+}
+
+fn triangulate_for_the_check(
+    config: &Config,
+    images: &[RgbImage],
+    geometry: &mut FillGeometry,
+) -> Result<PointsOrigin, PipelineError> {
     let session = session_options(&config.homm);
     let posed: Vec<PosedImage> = images
         .iter()
@@ -98,22 +129,19 @@ pub fn complete_for_the_check(
             pose: &c.pose,
         })
         .collect();
-    let (points, origin) = report.stage("points", || -> Result<_, PipelineError> {
-        let built = build_points_matcher(&config.points, &config.homm, &session)
-            .context("setting up the points matcher (points.matcher)")?;
-        built.choice.log();
-        Ok(resolve_points(
-            InitMode::Auto,
-            Vec::new(),
-            &posed,
-            built.matcher.as_ref(),
-            &config.points,
-            None,
-            true,
-        )?)
-    })?;
+    let built = build_points_matcher(&config.points, &config.homm, &session)
+        .context("setting up the points matcher (points.matcher)")?;
+    built.choice.log();
+    let (points, origin) = resolve_points(
+        InitMode::Auto,
+        Vec::new(),
+        &posed,
+        built.matcher.as_ref(),
+        &config.points,
+        None,
+        true,
+    )?;
     tracing::info!("points for the check by the cameras: {}", origin.describe());
-    report.metric("check_points", &origin);
     geometry.points = points.into_iter().map(|(p, _)| p).collect();
-    Ok(())
+    Ok(origin)
 }

@@ -73,6 +73,8 @@ pub enum ServeError {
     Prompt(#[from] crate::homm::PromptError),
     #[error("the initial prompt file {path}: view {view} is not one of the scene's views")]
     PromptView { path: PathBuf, view: String },
+    #[error("points for the check by the cameras: {0}")]
+    CheckPoints(#[from] crate::pipeline::PipelineError),
 }
 
 /// Which views the page works on.
@@ -96,11 +98,16 @@ pub struct Workspace {
     pub images: Vec<RgbImage>,
     /// The prompt file the page starts from, when one was given or is already saved.
     pub initial_prompts: Option<crate::homm::Prompts>,
-    /// The views' cameras and the scene's points, so the page's masks are checked by the
-    /// cameras (`homm.posed`) and its fills carried by depth as `homer masks` / `homer remove` do.
+    /// The views' cameras and the scene's points (or, where it has none, the points
+    /// [`Workspace::complete_points_for_the_check`] triangulates), so the page's masks are checked
+    /// by the cameras (`homm.posed`) and its fills carried by depth as `homer masks` / `homer
+    /// remove` do.
     pub geometry: crate::inpaint::FillGeometry,
     /// Each view's near/far bounds (LLFF), for the check when the scene has no points.
     pub near_far: Vec<Option<(f64, f64)>>,
+    /// Where `geometry`'s points came from when [`Workspace::complete_points_for_the_check`]
+    /// triangulated them (the scene had none).
+    pub check_points: Option<crate::points::PointsOrigin>,
 }
 
 /// Where `Save` writes the prompt file (and where a later start picks it up).
@@ -168,7 +175,23 @@ impl Workspace {
             initial_prompts: initial.map(|(_, p)| p),
             geometry,
             near_far,
+            check_points: None,
         })
+    }
+
+    /// Triangulates points for the check by the cameras when the scene has none, as `homer
+    /// masks` and `homer remove` do (`pipeline::points::complete_for_the_check`), so the page's
+    /// Propagate and Remove check the masks with the object's relief just as the commands do.
+    pub fn complete_points_for_the_check(
+        &mut self,
+        config: &crate::config::Config,
+    ) -> Result<(), ServeError> {
+        self.check_points = crate::pipeline::points::complete_for_the_check_unrecorded(
+            config,
+            &self.images,
+            &mut self.geometry,
+        )?;
+        Ok(())
     }
 
     /// Index of the view called `name`.
@@ -276,9 +299,11 @@ pub struct Models {
 
 impl Models {
     /// What `homer masks` and `homer remove` build for `config` (the pipeline's factories), with
-    /// the pipeline's removal.
+    /// the pipeline's removal, which records `workspace`'s triangulated check points as `homer
+    /// remove` records its own.
     pub fn from_config(
         config: &crate::config::Config,
+        workspace: &Workspace,
     ) -> Result<Self, crate::pipeline::PipelineError> {
         let session = crate::pipeline::models::session_options(&config.homm);
         Ok(Self {
@@ -287,6 +312,7 @@ impl Models {
             homm: config.homm.clone(),
             remover: Box::new(PipelineRemover {
                 config: config.clone(),
+                check_points: workspace.check_points.clone(),
             }),
         })
     }

@@ -12,11 +12,15 @@ use crate::image::RgbImage;
 use crate::inpaint::FillGeometry;
 use crate::pipeline::remove::remove_and_write;
 use crate::pipeline::views::mask_file_name;
+use crate::points::PointsOrigin;
 use crate::report::RunReport;
 
 /// `homer remove` for the page, with the run's configuration.
 pub struct PipelineRemover {
     pub config: Config,
+    /// The points the page triangulated for the check by the cameras, if it did
+    /// (`Workspace::complete_points_for_the_check`), recorded as `homer remove` records them.
+    pub check_points: Option<PointsOrigin>,
 }
 
 impl Remover for PipelineRemover {
@@ -31,6 +35,9 @@ impl Remover for PipelineRemover {
     ) -> Result<RemoveOutcome, Box<dyn std::error::Error + Send + Sync>> {
         let mut report = RunReport::new("remove", &self.config);
         report.metric("started_from", "homer prompt");
+        if let Some(origin) = &self.check_points {
+            report.metric("check_points", origin);
+        }
         progress.phase(&format!(
             "removing from {} views: masks (HoMM), then inpainting",
             names.len()
