@@ -10,7 +10,12 @@
 //! scene's pose files copied, and a `split.json` keeping the scene's own split) and
 //! `OUT/prompts.json`. The input scene is only read.
 //!
-//! Run: `cargo bench --profile dev --bench phantom_scene -- SCENE OUT [--size F]`
+//! `--oracle` leaves the training views' photographs unpainted (the masks are still written):
+//! the scene a perfect removal would hand to training, so splats trained on it give the box
+//! figures the removal is bounded by at that step count, and its training views' box crops are
+//! real photographs of the box's place for `benches/box_fid_floor.rs`.
+//!
+//! Run: `cargo bench --profile dev --bench phantom_scene -- SCENE OUT [--size F] [--oracle]`
 
 use std::path::{Path, PathBuf};
 
@@ -23,21 +28,29 @@ struct Args {
     scene: PathBuf,
     out: PathBuf,
     size: f64,
+    oracle: bool,
 }
 
 fn parse_args() -> Args {
     let mut it = std::env::args().skip(1).filter(|a| a != "--bench");
     let mut positional = Vec::new();
     let mut size = 0.25;
+    let mut oracle = false;
     while let Some(a) = it.next() {
         match a.as_str() {
             "--size" => size = it.next().and_then(|v| v.parse().ok()).expect("--size F"),
+            "--oracle" => oracle = true,
             _ => positional.push(PathBuf::from(a)),
         }
     }
     let [scene, out] = <[PathBuf; 2]>::try_from(positional)
-        .unwrap_or_else(|_| panic!("usage: phantom_scene SCENE OUT [--size F]"));
-    Args { scene, out, size }
+        .unwrap_or_else(|_| panic!("usage: phantom_scene SCENE OUT [--size F] [--oracle]"));
+    Args {
+        scene,
+        out,
+        size,
+        oracle,
+    }
 }
 
 /// Copies a file or folder (the scene's pose files) into `to`.
@@ -99,8 +112,13 @@ fn main() {
         let file = Path::new(&view.name).with_extension("png");
         match view.split {
             Split::Train => {
-                homer::image::save_rgb(&paint(&photo, &mask), &images_out.join(&view.name))
-                    .expect("writing a painted view");
+                let shown = if args.oracle {
+                    photo
+                } else {
+                    paint(&photo, &mask)
+                };
+                homer::image::save_rgb(&shown, &images_out.join(&view.name))
+                    .expect("writing a training view");
                 homer::image::save_mask(&mask, &images_out.join("label").join(&file))
                     .expect("writing a mask");
                 split.train.push(view.name.clone());
@@ -149,7 +167,7 @@ fn main() {
         / train_masks.len().max(1) as f64;
     println!(
         "{}: box of side {:.3} at depth {:.3} ({}), {:.1} % of each training view; {} training \
-         views painted, {} held-out views ({} show the box's place); prompt on {}",
+         views {}, {} held-out views ({} show the box's place); prompt on {}",
         args.scene.display(),
         phantom.side,
         phantom.depth,
@@ -160,6 +178,11 @@ fn main() {
         },
         100.0 * coverage,
         split.train.len(),
+        if args.oracle {
+            "left unpainted (--oracle)"
+        } else {
+            "painted"
+        },
         split.test.len(),
         held_out_boxes,
         view

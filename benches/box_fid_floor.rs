@@ -1,0 +1,103 @@
+//! How low the box benchmark's box FID can go with so few held-out views: the held-out
+//! photographs' box crops scored against box crops of *other photographs of the same place* (the
+//! training views' photographs, cropped at the phantom's silhouette in them), in draws of the
+//! held-out set's size. A removal whose box looked exactly like photographs of the scene would
+//! score about this; it separates FID's small-sample floor from what the renders lack.
+//!
+//! Reads a phantom scene written with `--oracle` (`benches/phantom_scene.rs`: training views
+//! unpainted, their silhouettes in `label/`, the held-out views' in `test_label/`); the crops are
+//! the bbox protocol's own (`eval::metrics::crop` of the mask's bounding box), the features and
+//! distances `homer eval`'s.
+//!
+//! Run: `cargo bench --profile dev --bench box_fid_floor -- ORACLE_SCENE [--draws N]`
+
+use std::path::PathBuf;
+
+use homer::eval::fid::{frechet_distance, kernel_inception_distance};
+use homer::eval::metrics::crop;
+use homer::eval::protocol::{EvalConfig, PerceptualModels};
+use homer::image::{Mask, RgbImage};
+use homer::scene::{LoadOptions, Scene, Split};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+
+fn parse_args() -> (PathBuf, usize) {
+    let mut it = std::env::args().skip(1).filter(|a| a != "--bench");
+    let (mut scene, mut draws) = (None, 0);
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--draws" => draws = it.next().and_then(|v| v.parse().ok()).expect("--draws N"),
+            _ => scene = Some(PathBuf::from(a)),
+        }
+    }
+    let scene =
+        scene.unwrap_or_else(|| panic!("usage: box_fid_floor ORACLE_SCENE [--draws N]"));
+    (scene, draws)
+}
+
+/// The bbox protocol's crop of `image` at `mask`'s bounding box, when the mask shows the box.
+fn box_crop(image: &RgbImage, mask: Option<Mask>) -> Option<RgbImage> {
+    let b = mask?.bounding_box()?;
+    crop(image, &b).ok()
+}
+
+fn main() {
+    let (root, draws) = parse_args();
+    let scene = Scene::load(&root, &LoadOptions::default()).expect("loading the oracle scene");
+    let (mut held_out, mut others) = (Vec::new(), Vec::new());
+    for (i, view) in scene.views.iter().enumerate() {
+        let image = scene.load_image(i).expect("loading a view");
+        match view.split {
+            Split::Test => held_out.extend(box_crop(
+                &image,
+                scene.load_test_mask(i).expect("reading a test_label mask"),
+            )),
+            Split::Train => others.extend(box_crop(
+                &image,
+                scene.load_mask(i).expect("reading a label mask"),
+            )),
+        }
+    }
+    let n = held_out.len();
+    assert!(n >= 2, "{} held-out views show the box: FID needs two", n);
+    let possible = others.len() / n;
+    let draws = if draws == 0 { possible } else { draws.min(possible) };
+    assert!(draws >= 1, "fewer training views show the box than held-out views");
+
+    let models = PerceptualModels::load(&EvalConfig::default()).expect("loading Inception");
+    let net = models
+        .inception
+        .expect("FID weights missing: run scripts/setup.sh");
+    let features = |set: &[&RgbImage]| net.features(set, 4).expect("Inception features");
+    let truth = features(&held_out.iter().collect::<Vec<_>>());
+    // Disjoint draws, so each is an independent set of photographs of the place.
+    let mut order: Vec<usize> = (0..others.len()).collect();
+    order.shuffle(&mut rand_pcg::Pcg64::seed_from_u64(0));
+    println!(
+        "{}: {n} held-out box crops against {draws} disjoint draws of {n} training-view photographs' \
+         box crops",
+        root.display()
+    );
+    let (mut fids, mut kids) = (Vec::new(), Vec::new());
+    for d in 0..draws {
+        let draw: Vec<&RgbImage> = order[d * n..(d + 1) * n]
+            .iter()
+            .map(|&k| &others[k])
+            .collect();
+        let f = features(&draw);
+        let fid = frechet_distance(&truth, &f).expect("FID");
+        let kid = kernel_inception_distance(&truth, &f).expect("KID");
+        println!("draw {d}: FID {fid:.1}, KID {kid:.4}");
+        fids.push(fid);
+        kids.push(kid);
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (lo, hi) = fids
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), &x| (l.min(x), h.max(x)));
+    println!(
+        "floor: FID mean {:.1} (range {lo:.1}–{hi:.1}), KID mean {:.4}",
+        mean(&fids),
+        mean(&kids)
+    );
+}
