@@ -30,8 +30,7 @@ fn parse_args() -> (PathBuf, usize) {
             _ => scene = Some(PathBuf::from(a)),
         }
     }
-    let scene =
-        scene.unwrap_or_else(|| panic!("usage: box_fid_floor ORACLE_SCENE [--draws N]"));
+    let scene = scene.unwrap_or_else(|| panic!("usage: box_fid_floor ORACLE_SCENE [--draws N]"));
     (scene, draws)
 }
 
@@ -61,8 +60,15 @@ fn main() {
     let n = held_out.len();
     assert!(n >= 2, "{} held-out views show the box: FID needs two", n);
     let possible = others.len() / n;
-    let draws = if draws == 0 { possible } else { draws.min(possible) };
-    assert!(draws >= 1, "fewer training views show the box than held-out views");
+    let draws = if draws == 0 {
+        possible
+    } else {
+        draws.min(possible)
+    };
+    assert!(
+        draws >= 1,
+        "fewer training views show the box than held-out views"
+    );
 
     let models = PerceptualModels::load(&EvalConfig::default()).expect("loading Inception");
     let net = models
