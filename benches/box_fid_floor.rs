@@ -9,7 +9,10 @@
 //! the bbox protocol's own (`eval::metrics::crop` of the mask's bounding box), the features and
 //! distances `homer eval`'s.
 //!
-//! Run: `cargo bench --profile dev --bench box_fid_floor -- ORACLE_SCENE [--draws N]`
+//! `--fills DIR` (a removal's `remove/inpainted/`) scores, in the same draws, the training views'
+//! fills against their photographs: what training starts from, on the same scale.
+//!
+//! Run: `cargo bench --profile dev --bench box_fid_floor -- ORACLE_SCENE [--draws N] [--fills DIR]`
 
 use std::path::PathBuf;
 
@@ -21,17 +24,29 @@ use homer::scene::{LoadOptions, Scene, Split};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 
-fn parse_args() -> (PathBuf, usize) {
+struct Args {
+    scene: PathBuf,
+    draws: usize,
+    fills: Option<PathBuf>,
+}
+
+fn parse_args() -> Args {
     let mut it = std::env::args().skip(1).filter(|a| a != "--bench");
-    let (mut scene, mut draws) = (None, 0);
+    let (mut scene, mut draws, mut fills) = (None, 0, None);
     while let Some(a) = it.next() {
         match a.as_str() {
             "--draws" => draws = it.next().and_then(|v| v.parse().ok()).expect("--draws N"),
+            "--fills" => fills = Some(PathBuf::from(it.next().expect("--fills DIR"))),
             _ => scene = Some(PathBuf::from(a)),
         }
     }
-    let scene = scene.unwrap_or_else(|| panic!("usage: box_fid_floor ORACLE_SCENE [--draws N]"));
-    (scene, draws)
+    let scene = scene
+        .unwrap_or_else(|| panic!("usage: box_fid_floor ORACLE_SCENE [--draws N] [--fills DIR]"));
+    Args {
+        scene,
+        draws,
+        fills,
+    }
 }
 
 /// The bbox protocol's crop of `image` at `mask`'s bounding box, when the mask shows the box.
@@ -41,9 +56,13 @@ fn box_crop(image: &RgbImage, mask: Option<Mask>) -> Option<RgbImage> {
 }
 
 fn main() {
-    let (root, draws) = parse_args();
+    let Args {
+        scene: root,
+        draws,
+        fills,
+    } = parse_args();
     let scene = Scene::load(&root, &LoadOptions::default()).expect("loading the oracle scene");
-    let (mut held_out, mut others) = (Vec::new(), Vec::new());
+    let (mut held_out, mut others, mut filled) = (Vec::new(), Vec::new(), Vec::new());
     for (i, view) in scene.views.iter().enumerate() {
         let image = scene.load_image(i).expect("loading a view");
         match view.split {
@@ -51,10 +70,19 @@ fn main() {
                 &image,
                 scene.load_test_mask(i).expect("reading a test_label mask"),
             )),
-            Split::Train => others.extend(box_crop(
-                &image,
-                scene.load_mask(i).expect("reading a label mask"),
-            )),
+            Split::Train => {
+                let mask = scene.load_mask(i).expect("reading a label mask");
+                let Some(b) = mask.as_ref().and_then(Mask::bounding_box) else {
+                    continue;
+                };
+                others.extend(crop(&image, &b).ok());
+                if let Some(dir) = &fills {
+                    let path = dir.join(std::path::Path::new(&view.name).with_extension("png"));
+                    let fill = homer::image::load_rgb(&path)
+                        .unwrap_or_else(|e| panic!("reading the fill {}: {e}", path.display()));
+                    filled.extend(crop(&fill, &b).ok());
+                }
+            }
         }
     }
     let n = held_out.len();
@@ -84,16 +112,23 @@ fn main() {
          box crops",
         root.display()
     );
-    let (mut fids, mut kids) = (Vec::new(), Vec::new());
+    let (mut fids, mut kids, mut fill_fids) = (Vec::new(), Vec::new(), Vec::new());
     for d in 0..draws {
-        let draw: Vec<&RgbImage> = order[d * n..(d + 1) * n]
-            .iter()
-            .map(|&k| &others[k])
-            .collect();
+        let picked = &order[d * n..(d + 1) * n];
+        let draw: Vec<&RgbImage> = picked.iter().map(|&k| &others[k]).collect();
         let f = features(&draw);
         let fid = frechet_distance(&truth, &f).expect("FID");
         let kid = kernel_inception_distance(&truth, &f).expect("KID");
-        println!("draw {d}: FID {fid:.1}, KID {kid:.4}");
+        let mut line = format!("draw {d}: FID {fid:.1}, KID {kid:.4}");
+        if !filled.is_empty() {
+            let fills: Vec<&RgbImage> = picked.iter().map(|&k| &filled[k]).collect();
+            let fill_fid = frechet_distance(&f, &features(&fills)).expect("FID");
+            line.push_str(&format!(
+                "; these views' fills against them: FID {fill_fid:.1}"
+            ));
+            fill_fids.push(fill_fid);
+        }
+        println!("{line}");
         fids.push(fid);
         kids.push(kid);
     }
@@ -101,6 +136,9 @@ fn main() {
     let (lo, hi) = fids
         .iter()
         .fold((f64::MAX, f64::MIN), |(l, h), &x| (l.min(x), h.max(x)));
+    if !fill_fids.is_empty() {
+        println!("fills: FID mean {:.1}", mean(&fill_fids));
+    }
     println!(
         "floor: FID mean {:.1} (range {lo:.1}–{hi:.1}), KID mean {:.4}",
         mean(&fids),

@@ -28,6 +28,8 @@ pub enum CandidateKind {
     Method,
     /// The configured inpainter on the mirrored image, mirrored back.
     MethodFlipped,
+    /// The configured inpainter's fill re-textured by PatchMatch (`RetexturedInpainter`).
+    MethodTextured,
     /// PatchMatch (built in).
     Patchmatch,
     /// PatchMatch continuing the straight edges that cross the hole (`inpaint::lines`).

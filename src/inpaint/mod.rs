@@ -43,7 +43,7 @@ pub use fill_check::{CheckedInpainter, FillCheckSummary};
 pub use lama::LamaInpainter;
 pub use lines::{LineConfig, LineGuidedInpainter};
 pub use migan::{MiganConfig, MiganInpainter, MiganMode};
-pub use patchmatch::{PatchMatchConfig, PatchMatchInpainter};
+pub use patchmatch::{PatchMatchConfig, PatchMatchInpainter, RetexturedInpainter};
 pub use remove::{Removal, RemoveError, fill_masked, remove, remove_masks, view_set};
 pub use seen::SeenConfig;
 pub use views::{CarryCheck, FillRole, MultiViewFill, ViewFillReport, ViewSet, fill_views};

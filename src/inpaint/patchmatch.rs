@@ -37,6 +37,11 @@ pub struct PatchMatchConfig {
     /// Minimum source margin around the hole, in pixels.
     pub min_context_px: u32,
     pub seed: u64,
+    /// With a guide fill (the `method_textured` candidate): the pyramid level the guide's
+    /// colours start the completion at (0 = full resolution, each level halves it; coarser
+    /// levels are skipped), so the guide sets the structure down to that scale and the copied
+    /// patches the texture below it.
+    pub guide_level: u32,
 }
 
 impl Default for PatchMatchConfig {
@@ -49,6 +54,7 @@ impl Default for PatchMatchConfig {
             context: 1.0,
             min_context_px: 32,
             seed: 0,
+            guide_level: 2,
         }
     }
 }
@@ -84,6 +90,30 @@ impl PatchMatchInpainter {
         mask: &Mask,
         sources: Option<&Mask>,
     ) -> Result<RgbImage, InpaintError> {
+        self.complete_crop(image, mask, sources, None)
+    }
+
+    /// Re-textures `guide`'s fill of `mask` with patches of `image`: the completion starts at
+    /// level `guide_level` from the guide's colours (downsampled) instead of a diffusion fill,
+    /// so the patches found match the guide's structure, and the finer levels copy real texture
+    /// where a learned fill's is smooth or smeared.
+    pub fn inpaint_guided(
+        &self,
+        image: &RgbImage,
+        mask: &Mask,
+        guide: &RgbImage,
+    ) -> Result<RgbImage, InpaintError> {
+        check_sizes(guide, mask)?;
+        self.complete_crop(image, mask, None, Some(guide))
+    }
+
+    fn complete_crop(
+        &self,
+        image: &RgbImage,
+        mask: &Mask,
+        sources: Option<&Mask>,
+        guide: Option<&RgbImage>,
+    ) -> Result<RgbImage, InpaintError> {
         check_sizes(image, mask)?;
         if let Some(sources) = sources {
             check_sizes(image, sources)?;
@@ -99,18 +129,23 @@ impl PatchMatchInpainter {
         let x1 = (bbox.x1 as usize + margin).min(iw - 1);
         let y1 = (bbox.y1 as usize + margin).min(ih - 1);
         let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+        let crop_rgb = |img: &RgbImage| {
+            let raw = img.as_raw();
+            let mut rgb = Vec::with_capacity(3 * w * h);
+            for y in y0..=y1 {
+                rgb.extend_from_slice(&raw[3 * (y * iw + x0)..3 * (y * iw + x1 + 1)]);
+            }
+            rgb
+        };
 
-        let raw = image.as_raw();
         let mut level = Level {
             w,
             h,
-            rgb: Vec::with_capacity(3 * w * h),
+            rgb: crop_rgb(image),
             hole: Vec::with_capacity(w * h),
             blocked: Vec::with_capacity(w * h),
         };
         for y in y0..=y1 {
-            let row = &raw[3 * (y * iw + x0)..3 * (y * iw + x1 + 1)];
-            level.rgb.extend_from_slice(row);
             for x in x0..=x1 {
                 level.hole.push(mask.get(x as i64, y as i64));
                 level
@@ -118,7 +153,15 @@ impl PatchMatchInpainter {
                     .push(sources.is_some_and(|s| !s.get(x as i64, y as i64)));
             }
         }
-        let filled = complete(level, &self.config);
+        // The guide is known everywhere, so its pyramid is a plain average.
+        let guide = guide.map(|g| Level {
+            w,
+            h,
+            rgb: crop_rgb(g),
+            hole: vec![false; w * h],
+            blocked: vec![false; w * h],
+        });
+        let filled = complete(level, guide, &self.config);
 
         let mut out = image.clone();
         let out_raw: &mut [f32] = &mut out;
@@ -131,6 +174,37 @@ impl PatchMatchInpainter {
             }
         }
         Ok(out)
+    }
+}
+
+/// Another inpainter's fill re-textured by PatchMatch ([`PatchMatchInpainter::inpaint_guided`]):
+/// the `method_textured` candidate, for learned fills whose structure is plausible but whose
+/// texture is smeared (windows, leaves), which a splat field then learns as a blur.
+pub struct RetexturedInpainter {
+    guide: std::sync::Arc<dyn Inpainter>,
+    patchmatch: PatchMatchInpainter,
+    name: String,
+}
+
+impl RetexturedInpainter {
+    pub fn new(guide: std::sync::Arc<dyn Inpainter>, patchmatch: PatchMatchInpainter) -> Self {
+        let name = format!("{} textured", guide.name());
+        Self {
+            guide,
+            patchmatch,
+            name,
+        }
+    }
+}
+
+impl Inpainter for RetexturedInpainter {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn inpaint(&self, image: &RgbImage, mask: &Mask) -> Result<RgbImage, InpaintError> {
+        let guide = self.guide.inpaint(image, mask)?;
+        self.patchmatch.inpaint_guided(image, mask, &guide)
     }
 }
 
@@ -203,6 +277,16 @@ impl Level {
             0
         } else {
             (x1 - x0 + 1).max(y1 - y0 + 1)
+        }
+    }
+
+    /// The hole's colours from `guide` (a level of the same size): the starting guess of a
+    /// guided completion.
+    fn take_hole_colours(&mut self, guide: &Level) {
+        for (i, &h) in self.hole.iter().enumerate() {
+            if h {
+                self.rgb[3 * i..3 * i + 3].copy_from_slice(&guide.rgb[3 * i..3 * i + 3]);
+            }
         }
     }
 
@@ -292,7 +376,9 @@ struct Field {
     dist: Vec<f32>,
 }
 
-fn complete(level0: Level, cfg: &PatchMatchConfig) -> Level {
+/// Completes `level0`'s hole; with `guide`, from its colours at level `cfg.guide_level` (the
+/// coarser levels skipped) rather than from a diffusion fill at the coarsest.
+fn complete(level0: Level, guide: Option<Level>, cfg: &PatchMatchConfig) -> Level {
     let r = cfg.patch_radius.max(1) as usize;
     let patch = 2 * r + 1;
     let mut pyramid = vec![level0];
@@ -309,8 +395,16 @@ fn complete(level0: Level, cfg: &PatchMatchConfig) -> Level {
     }
     let mut rng = Pcg32::seed_from_u64(cfg.seed);
     let levels = pyramid.len();
+    let start = match &guide {
+        Some(_) => (cfg.guide_level as usize).min(levels - 1),
+        None => levels - 1,
+    };
+    let mut guide = guide;
+    for _ in 0..start {
+        guide = guide.map(|g| g.downsample());
+    }
     let mut coarser: Option<(Level, Roles, Field)> = None;
-    for index in (0..levels).rev() {
+    for index in (0..=start).rev() {
         let mut level = pyramid[index].clone();
         let roles = Roles::of(&level, r);
         if roles.sources.is_empty() {
@@ -324,7 +418,10 @@ fn complete(level0: Level, cfg: &PatchMatchConfig) -> Level {
         }
         let mut field = match &coarser {
             None => {
-                level.fill_harmonic();
+                match &guide {
+                    Some(g) => level.take_hole_colours(g),
+                    None => level.fill_harmonic(),
+                }
                 random_field(&roles, &mut rng)
             }
             Some((c_level, c_roles, c_field)) => {
@@ -694,6 +791,57 @@ mod tests {
         assert_eq!(blue_fill(&restricted), 0);
         assert!(blue_fill(&inpainter.inpaint(&img, &mask).unwrap()) > 100);
         for (x, y, p) in restricted.enumerate_pixels() {
+            if !mask.get(x as i64, y as i64) {
+                assert_eq!(p, img.get_pixel(x, y));
+            }
+        }
+    }
+
+    /// The guide sets the structure, the image the texture: a hole across a red/blue boundary,
+    /// guided by a flat red fill, comes out red but at its edge beside the blue side (unguided, half
+    /// of it is blue) and with the red
+    /// side's grain (the guide has none), copied from the image.
+    #[test]
+    fn a_guided_fill_keeps_the_guides_structure_with_the_images_texture() {
+        let grain = |x: u32, y: u32| ((x * 7 + y * 3) % 5) as f32 * 0.04;
+        let img = RgbImage::from_fn(128, 96, |x, y| {
+            if x < 64 {
+                ::image::Rgb([0.7 + grain(x, y), 0.1, 0.1])
+            } else {
+                ::image::Rgb([0.1, 0.1, 0.7 + grain(x, y)])
+            }
+        });
+        let mask = square_mask(128, 96, 44, 28, 40);
+        let flat_red = RgbImage::from_fn(128, 96, |_, _| ::image::Rgb([0.78, 0.1, 0.1]));
+        let inside = |out: &RgbImage| -> Vec<[f32; 3]> {
+            out.enumerate_pixels()
+                .filter(|(x, y, _)| mask.get(*x as i64, *y as i64))
+                .map(|(_, _, p)| p.0)
+                .collect()
+        };
+        let blue = |px: &[[f32; 3]]| px.iter().filter(|p| p[2] > p[0]).count();
+        let inpainter = PatchMatchInpainter::default();
+        let guided = inpainter.inpaint_guided(&img, &mask, &flat_red).unwrap();
+        let unguided = inside(&inpainter.inpaint(&img, &mask).unwrap());
+        let px = inside(&guided);
+        assert!(blue(&unguided) > 100, "unguided: {} blue", blue(&unguided));
+        // Only the hole's edge beside the blue side (patches there overlap real blue) may differ.
+        assert!(
+            blue(&px) * 3 < blue(&unguided),
+            "guided: {} of {} blue, unguided {}",
+            blue(&px),
+            px.len(),
+            blue(&unguided)
+        );
+        let red = px.iter().map(|p| p[0]).collect::<Vec<_>>();
+        let mean = red.iter().sum::<f32>() / red.len() as f32;
+        let sd = (red.iter().map(|r| (r - mean).powi(2)).sum::<f32>() / red.len() as f32).sqrt();
+        // The red side's grain: values 0.7..0.86 in steps of 0.04, sd ≈ 0.057.
+        assert!(
+            sd > 0.03,
+            "the guided fill's red varies by {sd}: no texture copied"
+        );
+        for (x, y, p) in guided.enumerate_pixels() {
             if !mask.get(x as i64, y as i64) {
                 assert_eq!(p, img.get_pixel(x, y));
             }

@@ -21,7 +21,7 @@ use crate::homm::{HommConfig, MatcherKind, SegmenterKind};
 use crate::inpaint::{
     Candidate, CandidateKind, CheckedInpainter, ChosenInpainter, InpaintConfig, InpaintError,
     Inpainter, InpainterKind, LamaInpainter, LineGuidedInpainter, MiganInpainter,
-    PatchMatchInpainter,
+    PatchMatchInpainter, RetexturedInpainter,
 };
 use crate::models::matcher::{Matcher, MatcherError};
 use crate::models::onnx::{OnnxError, SessionOptions, locate, runtime_status};
@@ -410,6 +410,14 @@ impl BuiltInpainter {
                     inpainter: method.clone(),
                     flipped: true,
                 },
+                CandidateKind::MethodTextured => Candidate {
+                    label: format!("{} textured", self.choice.used),
+                    inpainter: std::sync::Arc::new(RetexturedInpainter::new(
+                        method.clone(),
+                        PatchMatchInpainter::new(config.patchmatch.clone()),
+                    )),
+                    flipped: false,
+                },
                 CandidateKind::Patchmatch => Candidate {
                     label: "patchmatch".into(),
                     inpainter: std::sync::Arc::new(PatchMatchInpainter::new(
@@ -577,6 +585,38 @@ mod tests {
             .map(|(l, _)| l.as_str())
             .collect();
         assert_eq!(labels, ["patchmatch", "patchmatch_lines"]);
+    }
+
+    /// `"method_textured"` alone: every fill is the method's, re-textured by PatchMatch, and
+    /// recorded under that label.
+    #[test]
+    fn the_retextured_candidate_is_built_from_its_config_name() {
+        let config: crate::config::Config = crate::config::load(
+            None,
+            &[
+                "inpaint.method=\"patchmatch\"".into(),
+                "inpaint.candidates=[\"method_textured\"]".into(),
+            ],
+        )
+        .unwrap();
+        let built = build_inpainter(&config.inpaint, &SessionOptions::default()).unwrap();
+        let image = crate::image::RgbImage::from_fn(64, 48, |x, y| {
+            ::image::Rgb([x as f32 / 64.0, y as f32 / 48.0, ((x + y) % 7) as f32 / 7.0])
+        });
+        let mask = crate::image::Mask::from_fn(64, 48, |x, y| {
+            (20..36).contains(&x) && (14..30).contains(&y)
+        });
+        let filled = built.inpainter.inpaint(&image, &mask).unwrap();
+        let choices = built.chosen.expect("the rule is recorded").choices();
+        assert_eq!(choices[0].ring_errors.len(), 1);
+        assert_eq!(choices[0].ring_errors[0].0, "patchmatch textured");
+        let direct = RetexturedInpainter::new(
+            std::sync::Arc::new(PatchMatchInpainter::new(config.inpaint.patchmatch.clone())),
+            PatchMatchInpainter::new(config.inpaint.patchmatch.clone()),
+        )
+        .inpaint(&image, &mask)
+        .unwrap();
+        assert_eq!(filled, direct);
     }
 
     /// `inpaint.candidates` reaches the inpainter the pipeline runs: every fill goes through the
