@@ -10,6 +10,11 @@
 //! and detail is added at fine scale. The work is confined to a crop around the hole (the hole's
 //! bounding box widened by `context`), which keeps the cost proportional to the hole, not the
 //! image, and prefers nearby texture.
+//!
+//! Guided by another fill ([`PatchMatchInpainter::inpaint_guided`], the `method_textured`
+//! candidate), the completion starts from that fill at a finer level instead of a diffusion fill
+//! at the coarsest, so the structure is the guide's and the texture the image's. Measured on the
+//! box benchmark's dtu_scan24 fills it loses to MI-GAN alone (docs/BENCHMARKS.md): off.
 
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg32;
