@@ -78,6 +78,8 @@ pub struct NerfConfig {
     /// Samples per ray drawn for each proposal level, then for the field.
     pub proposal_samples: Vec<usize>,
     pub field_samples: usize,
+    /// Where the normalised frame's origin goes (see [`sampler::Center`]).
+    pub center: sampler::Center,
     pub near: f32,
     pub far: f32,
     pub histogram_padding: f32,
@@ -129,6 +131,7 @@ impl Default for NerfConfig {
             proposal_hidden: 16,
             proposal_samples: vec![256, 96],
             field_samples: 48,
+            center: sampler::Center::Poses,
             near: 0.05,
             far: 1000.0,
             histogram_padding: 0.01,

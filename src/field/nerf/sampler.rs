@@ -18,6 +18,42 @@ use serde::{Deserialize, Serialize};
 
 use crate::scene::{Camera, Pose};
 
+/// Where the normalised frame is centred (config `nerf.center`), as nerfstudio's
+/// `auto_orient_and_center_poses` offers: `poses`, the cameras' mean position (right for
+/// forward-facing captures and for cameras all around the object); `focus`, the point nearest
+/// every optical axis (for cameras on one side of an object, such as DTU's cap, where the
+/// cameras' mean lies far from the object and leaves it near the edge of the contraction).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Center {
+    #[default]
+    Poses,
+    Focus,
+}
+
+/// The point nearest every camera's optical axis (least squares), `None` when the axes are
+/// too close to parallel to fix one (a forward-facing capture).
+pub fn focus_point(poses: &[Pose]) -> Option<Vector3<f64>> {
+    let (mut a, mut b) = (Matrix3::zeros(), Vector3::zeros());
+    for p in poses {
+        // OpenCV axes: the camera looks along +z.
+        let d = p.rotation.column(2).normalize();
+        let m = Matrix3::identity() - d * d.transpose();
+        a += m;
+        b += m * p.translation;
+    }
+    let eig = a.symmetric_eigen();
+    let (lo, hi) = eig
+        .eigenvalues
+        .iter()
+        .fold((f64::MAX, 0.0f64), |(l, h), &v| (l.min(v), h.max(v)));
+    // Near-parallel axes leave the system nearly singular along their direction.
+    if poses.len() < 2 || hi <= 0.0 || lo < 0.02 * hi {
+        return None;
+    }
+    a.try_inverse().map(|inv| inv * b)
+}
+
 /// World → normalised space: `x_n = scale · R (x − center)`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SceneNorm {
@@ -32,11 +68,27 @@ impl SceneNorm {
     /// `auto_scale_poses`: the mean camera up vector becomes +z, the mean camera position the
     /// origin, and the largest absolute coordinate of a camera position 1.
     pub fn from_poses(poses: &[Pose]) -> Self {
+        Self::centred(poses, Center::Poses)
+    }
+
+    /// [`SceneNorm::from_poses`] with the origin at `center`'s point; `focus` falls back to the
+    /// cameras' mean (with a warning) when the axes fix no point.
+    pub fn centred(poses: &[Pose], center: Center) -> Self {
         let n = poses.len().max(1) as f64;
-        let center = poses
+        let mean = poses
             .iter()
             .fold(Vector3::zeros(), |a, p| a + p.translation)
             / n;
+        let center = match center {
+            Center::Poses => mean,
+            Center::Focus => focus_point(poses).unwrap_or_else(|| {
+                tracing::warn!(
+                    "nerf.center = \"focus\": the optical axes are nearly parallel and meet at no \
+                     point; centring on the cameras' mean"
+                );
+                mean
+            }),
+        };
         // OpenCV axes: the camera's up is −y.
         let up = poses
             .iter()
@@ -338,6 +390,40 @@ mod tests {
     use super::*;
     use nalgebra::Point3;
     use rand::SeedableRng;
+
+    /// Cameras on a cap looking at one point: `focus` finds that point and puts it at the origin
+    /// (where `poses` leaves it near the contraction's edge); parallel axes fix no point.
+    #[test]
+    fn focus_centres_the_point_the_cameras_look_at() {
+        let target = Point3::new(1.0, -2.0, 6.0);
+        let poses: Vec<Pose> = (0..8)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / 8.0;
+                let eye = Point3::new(1.0 + 3.0 * a.cos(), -6.0, 6.0 + 3.0 * a.sin());
+                Pose::look_at(eye, target, Vector3::new(0.0, -1.0, 0.0))
+            })
+            .collect();
+        let focus = focus_point(&poses).expect("the axes meet");
+        assert!((focus - target.coords).norm() < 1e-6, "{focus:?}");
+        let at = |norm: &SceneNorm| {
+            let x = norm.scale * (norm.matrix() * (target.coords - Vector3::from(norm.center)));
+            x.amax()
+        };
+        assert!(at(&SceneNorm::centred(&poses, Center::Focus)) < 1e-6);
+        assert!(at(&SceneNorm::centred(&poses, Center::Poses)) > 0.9);
+
+        let parallel: Vec<Pose> = (0..5)
+            .map(|i| {
+                let eye = Point3::new(i as f64, 0.0, 0.0);
+                Pose::look_at(eye, eye + Vector3::z(), Vector3::new(0.0, -1.0, 0.0))
+            })
+            .collect();
+        assert!(focus_point(&parallel).is_none());
+        assert_eq!(
+            SceneNorm::centred(&parallel, Center::Focus),
+            SceneNorm::from_poses(&parallel)
+        );
+    }
 
     #[test]
     fn contraction_keeps_the_unit_cube_and_bounds_space() {

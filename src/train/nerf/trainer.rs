@@ -88,7 +88,7 @@ impl<'a> NerfTrainer<'a> {
         let num_images = input.views.len();
         let arch = Architecture::new(cfg, num_images)?;
         let poses: Vec<_> = input.views.iter().map(|v| v.cam_to_world).collect();
-        let norm = SceneNorm::from_poses(&poses);
+        let norm = SceneNorm::centred(&poses, cfg.center);
         let (model, adam, start_step) = match opts.resume_path()? {
             Some(path) => {
                 let ck = NerfCheckpoint::load(path)?;
