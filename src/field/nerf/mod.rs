@@ -78,7 +78,9 @@ pub struct NerfConfig {
     /// Samples per ray drawn for each proposal level, then for the field.
     pub proposal_samples: Vec<usize>,
     pub field_samples: usize,
-    /// Where the normalised frame's origin goes (see [`sampler::Center`]).
+    /// Where the normalised frame's origin goes (see [`sampler::Center`]). Left out of saved
+    /// files at its default, so models and checkpoints of earlier versions keep their bytes.
+    #[serde(skip_serializing_if = "is_default_center")]
     pub center: sampler::Center,
     pub near: f32,
     pub far: f32,
@@ -99,6 +101,10 @@ pub struct NerfConfig {
 }
 
 const DEFAULT_LPIPS_EVERY: u64 = 4;
+
+fn is_default_center(center: &sampler::Center) -> bool {
+    *center == sampler::Center::default()
+}
 
 fn is_default_lpips_every(every: &u64) -> bool {
     *every == DEFAULT_LPIPS_EVERY
