@@ -110,9 +110,12 @@ fn nerf_training_fits_held_out_views_and_resumes() {
     )
     .unwrap();
     assert_eq!(first.steps_done, 150);
+    // Asked for another frame on resume, the field keeps the one it was trained in.
+    let mut resume_config = config(300);
+    resume_config.center = homer::field::nerf::sampler::Center::Focus;
     let resumed = train_nerf(
         &input,
-        &config(300),
+        &resume_config,
         &TrainOptions {
             checkpoint: Some(ck.clone()),
             resume: true,
@@ -122,6 +125,16 @@ fn nerf_training_fits_held_out_views_and_resumes() {
     .unwrap();
     assert_eq!(resumed.resumed_from, Some(150));
     assert_eq!(resumed.steps_done, 300);
+    // (The checkpoint's JSON header may round the last bit of the rotation.)
+    let (a, b) = (&resumed.model.norm, &first.model.norm);
+    assert_eq!((a.center, a.scale), (b.center, b.scale));
+    assert!(
+        a.rotation
+            .iter()
+            .zip(&b.rotation)
+            .all(|(x, y)| (x - y).abs() < 1e-12)
+    );
+    assert_eq!(resumed.model.config.center, first.model.config.center);
     let psnr_mid = held_out_psnr(&first.model, &test);
     let psnr1 = held_out_psnr(&resumed.model, &test);
     eprintln!(

@@ -559,24 +559,46 @@ pub fn segmenter(
 mod tests {
     use super::*;
 
-    /// `"patchmatch_lines"` in the config builds the line-guided candidate beside the others.
-    #[test]
-    fn the_line_guided_candidate_is_built_from_its_config_name() {
+    /// PatchMatch as the method with `candidates` (a TOML list) from the config's own text, and a
+    /// graded test image with a square hole of `side` pixels.
+    fn candidates_from_config(
+        candidates: &str,
+        side: u32,
+    ) -> (
+        crate::config::Config,
+        BuiltInpainter,
+        crate::image::RgbImage,
+        crate::image::Mask,
+    ) {
         let config: crate::config::Config = crate::config::load(
             None,
             &[
                 "inpaint.method=\"patchmatch\"".into(),
-                "inpaint.candidates=[\"patchmatch\", \"patchmatch_lines\"]".into(),
+                format!("inpaint.candidates={candidates}"),
             ],
         )
         .unwrap();
         let built = build_inpainter(&config.inpaint, &SessionOptions::default()).unwrap();
-        let image = crate::image::RgbImage::from_fn(48, 40, |x, y| {
-            ::image::Rgb([x as f32 / 48.0, y as f32 / 40.0, ((x + y) % 7) as f32 / 7.0])
+        let (w, h) = (4 * side, 3 * side + side / 3);
+        let image = crate::image::RgbImage::from_fn(w, h, |x, y| {
+            ::image::Rgb([
+                x as f32 / w as f32,
+                y as f32 / h as f32,
+                ((x + y) % 7) as f32 / 7.0,
+            ])
         });
-        let mask = crate::image::Mask::from_fn(48, 40, |x, y| {
-            (16..28).contains(&x) && (12..24).contains(&y)
+        let (x0, y0) = (4 * side / 3, side);
+        let mask = crate::image::Mask::from_fn(w, h, |x, y| {
+            (x0..x0 + side).contains(&x) && (y0..y0 + side).contains(&y)
         });
+        (config, built, image, mask)
+    }
+
+    /// `"patchmatch_lines"` in the config builds the line-guided candidate beside the others.
+    #[test]
+    fn the_line_guided_candidate_is_built_from_its_config_name() {
+        let (_, built, image, mask) =
+            candidates_from_config("[\"patchmatch\", \"patchmatch_lines\"]", 12);
         built.inpainter.inpaint(&image, &mask).unwrap();
         let choices = built.chosen.expect("the rule is recorded").choices();
         let labels: Vec<&str> = choices[0]
@@ -591,21 +613,7 @@ mod tests {
     /// recorded under that label.
     #[test]
     fn the_retextured_candidate_is_built_from_its_config_name() {
-        let config: crate::config::Config = crate::config::load(
-            None,
-            &[
-                "inpaint.method=\"patchmatch\"".into(),
-                "inpaint.candidates=[\"method_textured\"]".into(),
-            ],
-        )
-        .unwrap();
-        let built = build_inpainter(&config.inpaint, &SessionOptions::default()).unwrap();
-        let image = crate::image::RgbImage::from_fn(64, 48, |x, y| {
-            ::image::Rgb([x as f32 / 64.0, y as f32 / 48.0, ((x + y) % 7) as f32 / 7.0])
-        });
-        let mask = crate::image::Mask::from_fn(64, 48, |x, y| {
-            (20..36).contains(&x) && (14..30).contains(&y)
-        });
+        let (config, built, image, mask) = candidates_from_config("[\"method_textured\"]", 16);
         let filled = built.inpainter.inpaint(&image, &mask).unwrap();
         let choices = built.chosen.expect("the rule is recorded").choices();
         assert_eq!(choices[0].ring_errors.len(), 1);

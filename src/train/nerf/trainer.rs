@@ -87,8 +87,6 @@ impl<'a> NerfTrainer<'a> {
         }
         let num_images = input.views.len();
         let arch = Architecture::new(cfg, num_images)?;
-        let poses: Vec<_> = input.views.iter().map(|v| v.cam_to_world).collect();
-        let norm = SceneNorm::centred(&poses, cfg.center);
         let (model, adam, start_step) = match opts.resume_path()? {
             Some(path) => {
                 let ck = NerfCheckpoint::load(path)?;
@@ -108,12 +106,25 @@ impl<'a> NerfTrainer<'a> {
                 tracing::info!(step = ck.model.steps, "resuming from {}", path.display());
                 let step = ck.model.steps;
                 let (mut model, mut adam) = (ck.model, ck.adam);
-                // Schedules and Adam's ε follow the configuration given now (e.g. more steps).
+                // Schedules and Adam's ε follow the configuration given now (e.g. more steps);
+                // the frame stays the one the field was trained in (the checkpoint's norm), so
+                // its record keeps the `center` that made it.
+                let trained_in = model.config.center;
+                if trained_in != cfg.center {
+                    tracing::warn!(
+                        "nerf.center = {:?} ignored on resume: the checkpoint was trained centred \
+                         on {trained_in:?}",
+                        cfg.center
+                    );
+                }
                 model.config = cfg.clone();
+                model.config.center = trained_in;
                 adam.eps = cfg.adam_eps;
                 (model, adam, step)
             }
             None => {
+                let poses: Vec<_> = input.views.iter().map(|v| v.cam_to_world).collect();
+                let norm = SceneNorm::centred(&poses, cfg.center);
                 let mut rng = Pcg64::seed_from_u64(cfg.seed);
                 let params = arch.init(&mut rng, cfg.appearance_init_std);
                 let adam = AdamState::zeros(&params, cfg.adam_eps);
