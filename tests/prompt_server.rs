@@ -754,7 +754,7 @@ fn load_slow_clients_oversize_bodies_and_disconnects() {
 fn the_page_triangulates_points_for_the_check_where_the_scene_has_none() {
     let dir = tempfile::tempdir().unwrap();
     let scene_dir = dir.path().join("scene");
-    prompt_util::scene(&scene_dir, 256, 192);
+    let synth = prompt_util::scene(&scene_dir, 256, 192);
     let out = dir.path().join("out");
     let mut config = homer::config::Config::default();
     config.points.matcher = homer::points::PointsMatcherKind::Builtin;
@@ -803,4 +803,34 @@ fn the_page_triangulates_points_for_the_check_where_the_scene_has_none() {
         inside * 10 >= count * 9,
         "{inside} of {count} triangulated points among the scene's own"
     );
+
+    // The page's Remove (the pipeline's, as `homer prompt` builds it) records them in its
+    // report as `homer remove` does. Built-in models keep it quick; the recording is the same.
+    config.homm.segmenter = homer::homm::SegmenterKind::Builtin;
+    config.inpaint.method = homer::inpaint::InpainterKind::Patchmatch;
+    let models = Models::from_config(&config, &ws).unwrap();
+    let listener = Listener::bind("127.0.0.1", 0).unwrap();
+    let a = listener.local_addr();
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    let server = std::thread::spawn(move || {
+        homer::serve::serve(&listener, &ws, &models, &ServeOptions::default(), &s)
+    });
+    let body = serde_json::to_string(&prompt_util::prompts_for(&synth)).unwrap();
+    let started = post_json(a, "/api/remove", &body);
+    assert_eq!(started.status, 202, "{}", started.text());
+    let job = wait_job(
+        a,
+        started.json()["job"].as_u64().unwrap(),
+        Duration::from_secs(300),
+    );
+    assert_eq!(job["state"], "done", "{job}");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let recorded = &report["metrics"]["check_points"];
+    assert_eq!(recorded["source"], "triangulated", "{report}");
+    assert_eq!(recorded["count"].as_u64(), Some(count as u64), "{report}");
+    assert_eq!(report["metrics"]["started_from"], "homer prompt");
+    stop.store(true, Ordering::SeqCst);
+    server.join().unwrap();
 }
