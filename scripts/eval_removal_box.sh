@@ -7,6 +7,8 @@
 #
 #   scripts/eval_removal_box.sh [OUT_DIR] [SCENE_DIR[@SIZE] ...]
 #   env: STEPS=2000 MAX_SPLATS=30000 BACKEND=gs SIZE=0.25 EXTRA="--set ..." (e.g. --set inpaint.method=patchmatch)
+#   The NeRF rows in docs/BENCHMARKS.md: BACKEND=nerf EXTRA="--config configs/fast.toml" (the NeRF's preset
+#   for CPUs; its nerfacto-sized defaults do not converge in 2000 steps on dtu_scan24).
 #   ORACLE=1: the bound instead: the same scenes with the training views' photographs left unpainted
 #   (OUT/<scene>-oracle), trained without removal, scored the same way; then the box FID's floor
 #   (benches/box_fid_floor.rs: held-out box crops against other photographs' box crops).
