@@ -10,7 +10,9 @@
 //! distances `homer eval`'s.
 //!
 //! `--fills DIR` (a removal's `remove/inpainted/`) scores, in the same draws, the training views'
-//! fills against their photographs: what training starts from, on the same scale.
+//! fills against their photographs: what training starts from, on the same scale. It also scores
+//! every training view's fill crop against its own photograph's (FID over the whole set, less noisy
+//! than the draws, and mean LPIPS), the quick measure of a fill before any training.
 //!
 //! Run: `cargo bench --profile dev --bench box_fid_floor -- ORACLE_SCENE [--draws N] [--fills DIR]`
 
@@ -63,6 +65,8 @@ fn main() {
     } = parse_args();
     let scene = Scene::load(&root, &LoadOptions::default()).expect("loading the oracle scene");
     let (mut held_out, mut others, mut filled) = (Vec::new(), Vec::new(), Vec::new());
+    // Each fill crop with its own photograph's crop, for the whole-set scores.
+    let mut fill_pairs: Vec<(RgbImage, RgbImage)> = Vec::new();
     for (i, view) in scene.views.iter().enumerate() {
         let image = scene.load_image(i).expect("loading a view");
         match view.split {
@@ -75,13 +79,18 @@ fn main() {
                 let Some(b) = mask.as_ref().and_then(Mask::bounding_box) else {
                     continue;
                 };
-                others.extend(crop(&image, &b).ok());
+                let Ok(photo) = crop(&image, &b) else {
+                    continue;
+                };
                 if let Some(dir) = &fills {
                     let path = dir.join(std::path::Path::new(&view.name).with_extension("png"));
                     let fill = homer::image::load_rgb(&path)
                         .unwrap_or_else(|e| panic!("reading the fill {}: {e}", path.display()));
-                    filled.extend(crop(&fill, &b).ok());
+                    let fill = crop(&fill, &b).expect("the fill has the photograph's size");
+                    filled.push(fill.clone());
+                    fill_pairs.push((fill, photo.clone()));
                 }
+                others.push(photo);
             }
         }
     }
@@ -138,6 +147,23 @@ fn main() {
         .fold((f64::MAX, f64::MIN), |(l, h), &x| (l.min(x), h.max(x)));
     if !fill_fids.is_empty() {
         println!("fills: FID mean {:.1}", mean(&fill_fids));
+        let fills: Vec<&RgbImage> = fill_pairs.iter().map(|(f, _)| f).collect();
+        let photos: Vec<&RgbImage> = fill_pairs.iter().map(|(_, p)| p).collect();
+        let whole = frechet_distance(&features(&photos), &features(&fills)).expect("FID");
+        let net = models
+            .lpips
+            .as_ref()
+            .expect("LPIPS weights missing: run scripts/setup.sh");
+        // One pair at a time: the crops differ in size from view to view.
+        let lpips: Vec<f64> = fill_pairs
+            .iter()
+            .map(|(f, p)| net.distance(f, p).expect("LPIPS"))
+            .collect();
+        println!(
+            "fills, all {} training views against their photographs: FID {whole:.1}, box LPIPS mean {:.4}",
+            fills.len(),
+            mean(&lpips)
+        );
     }
     println!(
         "floor: FID mean {:.1} (range {lo:.1}–{hi:.1}), KID mean {:.4}",

@@ -3,7 +3,8 @@
 # and painted into every training view (benches/phantom_scene.rs), `homer train --prompts` removes it from a
 # prompt on one view (HoMM masks, fills, splats trained on the result), and the held-out views, which keep
 # their photographs, are scored against them in both protocols: the full image and the box's mask box
-# (PSNR, SSIM, LPIPS, FID/KID). Prints one row per scene and protocol; every run's files stay under OUT_DIR.
+# (PSNR, SSIM, LPIPS, FID/KID). Prints one row per scene and protocol; every run's files stay under OUT_DIR
+# (no before/after video: `--no-video`, since 2026-12-24).
 #
 #   scripts/eval_removal_box.sh [OUT_DIR] [SCENE_DIR[@SIZE] ...]
 #   env: STEPS=2000 MAX_SPLATS=30000 BACKEND=gs SIZE=0.25 EXTRA="--set ..." (e.g. --set inpaint.method=patchmatch)
@@ -52,7 +53,7 @@ for entry in "${scenes[@]}"; do
   start=$(date +%s)
   # shellcheck disable=SC2086 # EXTRA carries several flags
   "$BIN" --set gs.max_splats="$MAX_SPLATS" ${EXTRA:-} train --backend "$BACKEND" --scene "$run/scene" \
-    "${removal[@]}" --steps "$STEPS" --out "$run/$BACKEND" >"$run/$BACKEND.log" 2>&1 \
+    "${removal[@]}" --steps "$STEPS" --no-video --out "$run/$BACKEND" >"$run/$BACKEND.log" 2>&1 \
     || { echo "training on $name failed: see $run/$BACKEND.log" >&2; exit 1; }
   echo "$name: $(( $(date +%s) - start )) s" >&2
   runs+=("$run/$BACKEND")

@@ -108,6 +108,32 @@ fn videos_and_camera_paths_render_and_read_back() {
         page.contains("<video src=\"before_after.mp4\""),
         "report lacks the video"
     );
+    // `--no-video`: the same run without the video, the record saying it was skipped.
+    let quiet = dir.path().join("run_no_video");
+    ok(&[
+        "--config",
+        fast,
+        "--set",
+        "gs.init_random_count=300",
+        "train",
+        "--scene",
+        &s(&scene),
+        "--out",
+        &s(&quiet),
+        "--steps",
+        "10",
+        "--no-video",
+    ]);
+    assert!(quiet.join("model.ply").is_file());
+    assert!(!quiet.join("before_after.mp4").exists());
+    let quiet_json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(quiet.join("run.json")).unwrap()).unwrap();
+    assert_eq!(
+        quiet_json["metrics"]["before_after_video"]["skipped"],
+        "--no-video"
+    );
+    let quiet_page = std::fs::read_to_string(quiet.join("report.html")).unwrap();
+    assert!(!quiet_page.contains("before_after.mp4"));
 
     let model = s(&run.join("model.ply"));
     // A spiral of 7 frames at 24 fps.

@@ -44,6 +44,9 @@ pub struct TrainArgs {
     /// (both trainers have GPU kernels), else the CPU; `gpu` insists (lavapipe included).
     #[arg(long, value_enum, default_value = "auto")]
     pub device: homer::compute::DeviceRequest,
+    /// Skip OUT/before_after.mp4 (it renders every training view once more after training).
+    #[arg(long)]
+    pub no_video: bool,
 }
 
 pub fn run(common: &super::CommonArgs, args: TrainArgs) -> anyhow::Result<()> {
@@ -64,6 +67,7 @@ pub fn run(common: &super::CommonArgs, args: TrainArgs) -> anyhow::Result<()> {
         alpha_mask: args.alpha_mask,
         prompts: args.prompts,
         device: args.device,
+        before_after: !args.no_video,
     };
     let outcome = homer::pipeline::train::train(&config, &request)?;
     println!("{}", outcome.summary);

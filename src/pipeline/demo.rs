@@ -83,6 +83,7 @@ pub fn run(config: &Config, out: &Path) -> Result<DemoOutcome, PipelineError> {
         alpha_mask: false,
         prompts: Some(prompts_path),
         device: DeviceRequest::Auto,
+        before_after: true,
     };
     let trained = report.stage("remove + train + render", || train(config, &request))?;
 

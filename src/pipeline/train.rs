@@ -65,6 +65,9 @@ pub struct TrainRequest {
     /// Remove the prompted objects first and train on the inpainted views.
     pub prompts: Option<PathBuf>,
     pub device: DeviceRequest,
+    /// Write `out/before_after.mp4` (every training view rendered once more; off skips it and
+    /// says so in the run record).
+    pub before_after: bool,
 }
 
 /// What a training run produced, besides its files.
@@ -161,7 +164,14 @@ pub fn train(config: &Config, request: &TrainRequest) -> Result<TrainOutcome, Pi
         test_views.len(),
         &mut report,
     )?;
-    write_before_after(&model, &scene, config, &request.out, &mut report);
+    if request.before_after {
+        write_before_after(&model, &scene, config, &request.out, &mut report);
+    } else {
+        report.metric(
+            "before_after_video",
+            serde_json::json!({"skipped": "--no-video"}),
+        );
+    }
     report.metric("history", &history);
     report.write(&request.out.join("run.json"))?;
     super::pages::train_page(
