@@ -153,7 +153,8 @@ pub struct InpaintConfig {
     /// edges and a slightly tight segmentation leave no halo (SPIn-NeRF dilates its masks too).
     pub mask_dilation_px: u32,
     /// Fill each hole with every one of these and keep the one the ring-validation rule picks
-    /// (`inpaint::candidates`); empty: the method alone.
+    /// (`inpaint::candidates`); empty: the method alone. Default: the method and the method on
+    /// the mirrored view (two samples of a learned fill; measured on the box benchmark).
     pub candidates: Vec<CandidateKind>,
     /// The hole depths of `propagation = "depth"` and the splat seeds from the fill.
     pub depth: DepthFillConfig,
@@ -183,7 +184,7 @@ impl Default for InpaintConfig {
             ring_px: 4,
             background_mask_margin_px: 2,
             mask_dilation_px: 2,
-            candidates: Vec::new(),
+            candidates: vec![CandidateKind::Method, CandidateKind::MethodFlipped],
             depth: DepthFillConfig::default(),
             seen: SeenConfig::default(),
             patchmatch: PatchMatchConfig::default(),

@@ -670,6 +670,7 @@ mod tests {
         let plain = build_inpainter(
             &InpaintConfig {
                 method: InpainterKind::Patchmatch,
+                candidates: Vec::new(),
                 ..Default::default()
             },
             &SessionOptions::default(),
@@ -749,7 +750,8 @@ mod tests {
             ..Default::default()
         };
         let built = build_inpainter(&config, &SessionOptions::default()).unwrap();
-        assert_eq!(built.inpainter.name(), "migan");
+        // The default candidates: MI-GAN and MI-GAN on the mirrored view, both checked.
+        assert_eq!(built.inpainter.name(), "best of migan, migan mirrored");
         let check = built.fill_check.expect("checked by default");
         assert_eq!(check.summary().max_foreign, 0.05);
         let off = crate::inpaint::InpaintConfig {
@@ -784,7 +786,10 @@ mod tests {
         };
         let built = build_inpainter(&auto, &SessionOptions::default()).unwrap();
         assert_eq!(built.choice.used, "patchmatch");
-        assert_eq!(built.inpainter.name(), "patchmatch");
+        assert_eq!(
+            built.inpainter.name(),
+            "best of patchmatch, patchmatch mirrored"
+        );
     }
 
     #[test]
