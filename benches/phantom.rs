@@ -283,7 +283,7 @@ fn candidate_rule(
     learned: Option<std::sync::Arc<homer::inpaint::CheckedInpainter>>,
     base: &InpaintConfig,
 ) {
-    use homer::inpaint::Candidate;
+    use homer::inpaint::{Candidate, Mirror};
     let lines = std::sync::Arc::new(homer::inpaint::LineGuidedInpainter::new(
         homer::inpaint::PatchMatchInpainter::new(base.patchmatch.clone()),
         base.lines.clone(),
@@ -294,25 +294,25 @@ fn candidate_rule(
             inpainter: std::sync::Arc::new(homer::inpaint::PatchMatchInpainter::new(
                 base.patchmatch.clone(),
             )),
-            flipped: false,
+            mirror: Mirror::None,
         },
         Candidate {
             label: "patchmatch_lines".into(),
             inpainter: lines.clone(),
-            flipped: false,
+            mirror: Mirror::None,
         },
     ];
     if let Some(m) = learned {
-        for flipped in [false, true] {
+        for mirror in [Mirror::None, Mirror::Horizontal] {
             candidates.push(Candidate {
-                label: if flipped {
+                label: if mirror == Mirror::Horizontal {
                     "migan+check mirrored"
                 } else {
                     "migan+check"
                 }
                 .into(),
                 inpainter: m.clone(),
-                flipped,
+                mirror,
             });
         }
     }

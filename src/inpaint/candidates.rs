@@ -28,6 +28,8 @@ pub enum CandidateKind {
     Method,
     /// The configured inpainter on the mirrored image, mirrored back.
     MethodFlipped,
+    /// The configured inpainter on the image upside down, turned back.
+    MethodFlippedVertically,
     /// The configured inpainter's fill re-textured by PatchMatch (`RetexturedInpainter`).
     MethodTextured,
     /// PatchMatch (built in).
@@ -36,31 +38,56 @@ pub enum CandidateKind {
     PatchmatchLines,
 }
 
-/// A candidate: a label for the record, the inpainter, and whether it sees the mirrored image.
+/// How a candidate's inpainter sees the image: as it is, or mirrored (then its fill is mirrored
+/// back). A learned fill is not symmetric, so each is another sample of the hole.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mirror {
+    None,
+    /// Left to right.
+    Horizontal,
+    /// Upside down.
+    Vertical,
+}
+
+impl Mirror {
+    fn image(self, image: &RgbImage) -> RgbImage {
+        match self {
+            Mirror::None => image.clone(),
+            Mirror::Horizontal => ::image::imageops::flip_horizontal(image),
+            Mirror::Vertical => ::image::imageops::flip_vertical(image),
+        }
+    }
+
+    fn mask(self, mask: &Mask) -> Mask {
+        let (w, h) = (mask.width(), mask.height());
+        Mask::from_fn(w, h, |x, y| match self {
+            Mirror::None => mask.get(x as i64, y as i64),
+            Mirror::Horizontal => mask.get((w - 1 - x) as i64, y as i64),
+            Mirror::Vertical => mask.get(x as i64, (h - 1 - y) as i64),
+        })
+    }
+}
+
+/// A candidate: a label for the record, the inpainter, and how it sees the image.
 #[derive(Clone)]
 pub struct Candidate {
     pub label: String,
     pub inpainter: Arc<dyn Inpainter>,
-    pub flipped: bool,
+    pub mirror: Mirror,
 }
 
 impl Candidate {
     /// This candidate's fill of `mask` in `image`.
     pub fn fill(&self, image: &RgbImage, mask: &Mask) -> Result<RgbImage, InpaintError> {
-        if !self.flipped {
+        if self.mirror == Mirror::None {
             return self.inpainter.inpaint(image, mask);
         }
-        let mirrored = ::image::imageops::flip_horizontal(image);
-        let filled = self.inpainter.inpaint(&mirrored, &flip_mask(mask))?;
-        Ok(::image::imageops::flip_horizontal(&filled))
+        let filled = self
+            .inpainter
+            .inpaint(&self.mirror.image(image), &self.mirror.mask(mask))?;
+        // Every mirror is its own inverse.
+        Ok(self.mirror.image(&filled))
     }
-}
-
-fn flip_mask(mask: &Mask) -> Mask {
-    let w = mask.width();
-    Mask::from_fn(w, mask.height(), |x, y| {
-        mask.get((w - 1 - x) as i64, y as i64)
-    })
 }
 
 /// One hole's choice: the candidate used and every candidate's ring error.
@@ -215,11 +242,31 @@ mod tests {
         }
     }
 
+    /// Each hole pixel takes the colour of the nearest known pixel to its left in its row.
+    struct FromLeft;
+    impl Inpainter for FromLeft {
+        fn name(&self) -> &str {
+            "from the left"
+        }
+        fn inpaint(&self, image: &RgbImage, mask: &Mask) -> Result<RgbImage, InpaintError> {
+            let mut out = image.clone();
+            for y in 0..image.height() {
+                for x in 1..image.width() {
+                    if mask.get(x as i64, y as i64) {
+                        let left = *out.get_pixel(x - 1, y);
+                        out.put_pixel(x, y, left);
+                    }
+                }
+            }
+            Ok(out)
+        }
+    }
+
     fn candidates() -> Vec<Candidate> {
         let c = |label: &str, inpainter: Arc<dyn Inpainter>| Candidate {
             label: label.into(),
             inpainter,
-            flipped: false,
+            mirror: Mirror::None,
         };
         vec![
             c("grey", Arc::new(Grey)),
@@ -304,20 +351,39 @@ mod tests {
             ::image::Rgb([x as f32 / 40.0, y as f32 / 30.0, 0.5])
         });
         let mask = Mask::from_fn(40, 30, |x, y| (5..12).contains(&x) && (8..20).contains(&y));
-        let flipped = Candidate {
-            label: "grey flipped".into(),
-            inpainter: Arc::new(Grey),
-            flipped: true,
-        };
-        let out = flipped.fill(&image, &mask).unwrap();
-        for (x, y, p) in out.enumerate_pixels() {
-            let expected = if mask.get(x as i64, y as i64) {
-                [0.5; 3]
-            } else {
-                image.get_pixel(x, y).0
+        for mirror in [Mirror::Horizontal, Mirror::Vertical] {
+            let flipped = Candidate {
+                label: "grey flipped".into(),
+                inpainter: Arc::new(Grey),
+                mirror,
             };
-            assert_eq!(p.0, expected, "at {x},{y}");
+            let out = flipped.fill(&image, &mask).unwrap();
+            for (x, y, p) in out.enumerate_pixels() {
+                let expected = if mask.get(x as i64, y as i64) {
+                    [0.5; 3]
+                } else {
+                    image.get_pixel(x, y).0
+                };
+                assert_eq!(p.0, expected, "{mirror:?} at {x},{y}");
+            }
         }
+        // The fill comes back where the hole is: a one-sided fill (the left neighbour's colour,
+        // which mirrored is the right one's) differs between the mirrors and the plain view.
+        let plain = Candidate {
+            label: "left".into(),
+            inpainter: Arc::new(FromLeft),
+            mirror: Mirror::None,
+        };
+        let mirrored = Candidate {
+            mirror: Mirror::Horizontal,
+            ..plain.clone()
+        };
+        let (a, b) = (
+            plain.fill(&image, &mask).unwrap(),
+            mirrored.fill(&image, &mask).unwrap(),
+        );
+        assert_eq!(a.get_pixel(8, 10).0, image.get_pixel(4, 10).0);
+        assert_eq!(b.get_pixel(8, 10).0, image.get_pixel(12, 10).0);
         assert!(ChosenInpainter::new(Vec::new()).is_err());
     }
 }

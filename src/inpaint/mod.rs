@@ -37,7 +37,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use crate::image::{Mask, RgbImage};
-pub use candidates::{Candidate, CandidateChoice, CandidateKind, ChosenInpainter};
+pub use candidates::{Candidate, CandidateChoice, CandidateKind, ChosenInpainter, Mirror};
 pub use depth::{DepthFillConfig, FillGeometry};
 pub use fill_check::{CheckedInpainter, FillCheckSummary};
 pub use lama::LamaInpainter;
@@ -231,14 +231,19 @@ mod tests {
             None,
             &[
                 "inpaint.propagation=\"depth\"".into(),
-                "inpaint.candidates=[\"method\", \"patchmatch\"]".into(),
+                "inpaint.candidates=[\"method\", \"patchmatch\", \"method_flipped_vertically\"]"
+                    .into(),
             ],
         )
         .unwrap();
         assert_eq!(cfg.inpaint.propagation, Propagation::Depth);
         assert_eq!(
             cfg.inpaint.candidates,
-            [CandidateKind::Method, CandidateKind::Patchmatch]
+            [
+                CandidateKind::Method,
+                CandidateKind::Patchmatch,
+                CandidateKind::MethodFlippedVertically
+            ]
         );
     }
 }

@@ -20,7 +20,7 @@ use serde::Serialize;
 use crate::homm::{HommConfig, MatcherKind, SegmenterKind};
 use crate::inpaint::{
     Candidate, CandidateKind, CheckedInpainter, ChosenInpainter, InpaintConfig, InpaintError,
-    Inpainter, InpainterKind, LamaInpainter, LineGuidedInpainter, MiganInpainter,
+    Inpainter, InpainterKind, LamaInpainter, LineGuidedInpainter, MiganInpainter, Mirror,
     PatchMatchInpainter, RetexturedInpainter,
 };
 use crate::models::matcher::{Matcher, MatcherError};
@@ -403,12 +403,17 @@ impl BuiltInpainter {
                 CandidateKind::Method => Candidate {
                     label: self.choice.used.clone(),
                     inpainter: method.clone(),
-                    flipped: false,
+                    mirror: Mirror::None,
                 },
                 CandidateKind::MethodFlipped => Candidate {
                     label: format!("{} mirrored", self.choice.used),
                     inpainter: method.clone(),
-                    flipped: true,
+                    mirror: Mirror::Horizontal,
+                },
+                CandidateKind::MethodFlippedVertically => Candidate {
+                    label: format!("{} upside down", self.choice.used),
+                    inpainter: method.clone(),
+                    mirror: Mirror::Vertical,
                 },
                 CandidateKind::MethodTextured => Candidate {
                     label: format!("{} textured", self.choice.used),
@@ -416,14 +421,14 @@ impl BuiltInpainter {
                         method.clone(),
                         PatchMatchInpainter::new(config.patchmatch.clone()),
                     )),
-                    flipped: false,
+                    mirror: Mirror::None,
                 },
                 CandidateKind::Patchmatch => Candidate {
                     label: "patchmatch".into(),
                     inpainter: std::sync::Arc::new(PatchMatchInpainter::new(
                         config.patchmatch.clone(),
                     )),
-                    flipped: false,
+                    mirror: Mirror::None,
                 },
                 CandidateKind::PatchmatchLines => Candidate {
                     label: "patchmatch_lines".into(),
@@ -431,7 +436,7 @@ impl BuiltInpainter {
                         PatchMatchInpainter::new(config.patchmatch.clone()),
                         config.lines.clone(),
                     )),
-                    flipped: false,
+                    mirror: Mirror::None,
                 },
             })
             .collect();
