@@ -69,19 +69,26 @@ fn videos_and_camera_paths_render_and_read_back() {
         "0",
     ]);
     let fast = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/fast.toml");
-    ok(&[
-        "--config",
-        fast,
-        "--set",
-        "gs.init_random_count=300",
-        "train",
-        "--scene",
-        &s(&scene),
-        "--out",
-        &s(&run),
-        "--steps",
-        "10",
-    ]);
+    // Ten splat steps on the scene into `out`, with `extra` train options.
+    let train = |out: &Path, extra: &[&str]| {
+        let (scene, out) = (s(&scene), s(out));
+        let mut args = vec![
+            "--config",
+            fast,
+            "--set",
+            "gs.init_random_count=300",
+            "train",
+            "--scene",
+            &scene,
+            "--out",
+            &out,
+            "--steps",
+            "10",
+        ];
+        args.extend_from_slice(extra);
+        ok(&args);
+    };
+    train(&run, &[]);
     // The training views beside their renders, one a frame at 10 fps, in capture order.
     let before_after = run.join("before_after.mp4");
     assert!(before_after.is_file());
@@ -110,20 +117,7 @@ fn videos_and_camera_paths_render_and_read_back() {
     );
     // `--no-video`: the same run without the video, the record saying it was skipped.
     let quiet = dir.path().join("run_no_video");
-    ok(&[
-        "--config",
-        fast,
-        "--set",
-        "gs.init_random_count=300",
-        "train",
-        "--scene",
-        &s(&scene),
-        "--out",
-        &s(&quiet),
-        "--steps",
-        "10",
-        "--no-video",
-    ]);
+    train(&quiet, &["--no-video"]);
     assert!(quiet.join("model.ply").is_file());
     assert!(!quiet.join("before_after.mp4").exists());
     let quiet_json: serde_json::Value =
