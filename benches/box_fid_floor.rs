@@ -64,9 +64,8 @@ fn main() {
         fills,
     } = parse_args();
     let scene = Scene::load(&root, &LoadOptions::default()).expect("loading the oracle scene");
+    // With `--fills`, `filled[k]` is the fill crop of the view whose photograph's crop is `others[k]`.
     let (mut held_out, mut others, mut filled) = (Vec::new(), Vec::new(), Vec::new());
-    // Each fill crop with its own photograph's crop, for the whole-set scores.
-    let mut fill_pairs: Vec<(RgbImage, RgbImage)> = Vec::new();
     for (i, view) in scene.views.iter().enumerate() {
         let image = scene.load_image(i).expect("loading a view");
         match view.split {
@@ -86,9 +85,7 @@ fn main() {
                     let path = dir.join(std::path::Path::new(&view.name).with_extension("png"));
                     let fill = homer::image::load_rgb(&path)
                         .unwrap_or_else(|e| panic!("reading the fill {}: {e}", path.display()));
-                    let fill = crop(&fill, &b).expect("the fill has the photograph's size");
-                    filled.push(fill.clone());
-                    fill_pairs.push((fill, photo.clone()));
+                    filled.push(crop(&fill, &b).expect("the fill has the photograph's size"));
                 }
                 others.push(photo);
             }
@@ -147,16 +144,17 @@ fn main() {
         .fold((f64::MAX, f64::MIN), |(l, h), &x| (l.min(x), h.max(x)));
     if !fill_fids.is_empty() {
         println!("fills: FID mean {:.1}", mean(&fill_fids));
-        let fills: Vec<&RgbImage> = fill_pairs.iter().map(|(f, _)| f).collect();
-        let photos: Vec<&RgbImage> = fill_pairs.iter().map(|(_, p)| p).collect();
+        let fills: Vec<&RgbImage> = filled.iter().collect();
+        let photos: Vec<&RgbImage> = others.iter().collect();
         let whole = frechet_distance(&features(&photos), &features(&fills)).expect("FID");
         let net = models
             .lpips
             .as_ref()
             .expect("LPIPS weights missing: run scripts/setup.sh");
         // One pair at a time: the crops differ in size from view to view.
-        let lpips: Vec<f64> = fill_pairs
+        let lpips: Vec<f64> = filled
             .iter()
+            .zip(&others)
             .map(|(f, p)| net.distance(f, p).expect("LPIPS"))
             .collect();
         println!(
