@@ -156,6 +156,13 @@ pub struct InpaintConfig {
     /// (`inpaint::candidates`); empty: the method alone. Default: the method and the method on
     /// the mirrored view (two samples of a learned fill; measured on the box benchmark).
     pub candidates: Vec<CandidateKind>,
+    /// Training ignores what the inpainter invented in views other than the prompted one: each
+    /// such fill is made on its own (its view refused every carried fill), so neighbouring ones
+    /// disagree and training averages them; the prompted view's fill and what was carried from
+    /// it train the region instead. The default: it lowered dtu_scan24's box LPIPS by 0.02 in
+    /// both seeds of the box benchmark (docs/BENCHMARKS.md); a scene whose other views all carry
+    /// the prompted view's fill (fern) is unchanged.
+    pub ignore_invented: bool,
     /// The hole depths of `propagation = "depth"` and the splat seeds from the fill.
     pub depth: DepthFillConfig,
     /// Reconstruct without the masked pixels first and fill only what no other view saw.
@@ -185,6 +192,7 @@ impl Default for InpaintConfig {
             background_mask_margin_px: 2,
             mask_dilation_px: 2,
             candidates: vec![CandidateKind::Method, CandidateKind::MethodFlipped],
+            ignore_invented: true,
             depth: DepthFillConfig::default(),
             seen: SeenConfig::default(),
             patchmatch: PatchMatchConfig::default(),

@@ -118,6 +118,22 @@ pub struct MultiViewFill {
     pub reports: Vec<ViewFillReport>,
     /// With `propagation = "depth"`: each view's hole depth, where it could be estimated.
     pub depths: Vec<Option<HoleDepth>>,
+    /// `[view]`: the pixels the inpainter invented there (neither real background from other
+    /// views nor carried from another view's fill).
+    pub invented: Vec<Mask>,
+}
+
+impl MultiViewFill {
+    /// `[view]`: what the inpainter invented in every view but `source` (empty there), for
+    /// `inpaint.ignore_invented`.
+    pub fn invented_outside(&self, source: usize) -> Vec<Mask> {
+        (self.invented.iter().enumerate())
+            .map(|(v, m)| match v == source {
+                true => Mask::new(m.width(), m.height()),
+                false => m.clone(),
+            })
+            .collect()
+    }
 }
 
 /// How pixels of one view are carried into another.
@@ -194,6 +210,7 @@ pub fn fill_views(
     let depths = hole_depths(set, config);
     let mut images: Vec<Option<RgbImage>> = vec![None; n];
     let mut reports: Vec<Option<ViewFillReport>> = vec![None; n];
+    let mut invented: Vec<Option<Mask>> = vec![None; n];
     let s = set.source_index;
     let order: Vec<(usize, Option<usize>)> = std::iter::once((s, None))
         .chain((s + 1..n).map(|v| (v, Some(v - 1))))
@@ -243,11 +260,13 @@ pub fn fill_views(
                 (p, carry, image)
             })
             .collect();
-        let (image, mut report) = fill_one(set, &depths, v, role, &carried, inpainter, config)?;
+        let (image, mut report, made_up) =
+            fill_one(set, &depths, v, role, &carried, inpainter, config)?;
         report.seconds = start.elapsed().as_secs_f64();
         tracing::debug!(view = %report.view, role = ?report.role, invented = report.invented_px, "filled");
         images[v] = Some(image);
         reports[v] = Some(report);
+        invented[v] = Some(made_up);
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -255,6 +274,7 @@ pub fn fill_views(
         images: images.into_iter().flatten().collect(),
         reports: reports.into_iter().flatten().collect(),
         depths,
+        invented: invented.into_iter().flatten().collect(),
     })
 }
 
@@ -360,7 +380,7 @@ fn fill_one(
     carried: &[(usize, Carry, &RgbImage)],
     inpainter: &dyn Inpainter,
     config: &InpaintConfig,
-) -> Result<(RgbImage, ViewFillReport), InpaintError> {
+) -> Result<(RgbImage, ViewFillReport, Mask), InpaintError> {
     let image = &set.images[v];
     let mask = &set.union_masks[v];
     let mut report = ViewFillReport {
@@ -389,7 +409,7 @@ fn fill_one(
     let mut result = image.clone();
     let mut empty = mask.clone();
     if empty.is_empty() {
-        return Ok((result, report));
+        return Ok((result, report, empty));
     }
 
     // The ring just outside the hole, on which carried pixels are judged against this view.
@@ -454,6 +474,7 @@ fn fill_one(
     }
 
     report.invented_px = empty.count();
+    let invented = empty.clone();
     if !empty.is_empty() {
         let fresh = matches!(
             role,
@@ -477,7 +498,7 @@ fn fill_one(
     } else {
         report.invented_px as f64 / report.mask_px as f64
     };
-    Ok((result, report))
+    Ok((result, report, invented))
 }
 
 /// Another view warped into this one, with the pixels of it that show real background.
@@ -644,9 +665,21 @@ mod tests {
                 roles,
                 [Key, Key, Propagated, Source, Propagated, Key, Propagated]
             );
-            for r in &fill.reports {
+            for (v, r) in fill.reports.iter().enumerate() {
                 assert_eq!(r.from_previous_px + r.invented_px, r.mask_px, "{r:?}");
+                // The invented pixels are kept as a mask inside the hole: all of a fresh
+                // view's hole, none of a propagated one's that its neighbour covered.
+                let invented = &fill.invented[v];
+                assert_eq!(invented.count(), r.invented_px, "{r:?}");
+                assert!(invented.difference(&scene.masks[v]).is_empty());
+                if matches!(r.role, Key | Source) {
+                    assert_eq!(invented, &scene.masks[v]);
+                }
             }
+            let outside = fill.invented_outside(3);
+            assert!(outside[3].is_empty() && !fill.invented[3].is_empty());
+            assert_eq!(outside[5], fill.invented[5]);
+            assert!(!outside[5].is_empty(), "key view 5 invents its hole");
         }
     }
 

@@ -22,6 +22,7 @@ use crate::eval::EvalScores;
 use crate::field::gs::export;
 use crate::geometry::PosedCamera;
 use crate::homm::Prompts;
+use crate::image::Mask;
 use crate::inpaint::FillGeometry;
 use crate::report::RunReport;
 use crate::scene::{LoadOptions, Scene, Split};
@@ -492,12 +493,18 @@ pub fn remove_before_training(
         .as_ref()
         .filter(|_| config.inpaint.seen.ignore_seen)
     {
-        for (view, seen) in input.views.iter_mut().zip(seen) {
-            view.ignore = Some(match view.ignore.take() {
-                Some(ignored) => ignored.union(seen),
-                None => seen.clone(),
-            });
-        }
+        input.ignore_also(seen)?;
+    }
+    // Fills each view invented on its own disagree with their neighbours' (`ignore_invented`).
+    if config.inpaint.ignore_invented {
+        let invented = fill.invented_outside(s);
+        let ignored: usize = invented.iter().map(Mask::count).sum();
+        tracing::info!(
+            pixels = ignored,
+            "pixels invented outside the prompted view ignored in training"
+        );
+        report.metric("ignored_invented_px", ignored);
+        input.ignore_also(&invented)?;
     }
     input.replace_with_fills(std::mem::take(&mut outcome.removal.fill.images), filled)?;
     Ok(outcome)

@@ -36,6 +36,8 @@ pub enum InputError {
     NoViews,
     #[error("{images} replacement images for {views} views")]
     ImageCount { views: usize, images: usize },
+    #[error("{masks} masks to ignore for {views} views")]
+    MaskCount { views: usize, masks: usize },
     #[error("view {view}: image is {image_w}×{image_h} but its camera is {camera_w}×{camera_h}")]
     ImageSize {
         view: String,
@@ -67,19 +69,25 @@ impl TrainView {
                 camera_h: self.camera.height,
             });
         }
-        for m in self.ignore.iter().chain(&self.filled) {
-            if m.dimensions() == (w, h) {
-                continue;
-            }
-            return Err(InputError::MaskSize {
-                view: self.name.clone(),
-                mask_w: m.width(),
-                mask_h: m.height(),
-                image_w: w,
-                image_h: h,
-            });
+        self.ignore
+            .iter()
+            .chain(&self.filled)
+            .try_for_each(|m| self.check_mask(m))
+    }
+
+    /// `mask` is as large as the image.
+    fn check_mask(&self, mask: &Mask) -> Result<(), InputError> {
+        let (w, h) = self.image.dimensions();
+        if mask.dimensions() == (w, h) {
+            return Ok(());
         }
-        Ok(())
+        Err(InputError::MaskSize {
+            view: self.name.clone(),
+            mask_w: mask.width(),
+            mask_h: mask.height(),
+            image_w: w,
+            image_h: h,
+        })
     }
 }
 
@@ -104,6 +112,28 @@ impl TrainInput {
         for (view, image) in self.views.iter_mut().zip(images) {
             view.image = image;
             view.check_sizes()?;
+        }
+        Ok(())
+    }
+
+    /// Also ignores `masks[v]` in view v (united with what each view ignores already).
+    pub fn ignore_also(&mut self, masks: &[Mask]) -> Result<(), InputError> {
+        if masks.len() != self.views.len() {
+            return Err(InputError::MaskCount {
+                views: self.views.len(),
+                masks: masks.len(),
+            });
+        }
+        for (view, mask) in self.views.iter().zip(masks) {
+            view.check_mask(mask)?;
+        }
+        for (view, mask) in self.views.iter_mut().zip(masks) {
+            view.ignore = match view.ignore.take() {
+                Some(ignored) => Some(ignored.union(mask)),
+                // Nothing to ignore stays nothing, so a trainer keeps its unmasked path.
+                None if mask.is_empty() => None,
+                None => Some(mask.clone()),
+            };
         }
         Ok(())
     }
@@ -172,5 +202,39 @@ pub(crate) mod tests {
         v.ignore = Some(Mask::new(8, 5));
         let err = v.check_sizes().unwrap_err().to_string();
         assert!(err.contains("8×5") && err.contains("8×6"), "{err}");
+    }
+
+    #[test]
+    fn more_pixels_to_ignore_unite_with_those_already_ignored() {
+        let mut input = TrainInput {
+            views: vec![view(8, 6), view(8, 6)],
+            points: Vec::new(),
+        };
+        input.views[0].ignore = Some(Mask::from_fn(8, 6, |x, _| x == 0));
+        let more = vec![
+            Mask::from_fn(8, 6, |_, y| y == 5),
+            Mask::from_fn(8, 6, |x, y| x == 2 && y == 2),
+        ];
+        input
+            .ignore_also(&[Mask::new(8, 6), Mask::new(8, 6)])
+            .unwrap();
+        assert_eq!(
+            input.views[1].ignore, None,
+            "nothing to ignore adds no mask"
+        );
+        input.ignore_also(&more).unwrap();
+        let first = input.views[0].ignore.as_ref().unwrap();
+        assert_eq!(first.count(), 6 + 8 - 1);
+        assert!(first.get(0, 0) && first.get(7, 5) && !first.get(3, 3));
+        assert_eq!(input.views[1].ignore.as_ref(), Some(&more[1]));
+        assert!(matches!(
+            input.ignore_also(&more[..1]),
+            Err(InputError::MaskCount { .. })
+        ));
+        let wrong = vec![Mask::new(8, 5), Mask::new(8, 6)];
+        assert!(matches!(
+            input.ignore_also(&wrong),
+            Err(InputError::MaskSize { .. })
+        ));
     }
 }
