@@ -484,7 +484,7 @@ pub fn remove_before_training(
     report.metric("points_seeded_from_fill", seeds.len());
     input.points.extend(seeds);
     // The pixels the fill replaced, for a trainer's `mask_loss`.
-    let filled = crate::inpaint::remove::filled_masks(&outcome.removal, &config.inpaint);
+    let mut filled = crate::inpaint::remove::filled_masks(&outcome.removal, &config.inpaint);
     // What other views saw is trained from their photographs, not from this view's copy of the
     // first reconstruction.
     if let Some(seen) = outcome
@@ -504,6 +504,10 @@ pub fn remove_before_training(
             "pixels invented outside the prompted view ignored in training"
         );
         report.metric("ignored_invented_px", ignored);
+        // Nor does an LPIPS `mask_loss` train them.
+        for (filled, invented) in filled.iter_mut().zip(&invented) {
+            *filled = filled.difference(invented);
+        }
         input.ignore_also(&invented)?;
     }
     input.replace_with_fills(std::mem::take(&mut outcome.removal.fill.images), filled)?;
