@@ -46,7 +46,9 @@ pub struct DepthFillConfig {
     pub exclusion_px: u32,
     /// Fewer 4-px cells with a point than this and the view falls back to homographies.
     pub min_support: usize,
-    /// At most this many points unprojected from the fills seed a splat run (0: none).
+    /// At most this many points unprojected from the fills seed a splat run (0: none). 3000
+    /// since fills invented view by view are not trained: two seeds each of the box benchmark,
+    /// fern's box LPIPS −0.012 against 1000, dtu_scan24's equal (docs/BENCHMARKS.md).
     pub seed_points: usize,
     /// Every other view's hole depth is where its rays meet the source view's hidden surface
     /// ([`on_source_surface`]), so all views see the source's fill on one surface; off: each
@@ -68,7 +70,7 @@ impl Default for DepthFillConfig {
             band_px: 32,
             exclusion_px: 3,
             min_support: 12,
-            seed_points: 1000,
+            seed_points: 3000,
             shared_surface: true,
             carry_max_ring_error: 0.15,
         }

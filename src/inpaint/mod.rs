@@ -161,7 +161,8 @@ pub struct InpaintConfig {
     /// disagree and training averages them; the prompted view's fill and what was carried from
     /// it train the region instead. The default: it lowered dtu_scan24's box LPIPS by 0.02 in
     /// both seeds of the box benchmark (docs/BENCHMARKS.md); a scene whose other views all carry
-    /// the prompted view's fill (fern) is unchanged.
+    /// the prompted view's fill (fern) is unchanged. With `propagation = "warp"` the key views'
+    /// fresh fills count as invented too; the paper trains on them (false for its mode).
     pub ignore_invented: bool,
     /// The hole depths of `propagation = "depth"` and the splat seeds from the fill.
     pub depth: DepthFillConfig,
