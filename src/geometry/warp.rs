@@ -1,14 +1,14 @@
 //! Warping images and masks by inverse mapping: through a homography, or any per-pixel map.
 //!
 //! Every destination pixel centre (x + 0.5, y + 0.5) is mapped back through H⁻¹ into the source
-//! and sampled there (bilinear for colour, nearest for masks), so the output has no holes and each
-//! pixel is computed once. The only place warps are implemented: HoMM's coarse masks and the
+//! and sampled there (bilinear for colour unless the caller asks for bicubic, nearest for
+//! masks), so the output has no holes and each pixel is computed once. The only place warps are implemented: HoMM's coarse masks and the
 //! warping-based inpainting both call these.
 
 use rayon::prelude::*;
 
 use super::Homography;
-use crate::image::sample::sample_bilinear;
+use crate::image::sample::Interpolation;
 use crate::image::{Mask, RgbImage};
 
 /// Warps `src` into a `width × height` image through `h_src_to_dst`. Returns the warped image and
@@ -20,10 +20,21 @@ pub fn warp_rgb(
     width: u32,
     height: u32,
 ) -> (RgbImage, Mask) {
+    warp_rgb_interpolated(src, h_src_to_dst, width, height, Interpolation::Bilinear)
+}
+
+/// [`warp_rgb`] sampling with `interpolation`.
+pub fn warp_rgb_interpolated(
+    src: &RgbImage,
+    h_src_to_dst: &Homography,
+    width: u32,
+    height: u32,
+    interpolation: Interpolation,
+) -> (RgbImage, Mask) {
     let Some(inverse) = h_src_to_dst.inverse() else {
         return (RgbImage::new(width, height), Mask::new(width, height));
     };
-    warp_rgb_by(src, width, height, |x, y| {
+    warp_rgb_by(src, width, height, interpolation, |x, y| {
         inverse.apply(x as f64 + 0.5, y as f64 + 0.5)
     })
 }
@@ -42,8 +53,14 @@ pub fn warp_mask(src: &Mask, h_src_to_dst: &Homography, width: u32, height: u32)
 /// The general warp both of the above are: `preimage(x, y)` gives destination pixel (x, y)'s
 /// centre's position in `src` in continuous coordinates (pixel centres at i + 0.5), or `None`.
 /// The depth-based fill (`inpaint::depth`) maps pixels through a depth and two cameras instead
-/// of a homography, and samples through here too.
-pub fn warp_rgb_by<F>(src: &RgbImage, width: u32, height: u32, preimage: F) -> (RgbImage, Mask)
+/// of a homography, and samples through here too, with the `interpolation` it is asked for.
+pub fn warp_rgb_by<F>(
+    src: &RgbImage,
+    width: u32,
+    height: u32,
+    interpolation: Interpolation,
+    preimage: F,
+) -> (RgbImage, Mask)
 where
     F: Fn(usize, usize) -> Option<(f64, f64)> + Sync,
 {
@@ -63,7 +80,7 @@ where
                 let Some((sx, sy)) = inside(preimage(x, y), sw, sh) else {
                     continue;
                 };
-                let rgb = sample_bilinear(src, sx - 0.5, sy - 0.5);
+                let rgb = interpolation.sample(src, sx - 0.5, sy - 0.5);
                 row[3 * x..3 * x + 3].copy_from_slice(&rgb);
                 valid_row[x] = true;
             }

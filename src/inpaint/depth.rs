@@ -34,6 +34,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::PosedCamera;
 use crate::geometry::warp::{warp_mask_by, warp_rgb_by};
+use crate::image::sample::Interpolation;
 use crate::image::{Mask, RgbImage};
 
 /// Config section `[inpaint.depth]`.
@@ -369,9 +370,12 @@ pub fn warp_rgb_by_depth(
     from: &PosedCamera,
     to: &PosedCamera,
     depth: &HoleDepth,
+    interpolation: Interpolation,
 ) -> (RgbImage, Mask) {
     let (w, h) = depth.dimensions();
-    warp_rgb_by(src, w, h, |x, y| preimage(from, to, depth, x, y))
+    warp_rgb_by(src, w, h, interpolation, |x, y| {
+        preimage(from, to, depth, x, y)
+    })
 }
 
 /// [`warp_rgb_by_depth`] for a mask (nearest).

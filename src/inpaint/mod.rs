@@ -36,6 +36,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use crate::image::sample::Interpolation;
 use crate::image::{Mask, RgbImage};
 pub use candidates::{Candidate, CandidateChoice, CandidateKind, ChosenInpainter, Mirror};
 pub use depth::{DepthFillConfig, FillGeometry};
@@ -164,6 +165,13 @@ pub struct InpaintConfig {
     /// the prompted view's fill (fern) is unchanged. With `propagation = "warp"` the key views'
     /// fresh fills count as invented too; the paper trains on them (false for its mode).
     pub ignore_invented: bool,
+    /// How a view's fill is read when it is carried into another view: `bicubic` (clamped
+    /// Catmull–Rom, the default) keeps the finest texture the fill has, which `bilinear`
+    /// resampling at fractional offsets averages away (a third of it on fern; box LPIPS 0.02
+    /// lower there, box FID 14 lower on dtu_scan24: docs/BENCHMARKS.md). The real background
+    /// taken from other views is read bilinearly either way, which measured better. The paper's
+    /// warping reads bilinearly (`bilinear` for its mode).
+    pub carried_fill_interpolation: Interpolation,
     /// The hole depths of `propagation = "depth"` and the splat seeds from the fill.
     pub depth: DepthFillConfig,
     /// Reconstruct without the masked pixels first and fill only what no other view saw.
@@ -194,6 +202,7 @@ impl Default for InpaintConfig {
             mask_dilation_px: 2,
             candidates: vec![CandidateKind::Method, CandidateKind::MethodFlipped],
             ignore_invented: true,
+            carried_fill_interpolation: Interpolation::Bicubic,
             depth: DepthFillConfig::default(),
             seen: SeenConfig::default(),
             patchmatch: PatchMatchConfig::default(),

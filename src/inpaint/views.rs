@@ -20,6 +20,8 @@
 //!    homography path. A carrier whose whole view, carried the same way, disagrees with this view
 //!    on the ring around the hole (`depth.carry_max_ring_error`) is refused: from this side the
 //!    hole's surface is not the one the carrier's fill lies on, and its fill would land as a smear.
+//!    Carried fills are read bicubically by default (`carried_fill_interpolation`): bilinear
+//!    resampling would average away a third of the fill's finest texture at every carry.
 //! 3. **The inpainter** invents what is left. In the source view and key views the objects are
 //!    removed one after another (`source_mode = "sequential"`) or in one pass (`"merged"`).
 //!
@@ -36,7 +38,8 @@ use super::depth::{
 };
 use super::{InpaintConfig, InpaintError, Inpainter, Propagation, SourceMode};
 use crate::geometry::Homography;
-use crate::geometry::warp::{warp_mask, warp_rgb};
+use crate::geometry::warp::{warp_mask, warp_rgb_interpolated};
+use crate::image::sample::Interpolation;
 use crate::image::{Mask, RgbImage};
 
 /// What the multi-view fill consumes: the views in order with their masks and the homographies
@@ -339,16 +342,20 @@ fn carry_rgb(
     set: &ViewSet,
     depths: &[Option<HoleDepth>],
     carry: Carry,
-    from: usize,
-    to: usize,
+    (from, to): (usize, usize),
     image: &RgbImage,
+    interpolation: Interpolation,
 ) -> (RgbImage, Mask) {
     let (w, h) = set.images[to].dimensions();
     match (carry, set.geometry, &depths[to]) {
-        (Carry::Depth, Some(g), Some(depth)) => {
-            warp_rgb_by_depth(image, &g.cameras[from], &g.cameras[to], depth)
-        }
-        (Carry::Homography(hom), _, _) => warp_rgb(image, &hom, w, h),
+        (Carry::Depth, Some(g), Some(depth)) => warp_rgb_by_depth(
+            image,
+            &g.cameras[from],
+            &g.cameras[to],
+            depth,
+            interpolation,
+        ),
+        (Carry::Homography(hom), _, _) => warp_rgb_interpolated(image, &hom, w, h, interpolation),
         _ => (RgbImage::new(w, h), Mask::new(w, h)),
     }
 }
@@ -444,7 +451,14 @@ fn fill_one(
         if empty.is_empty() {
             break;
         }
-        let (warped, valid) = carry_rgb(set, depths, carry, p, v, prev_image);
+        let (warped, valid) = carry_rgb(
+            set,
+            depths,
+            carry,
+            (p, v),
+            prev_image,
+            config.carried_fill_interpolation,
+        );
         // A surface carried from a view far aside can be one the hole's surroundings here do
         // not lie on (another face of the scene is behind the object from this side): the
         // carrier's own surroundings then land beside this view's and disagree with them.
@@ -543,7 +557,15 @@ fn background_candidates(
                 None => continue,
             }
         };
-        let (warped, valid) = carry_rgb(set, depths, carry, u, v, &set.images[u]);
+        let (warped, valid) = carry_rgb(
+            set,
+            depths,
+            carry,
+            (u, v),
+            &set.images[u],
+            // Bicubic here measured worse on dtu_scan24's full image (docs/BENCHMARKS.md).
+            Interpolation::Bilinear,
+        );
         let object = carry_mask(
             set,
             depths,

@@ -109,6 +109,48 @@ fn the_depth_behind_a_hole_follows_the_hidden_ridge() {
     );
 }
 
+/// A texture with detail a few pixels across (the finest a photograph's fill has).
+fn fine_texture(p: &Point3<f64>) -> [f32; 3] {
+    let v = (0.5 + 0.35 * (26.0 * p.x).sin() * (21.0 * p.y).cos()) as f32;
+    [v, 1.0 - v, 0.5]
+}
+
+/// The fine texture carried into view 1's hole by depth is nearer its truth when the warp reads
+/// the source bicubically (`inpaint.carried_fill_interpolation`) than bilinearly, which averages it.
+#[test]
+fn bicubic_carries_fine_texture_nearer_the_truth_than_bilinear() {
+    let (a, b) = (camera(0.0), camera(0.5));
+    let mask_b = hole();
+    let depth_b = hole_depth(&b, &mask_b, &wall_points(), &DepthFillConfig::default()).unwrap();
+    let render_fine = |cam: &PosedCamera| {
+        RgbImage::from_fn(W, H, |x, y| {
+            let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
+            ::image::Rgb(fine_texture(&cam.unproject(u, v, true_depth(cam, u, v))))
+        })
+    };
+    let (source, truth_b) = (render_fine(&a), render_fine(&b));
+    let error = |interpolation: Interpolation| {
+        let (warped, valid) = warp_rgb_by_depth(&source, &a, &b, &depth_b, interpolation);
+        let (mut sum, mut n) = (0.0f32, 0usize);
+        for (x, y, p) in warped.enumerate_pixels() {
+            if mask_b.get(x as i64, y as i64) && valid.get(x as i64, y as i64) {
+                sum += (p[0] - truth_b.get_pixel(x, y).0[0]).abs();
+                n += 1;
+            }
+        }
+        assert!(n > 0);
+        sum / n as f32
+    };
+    let (bilinear, bicubic) = (
+        error(Interpolation::Bilinear),
+        error(Interpolation::Bicubic),
+    );
+    assert!(
+        bicubic < 0.9 * bilinear,
+        "bicubic {bicubic:.4} against bilinear {bilinear:.4}"
+    );
+}
+
 #[test]
 fn a_hole_without_points_around_it_has_no_depth() {
     let cam = camera(0.0);
@@ -167,7 +209,7 @@ fn the_fill_carried_by_depth_lands_where_the_truth_does() {
     );
 
     // And the colours: view 0 warped into view 1's hole by depth matches view 1's truth.
-    let (warped, valid) = warp_rgb_by_depth(&render(&a), &a, &b, &depth_b);
+    let (warped, valid) = warp_rgb_by_depth(&render(&a), &a, &b, &depth_b, Interpolation::Bilinear);
     let truth_b = render(&b);
     let (mut colour_err, mut m) = (0.0f32, 0usize);
     for (x, y, p) in warped.enumerate_pixels() {
