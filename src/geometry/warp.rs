@@ -2,8 +2,8 @@
 //!
 //! Every destination pixel centre (x + 0.5, y + 0.5) is mapped back through H⁻¹ into the source
 //! and sampled there (bilinear for colour unless the caller asks for bicubic, nearest for
-//! masks), so the output has no holes and each pixel is computed once. The only place warps are implemented: HoMM's coarse masks and the
-//! warping-based inpainting both call these.
+//! masks), so the output has no holes and each pixel is computed once. The only place warps
+//! are implemented: HoMM's coarse masks and the warping-based inpainting both call these.
 
 use rayon::prelude::*;
 

@@ -8,11 +8,10 @@ use serde::{Deserialize, Serialize};
 use super::RgbImage;
 
 /// How a warp reads colour between pixels.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Interpolation {
     /// The four nearest pixels, weighted by distance: smooth, never overshoots.
-    #[default]
     Bilinear,
     /// Catmull–Rom on the sixteen nearest pixels, clamped to the four nearest's range per channel
     /// so edges gain no halo: keeps texture a bilinear sample blurs.

@@ -389,3 +389,83 @@ fn a_carried_fill_is_refused_where_the_surroundings_disagree_with_its_surface() 
         (0, masks[1].count())
     );
 }
+
+/// `inpaint.carried_fill_interpolation` reaches the carry: through `fill_views`, the part of
+/// view 1's hole carried from real pixels of view 0 (outside view 0's own hole) is nearer its
+/// truth with the default `bicubic` than with `bilinear`.
+#[test]
+fn the_multi_view_fill_carries_fills_with_the_configured_interpolation() {
+    use crate::inpaint::{InpaintConfig, PatchMatchInpainter, Propagation, ViewSet, fill_views};
+    let cameras = vec![camera(0.0), camera(0.5)];
+    let geometry = FillGeometry {
+        cameras: cameras.clone(),
+        points: wall_points(),
+    };
+    let render_fine = |cam: &PosedCamera| {
+        RgbImage::from_fn(W, H, |x, y| {
+            let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
+            ::image::Rgb(fine_texture(&cam.unproject(u, v, true_depth(cam, u, v))))
+        })
+    };
+    let images = vec![render_fine(&cameras[0]), render_fine(&cameras[1])];
+    let names = vec!["a.png".to_string(), "b.png".to_string()];
+    let masks = vec![hole(), hole()];
+    let objects: Vec<Vec<Mask>> = masks.iter().map(|m| vec![m.clone()]).collect();
+    let set = ViewSet {
+        images: &images,
+        view_names: &names,
+        source_index: 0,
+        object_masks: &objects,
+        union_masks: &masks,
+        pair_homographies: &[None],
+        geometry: Some(&geometry),
+    };
+    // View 1's hole pixels whose preimage in view 0 is real, clear of the bicubic taps' reach
+    // into view 0's invented fill.
+    let invented_in_a = masks[0].dilated(3);
+    let (a, b) = (&cameras[0], &cameras[1]);
+    let real_preimage: Vec<(u32, u32)> = (0..H)
+        .flat_map(|y| (0..W).map(move |x| (x, y)))
+        .filter(|&(x, y)| masks[1].get(x as i64, y as i64))
+        .filter(|&(x, y)| {
+            let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
+            b.reproject(u, v, true_depth(b, u, v), a)
+                .is_some_and(|(px, py)| !invented_in_a.get(px.floor() as i64, py.floor() as i64))
+        })
+        .collect();
+    assert!(real_preimage.len() > 200, "{} pixels", real_preimage.len());
+    let error = |interpolation: Interpolation| {
+        let config = InpaintConfig {
+            propagation: Propagation::Depth,
+            background_from_views: false,
+            carried_fill_interpolation: interpolation,
+            ..InpaintConfig::default()
+        };
+        let fill =
+            fill_views(&set, &PatchMatchInpainter::new(Default::default()), &config).unwrap();
+        assert_eq!(
+            fill.reports[1].from_previous_px,
+            masks[1].count(),
+            "all carried"
+        );
+        let sum: f32 = real_preimage
+            .iter()
+            .map(|&(x, y)| {
+                (fill.images[1].get_pixel(x, y).0[0] - images[1].get_pixel(x, y).0[0]).abs()
+            })
+            .sum();
+        sum / real_preimage.len() as f32
+    };
+    assert_eq!(
+        InpaintConfig::default().carried_fill_interpolation,
+        Interpolation::Bicubic
+    );
+    let (bilinear, bicubic) = (
+        error(Interpolation::Bilinear),
+        error(Interpolation::Bicubic),
+    );
+    assert!(
+        bicubic < 0.9 * bilinear,
+        "bicubic {bicubic:.4} against bilinear {bilinear:.4}"
+    );
+}
