@@ -16,9 +16,11 @@
 //!
 //! Where the caller has the views' cameras (a posed scene), [`check_by_cameras`] then checks
 //! every mask against the source's mask carried through the object's plane and segments the
-//! views that disagree again from it (`posed`).
+//! views that disagree again from it (`posed`), and completes each view's mask by what most
+//! views' masks agree the object covers (`hull`).
 
 pub mod anchor;
+pub mod hull;
 pub mod posed;
 pub mod prompts;
 mod propagate;
@@ -245,6 +247,10 @@ pub struct MaskPropagation {
     /// The objects' planes and what the check by the cameras did (`posed`); empty when it did
     /// not run (no cameras, or `homm.posed.enabled = false`).
     pub posed: Vec<ObjectPlane>,
+    /// `[view]`: the pixels the hull of the views' agreement added to the view's masks, where
+    /// its own segmentation left the object out (`homm.posed.hull`); empty when it did not run.
+    /// The object is there, but neither the view's photograph nor its fill is trusted there.
+    pub disputed: Vec<Mask>,
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -35,6 +35,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::hull::{HullConfig, ObjectHull, complete_by_hull};
 use super::propagate::segment_from_coarse;
 use super::{HommConfig, HommError, HomographyStatus, MaskPropagation, ObjectStatus};
 use crate::geometry::warp::warp_mask;
@@ -64,6 +65,8 @@ pub struct PosedCheckConfig {
     pub relief_inside: f64,
     /// ... and it covers at least this share of the plane's carried mask.
     pub relief_cover: f64,
+    /// The masks completed by what most views agree the object covers (`hull`).
+    pub hull: HullConfig,
 }
 
 impl Default for PosedCheckConfig {
@@ -76,6 +79,7 @@ impl Default for PosedCheckConfig {
             max_support_views: 12,
             relief_inside: 0.7,
             relief_cover: 0.8,
+            hull: HullConfig::default(),
         }
     }
 }
@@ -103,6 +107,9 @@ pub struct ObjectPlane {
     /// explains it (see the module documentation).
     #[serde(default)]
     pub explained_by_relief: Vec<String>,
+    /// What the hull of the views' agreement added to the masks (`homm.posed.hull`).
+    #[serde(default)]
+    pub hull: ObjectHull,
 }
 
 /// The check as the pipeline runs it (`homer masks`, `homer remove`, `train --prompts`): when
@@ -204,6 +211,7 @@ pub fn check_by_cameras(
             replaced: Vec::new(),
             relief: relief(&cameras[source], &source_mask, points),
             explained_by_relief: Vec::new(),
+            hull: ObjectHull::default(),
         };
         let Some((depth, support_iou)) = fit.filter(|f| f.1 >= cfg.min_support_iou) else {
             tracing::info!(
@@ -298,6 +306,11 @@ pub fn check_by_cameras(
         masks.union_masks[v] = masks.object_masks[v]
             .iter()
             .fold(Mask::new(w, h), |acc, m| acc.union(m));
+    }
+    // After the segmenter's second look, so the hull votes with the masks as they now are.
+    let hulls = complete_by_hull(images, cameras, near_far, masks, &cfg.hull);
+    for (plane, hull) in planes.iter_mut().zip(hulls) {
+        plane.hull = hull;
     }
     Ok(planes)
 }
@@ -427,7 +440,7 @@ fn fit_depth(
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::homm::ViewStatus;
     use crate::models::segment_builtin::BuiltinSegmenter;
@@ -437,7 +450,7 @@ mod tests {
     const SPHERE: ([f64; 3], f64) = ([0.2, 0.1, 3.5], 0.5);
     const WALL_Z: f64 = 6.0;
 
-    fn camera(x: f64) -> PosedCamera {
+    pub(crate) fn camera(x: f64) -> PosedCamera {
         PosedCamera {
             camera: Camera::pinhole(1, 200, 140, 170.0, 170.0, 100.0, 70.0),
             pose: Pose::look_at(
@@ -456,7 +469,7 @@ mod tests {
     }
 
     /// A red ball in front of a wall of grey-blue blocks, seen by `cam`, and the ball's mask.
-    fn render(cam: &PosedCamera) -> (RgbImage, Mask) {
+    pub(crate) fn render(cam: &PosedCamera) -> (RgbImage, Mask) {
         let (w, h) = (cam.camera.width, cam.camera.height);
         let ray = |x: u32, y: u32| {
             cam.camera
@@ -560,6 +573,7 @@ mod tests {
             pair_homographies: vec![None; 6],
             view_status,
             posed: Vec::new(),
+            disputed: Vec::new(),
         };
         let points: Vec<[f32; 3]> = (0..400)
             .map(|i| {
@@ -612,6 +626,32 @@ mod tests {
         }
         for (v, (now, was)) in masks.object_masks.iter().zip(&before).enumerate().skip(2) {
             assert_eq!(now, was, "view {v} was right and is kept");
+        }
+    }
+
+    /// The hull runs inside the check when it is on, and its record comes with the plane's.
+    #[test]
+    fn the_check_completes_the_masks_by_the_hull_only_when_asked() {
+        for enabled in [false, true] {
+            let mut capture = scene();
+            let near_far = depth_range(&capture.cameras[3], &capture.points).unwrap();
+            let mut config = HommConfig::default();
+            config.posed.hull.enabled = enabled;
+            let planes = check_by_cameras(
+                &capture.images,
+                &capture.cameras.clone(),
+                near_far,
+                &capture.points,
+                &mut capture.masks,
+                &BuiltinSegmenter::default(),
+                &config,
+            )
+            .unwrap();
+            assert_eq!(planes[0].hull.sampled_points > 0, enabled, "{planes:?}");
+            assert_eq!(
+                capture.masks.disputed.is_empty(),
+                planes[0].hull.added.is_empty()
+            );
         }
     }
 

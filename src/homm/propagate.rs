@@ -527,6 +527,7 @@ pub fn propagate_masks(
             .map(|s| s.expect("every view is visited once"))
             .collect(),
         posed: Vec::new(),
+        disputed: Vec::new(),
     })
 }
 

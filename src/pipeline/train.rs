@@ -22,6 +22,7 @@ use crate::eval::EvalScores;
 use crate::field::gs::export;
 use crate::geometry::PosedCamera;
 use crate::homm::Prompts;
+use crate::homm::hull::IgnoreDisputed;
 use crate::image::Mask;
 use crate::inpaint::FillGeometry;
 use crate::report::RunReport;
@@ -451,7 +452,17 @@ pub fn remove_before_training(
     )?;
     tracing::info!("{}", outcome.summary_line(&remove_dir));
     // The removal keeps the order it was given, so image v belongs to training view v.
-    let dropped = scene_input::drop_points_inside_masks(input, &outcome.removal.masks.union_masks);
+    // Without what the hull added (`homm.posed.hull`): that region is in most views' masks by
+    // construction, so the object's points are dropped by them; its halo is not, and the
+    // points of what surrounds the object stay.
+    let masks = &outcome.removal.masks;
+    let undisputed: Vec<Mask> = match masks.disputed.is_empty() {
+        true => masks.union_masks.clone(),
+        false => (masks.union_masks.iter().zip(&masks.disputed))
+            .map(|(m, d)| m.difference(d))
+            .collect(),
+    };
+    let dropped = scene_input::drop_points_inside_masks(input, &undisputed);
     tracing::info!(
         dropped,
         kept = input.points.len(),
@@ -510,8 +521,42 @@ pub fn remove_before_training(
         }
         input.ignore_also(&invented)?;
     }
+    // Where the hull added to a view's mask, its segmentation disagreed with the other views:
+    // neither the photograph nor the fill is trusted there (`homm.posed.hull`).
+    let masks = &outcome.removal.masks;
+    let left_out: Vec<Mask> = match config.homm.posed.hull.ignore_in_training {
+        IgnoreDisputed::None => Vec::new(),
+        IgnoreDisputed::Added => masks.disputed.clone(),
+        IgnoreDisputed::Hole => (masks.disputed.iter().zip(&masks.union_masks))
+            .map(|(added, hole)| match added.is_empty() {
+                true => Mask::new(hole.width(), hole.height()),
+                false => hole.clone(),
+            })
+            .collect(),
+    };
+    if !left_out.is_empty() {
+        let grown = leave_out_of_the_fills(&left_out, config.inpaint.mask_dilation_px, &mut filled);
+        let ignored: usize = grown.iter().map(Mask::count).sum();
+        tracing::info!(
+            pixels = ignored,
+            "pixels of views whose masks the hull completed ignored in training"
+        );
+        report.metric("ignored_disputed_px", ignored);
+        input.ignore_also(&grown)?;
+    }
     input.replace_with_fills(std::mem::take(&mut outcome.removal.fill.images), filled)?;
     Ok(outcome)
+}
+
+/// `region` grown as the holes were (`inpaint.mask_dilation_px`, so the fill's seam goes with
+/// it), taken out of `filled` (an LPIPS `mask_loss` does not train it either); the grown masks,
+/// for the trainer to ignore.
+fn leave_out_of_the_fills(region: &[Mask], dilation_px: u32, filled: &mut [Mask]) -> Vec<Mask> {
+    let grown: Vec<Mask> = region.iter().map(|m| m.dilated(dilation_px)).collect();
+    for (filled, left_out) in filled.iter_mut().zip(&grown) {
+        *filled = filled.difference(left_out);
+    }
+    grown
 }
 
 /// The training views' cameras and the points, as the depth-based fill takes them.
@@ -526,5 +571,28 @@ fn fill_geometry(input: &TrainInput) -> FillGeometry {
             })
             .collect(),
         points: input.points.iter().map(|(p, _)| *p).collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_region_left_out_is_grown_like_the_holes_and_taken_out_of_the_fills() {
+        let (w, h) = (40, 30);
+        let region = Mask::from_fn(w, h, |x, y| (10..14).contains(&x) && (10..14).contains(&y));
+        let hole = Mask::from_fn(w, h, |x, y| (5..30).contains(&x) && (5..25).contains(&y));
+        let mut filled = vec![hole.clone(), hole.clone()];
+        let regions = [region.clone(), Mask::new(w, h)];
+        let grown = leave_out_of_the_fills(&regions, 2, &mut filled);
+        assert_eq!(grown[0], region.dilated(2));
+        assert_eq!(grown[0].count(), 8 * 8);
+        assert!(grown[1].is_empty());
+        assert_eq!(filled[0], hole.difference(&region.dilated(2)));
+        assert_eq!(
+            filled[1], hole,
+            "a view with nothing left out keeps its fill"
+        );
     }
 }
