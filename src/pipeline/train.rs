@@ -21,6 +21,7 @@ use crate::config::Config;
 use crate::eval::EvalScores;
 use crate::field::gs::export;
 use crate::geometry::PosedCamera;
+use crate::homm::MaskPropagation;
 use crate::homm::Prompts;
 use crate::homm::hull::IgnoreDisputed;
 use crate::image::Mask;
@@ -523,17 +524,10 @@ pub fn remove_before_training(
     }
     // Where the hull added to a view's mask, its segmentation disagreed with the other views:
     // neither the photograph nor the fill is trusted there (`homm.posed.hull`).
-    let masks = &outcome.removal.masks;
-    let left_out: Vec<Mask> = match config.homm.posed.hull.ignore_in_training {
-        IgnoreDisputed::None => Vec::new(),
-        IgnoreDisputed::Added => masks.disputed.clone(),
-        IgnoreDisputed::Hole => (masks.disputed.iter().zip(&masks.union_masks))
-            .map(|(added, hole)| match added.is_empty() {
-                true => Mask::new(hole.width(), hole.height()),
-                false => hole.clone(),
-            })
-            .collect(),
-    };
+    let left_out = disputed_left_out(
+        &outcome.removal.masks,
+        config.homm.posed.hull.ignore_in_training,
+    );
     if !left_out.is_empty() {
         let grown = leave_out_of_the_fills(&left_out, config.inpaint.mask_dilation_px, &mut filled);
         let ignored: usize = grown.iter().map(Mask::count).sum();
@@ -546,6 +540,21 @@ pub fn remove_before_training(
     }
     input.replace_with_fills(std::mem::take(&mut outcome.removal.fill.images), filled)?;
     Ok(outcome)
+}
+
+/// What `mode` leaves out of training of the views whose masks the hull completed: nothing
+/// (an empty list), the pixels it added, or those views' whole holes (the others' masks empty).
+fn disputed_left_out(masks: &MaskPropagation, mode: IgnoreDisputed) -> Vec<Mask> {
+    match mode {
+        IgnoreDisputed::None => Vec::new(),
+        IgnoreDisputed::Added => masks.disputed.clone(),
+        IgnoreDisputed::Hole => (masks.disputed.iter().zip(&masks.union_masks))
+            .map(|(added, hole)| match added.is_empty() {
+                true => Mask::new(hole.width(), hole.height()),
+                false => hole.clone(),
+            })
+            .collect(),
+    }
 }
 
 /// `region` grown as the holes were (`inpaint.mask_dilation_px`, so the fill's seam goes with
@@ -577,6 +586,37 @@ fn fill_geometry(input: &TrainInput) -> FillGeometry {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_mode_leaves_out_what_it_names_of_the_disputed_views() {
+        let (w, h) = (30, 20);
+        let hole = Mask::from_fn(w, h, |x, y| (5..20).contains(&x) && (4..16).contains(&y));
+        let added = Mask::from_fn(w, h, |x, y| (17..20).contains(&x) && (4..16).contains(&y));
+        let masks = MaskPropagation {
+            view_names: vec!["a.png".into(), "b.png".into()],
+            source_index: 0,
+            object_masks: vec![vec![hole.clone()], vec![hole.clone()]],
+            union_masks: vec![hole.clone(), hole.clone()],
+            pair_homographies: vec![None],
+            view_status: Vec::new(),
+            posed: Vec::new(),
+            disputed: vec![Mask::new(w, h), added.clone()],
+        };
+        assert!(disputed_left_out(&masks, IgnoreDisputed::None).is_empty());
+        assert_eq!(
+            disputed_left_out(&masks, IgnoreDisputed::Added),
+            vec![Mask::new(w, h), added]
+        );
+        assert_eq!(
+            disputed_left_out(&masks, IgnoreDisputed::Hole),
+            vec![Mask::new(w, h), hole]
+        );
+        let undisputed = MaskPropagation {
+            disputed: Vec::new(),
+            ..masks
+        };
+        assert!(disputed_left_out(&undisputed, IgnoreDisputed::Hole).is_empty());
+    }
 
     #[test]
     fn a_region_left_out_is_grown_like_the_holes_and_taken_out_of_the_fills() {

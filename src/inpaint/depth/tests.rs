@@ -115,6 +115,37 @@ fn fine_texture(p: &Point3<f64>) -> [f32; 3] {
     [v, 1.0 - v, 0.5]
 }
 
+/// What `cam` sees of the wall painted with [`fine_texture`].
+fn render_fine(cam: &PosedCamera) -> RgbImage {
+    RgbImage::from_fn(W, H, |x, y| {
+        let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
+        ::image::Rgb(fine_texture(&cam.unproject(u, v, true_depth(cam, u, v))))
+    })
+}
+
+/// Two views of the wall half a unit apart, with the wall's points.
+fn two_views_of_the_wall() -> (Vec<PosedCamera>, FillGeometry) {
+    let cameras = vec![camera(0.0), camera(0.5)];
+    let geometry = FillGeometry {
+        cameras: cameras.clone(),
+        points: wall_points(),
+    };
+    (cameras, geometry)
+}
+
+/// `error` (mean error against the truth of what a carry with that interpolation gave) is
+/// lower by a tenth at least when the carry reads bicubically.
+fn assert_bicubic_clearly_nearer(error: impl Fn(Interpolation) -> f32) {
+    let (bilinear, bicubic) = (
+        error(Interpolation::Bilinear),
+        error(Interpolation::Bicubic),
+    );
+    assert!(
+        bicubic < 0.9 * bilinear,
+        "bicubic {bicubic:.4} against bilinear {bilinear:.4}"
+    );
+}
+
 /// The fine texture carried into view 1's hole by depth is nearer its truth when the warp reads
 /// the source bicubically (`inpaint.carried_fill_interpolation`) than bilinearly, which averages it.
 #[test]
@@ -122,12 +153,6 @@ fn bicubic_carries_fine_texture_nearer_the_truth_than_bilinear() {
     let (a, b) = (camera(0.0), camera(0.5));
     let mask_b = hole();
     let depth_b = hole_depth(&b, &mask_b, &wall_points(), &DepthFillConfig::default()).unwrap();
-    let render_fine = |cam: &PosedCamera| {
-        RgbImage::from_fn(W, H, |x, y| {
-            let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
-            ::image::Rgb(fine_texture(&cam.unproject(u, v, true_depth(cam, u, v))))
-        })
-    };
     let (source, truth_b) = (render_fine(&a), render_fine(&b));
     let error = |interpolation: Interpolation| {
         let (warped, valid) = warp_rgb_by_depth(&source, &a, &b, &depth_b, interpolation);
@@ -141,14 +166,7 @@ fn bicubic_carries_fine_texture_nearer_the_truth_than_bilinear() {
         assert!(n > 0);
         sum / n as f32
     };
-    let (bilinear, bicubic) = (
-        error(Interpolation::Bilinear),
-        error(Interpolation::Bicubic),
-    );
-    assert!(
-        bicubic < 0.9 * bilinear,
-        "bicubic {bicubic:.4} against bilinear {bilinear:.4}"
-    );
+    assert_bicubic_clearly_nearer(error);
 }
 
 #[test]
@@ -336,11 +354,7 @@ fn on_the_source_surface_every_ray_meets_the_source_views_hidden_surface() {
 #[test]
 fn a_carried_fill_is_refused_where_the_surroundings_disagree_with_its_surface() {
     use crate::inpaint::{InpaintConfig, PatchMatchInpainter, Propagation, ViewSet, fill_views};
-    let cameras = vec![camera(0.0), camera(0.5)];
-    let geometry = FillGeometry {
-        cameras: cameras.clone(),
-        points: wall_points(),
-    };
+    let (cameras, geometry) = two_views_of_the_wall();
     let names = vec!["a.png".to_string(), "b.png".to_string()];
     let masks = vec![hole(), hole()];
     let objects: Vec<Vec<Mask>> = masks.iter().map(|m| vec![m.clone()]).collect();
@@ -396,17 +410,7 @@ fn a_carried_fill_is_refused_where_the_surroundings_disagree_with_its_surface() 
 #[test]
 fn the_multi_view_fill_carries_fills_with_the_configured_interpolation() {
     use crate::inpaint::{InpaintConfig, PatchMatchInpainter, Propagation, ViewSet, fill_views};
-    let cameras = vec![camera(0.0), camera(0.5)];
-    let geometry = FillGeometry {
-        cameras: cameras.clone(),
-        points: wall_points(),
-    };
-    let render_fine = |cam: &PosedCamera| {
-        RgbImage::from_fn(W, H, |x, y| {
-            let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
-            ::image::Rgb(fine_texture(&cam.unproject(u, v, true_depth(cam, u, v))))
-        })
-    };
+    let (cameras, geometry) = two_views_of_the_wall();
     let images = vec![render_fine(&cameras[0]), render_fine(&cameras[1])];
     let names = vec!["a.png".to_string(), "b.png".to_string()];
     let masks = vec![hole(), hole()];
@@ -460,12 +464,5 @@ fn the_multi_view_fill_carries_fills_with_the_configured_interpolation() {
         InpaintConfig::default().carried_fill_interpolation,
         Interpolation::Bicubic
     );
-    let (bilinear, bicubic) = (
-        error(Interpolation::Bilinear),
-        error(Interpolation::Bicubic),
-    );
-    assert!(
-        bicubic < 0.9 * bilinear,
-        "bicubic {bicubic:.4} against bilinear {bilinear:.4}"
-    );
+    assert_bicubic_clearly_nearer(error);
 }
