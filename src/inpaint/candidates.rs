@@ -36,6 +36,11 @@ pub enum CandidateKind {
     Patchmatch,
     /// PatchMatch continuing the straight edges that cross the hole (`inpaint::lines`).
     PatchmatchLines,
+    /// Copies of the image shifted by its dominant offsets (`inpaint::offsets`), following a
+    /// harmonic fill's layout.
+    Offsets,
+    /// The same copies following the configured inpainter's fill's layout.
+    MethodOffsets,
 }
 
 /// How a candidate's inpainter sees the image: as it is, or mirrored (then its fill is mirrored

@@ -7,6 +7,8 @@
 //! - [`blend`]: seam-free pasting of fills that come from elsewhere.
 //! - [`candidates`]: several fills per hole and the ring-validation rule that picks one.
 //! - [`lines`]: straight edges that cross a hole, and a PatchMatch fill that continues them.
+//! - [`offsets`]: a fill stacked from copies of the image shifted by its dominant offsets
+//!   (a lattice of windows continued by its own periods).
 //! - [`depth`]: the depth of the surface behind each hole, from the scene's points, for carrying
 //!   fills in 3D (`propagation = "depth"`) and seeding splats with the fill.
 //! - [`seen`]: which masked pixels other views saw, from a first reconstruction's depths, so
@@ -27,6 +29,7 @@ pub mod lines;
 pub mod migan;
 #[doc(hidden)]
 pub mod modes;
+pub mod offsets;
 pub mod patchmatch;
 pub mod remove;
 pub mod seen;
@@ -44,6 +47,7 @@ pub use fill_check::{CheckedInpainter, FillCheckSummary};
 pub use lama::LamaInpainter;
 pub use lines::{LineConfig, LineGuidedInpainter};
 pub use migan::{MiganConfig, MiganInpainter, MiganMode};
+pub use offsets::{OffsetConfig, OffsetInpainter};
 pub use patchmatch::{PatchMatchConfig, PatchMatchInpainter, RetexturedInpainter};
 pub use remove::{Removal, RemoveError, fill_masked, remove, remove_masks, view_set};
 pub use seen::SeenConfig;
@@ -179,6 +183,8 @@ pub struct InpaintConfig {
     pub patchmatch: PatchMatchConfig,
     /// The straight-edge search of the `patchmatch_lines` candidate.
     pub lines: LineConfig,
+    /// The dominant-offsets fill of the `offsets` candidate.
+    pub offsets: OffsetConfig,
     /// MI-GAN (file from `scripts/fetch_models.sh`).
     pub migan: MiganConfig,
     /// A learned inpainter's fill (MI-GAN, LaMa) whose share of colours the hole's surroundings
@@ -207,6 +213,7 @@ impl Default for InpaintConfig {
             seen: SeenConfig::default(),
             patchmatch: PatchMatchConfig::default(),
             lines: LineConfig::default(),
+            offsets: OffsetConfig::default(),
             migan: MiganConfig::default(),
             learned_max_foreign: DEFAULT_MAX_FOREIGN,
         }

@@ -21,7 +21,7 @@ use crate::homm::{HommConfig, MatcherKind, SegmenterKind};
 use crate::inpaint::{
     Candidate, CandidateKind, CheckedInpainter, ChosenInpainter, InpaintConfig, InpaintError,
     Inpainter, InpainterKind, LamaInpainter, LineGuidedInpainter, MiganInpainter, Mirror,
-    PatchMatchInpainter, RetexturedInpainter,
+    OffsetInpainter, PatchMatchInpainter, RetexturedInpainter,
 };
 use crate::models::matcher::{Matcher, MatcherError};
 use crate::models::onnx::{OnnxError, SessionOptions, locate, runtime_status};
@@ -438,6 +438,19 @@ impl BuiltInpainter {
                     )),
                     mirror: Mirror::None,
                 },
+                CandidateKind::Offsets => Candidate {
+                    label: "offsets".into(),
+                    inpainter: std::sync::Arc::new(OffsetInpainter::new(config.offsets.clone())),
+                    mirror: Mirror::None,
+                },
+                CandidateKind::MethodOffsets => Candidate {
+                    label: format!("offsets after {}", self.choice.used),
+                    inpainter: std::sync::Arc::new(OffsetInpainter::guided_by(
+                        config.offsets.clone(),
+                        method.clone(),
+                    )),
+                    mirror: Mirror::None,
+                },
             })
             .collect();
         let chosen = std::sync::Arc::new(ChosenInpainter::new(candidates)?);
@@ -612,6 +625,30 @@ mod tests {
             .map(|(l, _)| l.as_str())
             .collect();
         assert_eq!(labels, ["patchmatch", "patchmatch_lines"]);
+    }
+
+    /// `"offsets"` and `"method_offsets"` build the offset fills, harmonic-guided and guided by
+    /// the method (PatchMatch here), recorded under their labels; the method-guided one is the
+    /// same fill as an `OffsetInpainter` guided by the method directly.
+    #[test]
+    fn the_offset_candidates_are_built_from_their_config_names() {
+        let (config, built, image, mask) =
+            candidates_from_config("[\"offsets\", \"method_offsets\"]", 16);
+        built.inpainter.inpaint(&image, &mask).unwrap();
+        let choices = built.chosen.expect("the rule is recorded").choices();
+        let labels: Vec<&str> = (choices[0].ring_errors.iter())
+            .map(|(l, _)| l.as_str())
+            .collect();
+        assert_eq!(labels, ["offsets", "offsets after patchmatch"]);
+        let (_, alone, _, _) = candidates_from_config("[\"method_offsets\"]", 16);
+        let direct = OffsetInpainter::guided_by(
+            config.inpaint.offsets.clone(),
+            std::sync::Arc::new(PatchMatchInpainter::new(config.inpaint.patchmatch.clone())),
+        );
+        assert_eq!(
+            alone.inpainter.inpaint(&image, &mask).unwrap(),
+            direct.inpaint(&image, &mask).unwrap()
+        );
     }
 
     /// `"method_textured"` alone: every fill is the method's, re-textured by PatchMatch, and
