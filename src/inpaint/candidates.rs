@@ -1,8 +1,10 @@
 //! Several fills for one hole, and a measured rule that picks one (`inpaint.candidates`).
 //!
 //! A learned inpainter's fill of a given hole is one sample of what could be there; the same
-//! network on the mirrored view, at another crop, or PatchMatch's exemplar copy give others,
-//! and which one is right differs from hole to hole. The rule needs no ground truth: it grows
+//! network on the mirrored view, at another crop, PatchMatch's exemplar copy, or copies of the
+//! view shifted by its own periods (`inpaint::offsets`) give others, and which one is right
+//! differs from hole to hole. A smooth fill tends to win on mean colour error; an exemplar fill
+//! whose texture is right but placed wrongly loses (measured for the offsets: docs/BENCHMARKS.md). The rule needs no ground truth: it grows
 //! the hole by a few pixels, lets every candidate fill the grown hole, and scores each by how
 //! well it re-creates the ring of real pixels it was made to hide (mean absolute colour error
 //! there). The candidate that best continues the surroundings it can be checked against fills

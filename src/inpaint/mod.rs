@@ -183,7 +183,7 @@ pub struct InpaintConfig {
     pub patchmatch: PatchMatchConfig,
     /// The straight-edge search of the `patchmatch_lines` candidate.
     pub lines: LineConfig,
-    /// The dominant-offsets fill of the `offsets` candidate.
+    /// The dominant-offsets fill of the `offsets` and `method_offsets` candidates.
     pub offsets: OffsetConfig,
     /// MI-GAN (file from `scripts/fetch_models.sh`).
     pub migan: MiganConfig,

@@ -188,7 +188,7 @@ fn box_mean(image: &RgbImage, radius: u32) -> Vec<[f32; 3]> {
 }
 
 /// A shift `(dx, dy)`: pixel p of the hole copies pixel p + (dx, dy).
-pub type Offset = (i32, i32);
+type Offset = (i32, i32);
 
 fn squared(a: &[f32; 3], b: &[f32; 3]) -> f32 {
     (0..3).map(|c| (a[c] - b[c]).powi(2)).sum()
@@ -197,7 +197,7 @@ fn squared(a: &[f32; 3], b: &[f32; 3]) -> f32 {
 /// The `count` offsets by which the fine structure around the hole best matches itself (see the
 /// module header), each a local minimum of the mismatch over the offsets around it: searched on a
 /// grid of step `hole's extent / 64` (at least 1), refined to the pixel.
-pub fn dominant_offsets(
+fn dominant_offsets(
     image: &RgbImage,
     unknown: &Mask,
     hole: BoundingBox,
