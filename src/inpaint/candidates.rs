@@ -209,7 +209,7 @@ impl Inpainter for ChosenInpainter {
 mod tests {
     use super::*;
     use crate::inpaint::PatchMatchInpainter;
-    use crate::inpaint::harmonic::{Cell, harmonic_fill};
+    use crate::inpaint::harmonic::harmonic_fill_image;
 
     /// The smooth membrane fill: a real but weak candidate on textured holes.
     struct Membrane;
@@ -218,17 +218,7 @@ mod tests {
             "membrane"
         }
         fn inpaint(&self, image: &RgbImage, mask: &Mask) -> Result<RgbImage, InpaintError> {
-            let (w, h) = image.dimensions();
-            let mut values: Vec<[f32; 3]> = image.pixels().map(|p| p.0).collect();
-            let cells: Vec<Cell> = mask
-                .as_slice()
-                .iter()
-                .map(|&m| if m { Cell::Solve } else { Cell::Known })
-                .collect();
-            harmonic_fill(&mut values, &cells, w as usize, h as usize);
-            Ok(RgbImage::from_fn(w, h, |x, y| {
-                ::image::Rgb(values[(y * w + x) as usize])
-            }))
+            Ok(harmonic_fill_image(image, mask))
         }
     }
 

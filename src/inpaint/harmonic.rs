@@ -8,6 +8,8 @@
 //! level halves the grid, the coarsest is solved to convergence and each finer level starts from
 //! the upsampled solution and needs only a few sweeps.
 
+use crate::image::{Mask, RgbImage};
+
 /// One cell's role in the solve.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Cell {
@@ -81,6 +83,21 @@ pub fn harmonic_fill(values: &mut [[f32; 3]], cells: &[Cell], width: usize, heig
         }
     }
     sweep(values, cells, width, height, FINE_SWEEPS);
+}
+
+/// `image` with the pixels under `mask` replaced by the harmonic fill of the others (the membrane
+/// fill of a hole; every other pixel unchanged).
+pub fn harmonic_fill_image(image: &RgbImage, mask: &Mask) -> RgbImage {
+    if mask.is_empty() {
+        return image.clone();
+    }
+    let (w, h) = image.dimensions();
+    let mut values: Vec<[f32; 3]> = image.pixels().map(|p| p.0).collect();
+    let cells: Vec<Cell> = (mask.as_slice().iter())
+        .map(|&m| if m { Cell::Solve } else { Cell::Known })
+        .collect();
+    harmonic_fill(&mut values, &cells, w as usize, h as usize);
+    RgbImage::from_fn(w, h, |x, y| ::image::Rgb(values[(y * w + x) as usize]))
 }
 
 fn children(cx: usize, cy: usize, w: usize, h: usize) -> impl Iterator<Item = (usize, usize)> {

@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use ::image::imageops::{FilterType, resize};
 use serde::{Deserialize, Serialize};
 
-use super::harmonic::{Cell, harmonic_fill};
+use super::harmonic::harmonic_fill_image;
 use super::{InpaintError, Inpainter, check_sizes};
 use crate::image::{BoundingBox, Mask, RgbImage};
 use crate::models::onnx::{OnnxModel, SessionOptions};
@@ -243,14 +243,8 @@ impl MiganInpainter {
         // The pipeline blends its output with the input along the hole's edge, so what the
         // input holds there shows through: the object's own pixels must not. They are replaced
         // by the membrane (harmonic) fill of the surroundings, which blends invisibly.
-        let mut values: Vec<[f32; 3]> = image.pixels().map(|p| p.0).collect();
-        let cells: Vec<Cell> = hole
-            .as_slice()
-            .iter()
-            .map(|&m| if m { Cell::Solve } else { Cell::Known })
-            .collect();
-        harmonic_fill(&mut values, &cells, w as usize, h as usize);
-        for (i, p) in values.iter().enumerate() {
+        let membrane = harmonic_fill_image(image, hole);
+        for (i, p) in membrane.pixels().enumerate() {
             for c in 0..3 {
                 pixels[c * n + i] = (p[c].clamp(0.0, 1.0) * 255.0).round() as u8;
             }

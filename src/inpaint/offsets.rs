@@ -28,7 +28,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::harmonic::{Cell, harmonic_fill};
+use super::harmonic::harmonic_fill_image;
 use super::{InpaintError, Inpainter, check_sizes};
 use crate::image::{BoundingBox, Mask, RgbImage};
 
@@ -107,7 +107,7 @@ impl OffsetInpainter {
         if let Some(guide) = &self.guide {
             return guide.inpaint(image, mask);
         }
-        Ok(fill_the_rest(image.clone(), mask))
+        Ok(harmonic_fill_image(image, mask))
     }
 }
 
@@ -147,7 +147,7 @@ impl Inpainter for OffsetInpainter {
             remaining = remaining.difference(&layer);
             unreadable = unreadable.difference(&layer);
         }
-        Ok(fill_the_rest(filled, &remaining))
+        Ok(harmonic_fill_image(&filled, &remaining))
     }
 }
 
@@ -501,20 +501,6 @@ fn copy_layer(
     layer
 }
 
-/// `image` with the pixels of `rest` filled harmonically from the others.
-fn fill_the_rest(image: RgbImage, rest: &Mask) -> RgbImage {
-    if rest.is_empty() {
-        return image;
-    }
-    let (w, h) = image.dimensions();
-    let mut values: Vec<[f32; 3]> = image.pixels().map(|p| p.0).collect();
-    let cells: Vec<Cell> = (rest.as_slice().iter())
-        .map(|&m| if m { Cell::Solve } else { Cell::Known })
-        .collect();
-    harmonic_fill(&mut values, &cells, w as usize, h as usize);
-    RgbImage::from_fn(w, h, |x, y| ::image::Rgb(values[(y * w + x) as usize]))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -581,7 +567,7 @@ mod tests {
         }
         let filled = OffsetInpainter::default().inpaint(&holed, &mask).unwrap();
         let error = mean_abs_error_inside(&filled, &truth, &mask);
-        let harmonic = fill_the_rest(holed.clone(), &mask);
+        let harmonic = harmonic_fill_image(&holed, &mask);
         let harmonic_error = mean_abs_error_inside(&harmonic, &truth, &mask);
         assert!(error < 0.01, "offsets {error:.4}");
         assert!(
@@ -596,10 +582,12 @@ mod tests {
         }
     }
 
-    /// No texture to repeat (a smooth ramp matches itself under no long offset better than the
-    /// rest): still every pixel is filled, with colours of the ramp's range.
+    /// A hole over the whole image has nothing to copy from: every pixel still gets a finite
+    /// value. A hole in a smooth ramp (no period to copy by) is filled with colours of the ramp's
+    /// range. (Not the ramp itself: its only offsets run along it, so the copies shift its values,
+    /// 0.058 mean error; the ring rule sees that.)
     #[test]
-    fn a_hole_nothing_reaches_is_filled_harmonically() {
+    fn a_hole_without_a_period_is_still_filled_within_its_surroundings_range() {
         let image = RgbImage::from_fn(40, 30, |x, _| ::image::Rgb([x as f32 / 40.0, 0.5, 0.5]));
         let mask = Mask::from_fn(40, 30, |_, _| true);
         let filled = OffsetInpainter::default().inpaint(&image, &mask).unwrap();

@@ -612,19 +612,29 @@ mod tests {
         (config, built, image, mask)
     }
 
+    /// Fills `mask` with `built` and returns the labels of the candidates the rule weighed for
+    /// the first hole, in order.
+    fn first_choice_labels(
+        built: BuiltInpainter,
+        image: &crate::image::RgbImage,
+        mask: &crate::image::Mask,
+    ) -> Vec<String> {
+        built.inpainter.inpaint(image, mask).unwrap();
+        let choices = built.chosen.expect("the rule is recorded").choices();
+        (choices[0].ring_errors.iter())
+            .map(|(l, _)| l.clone())
+            .collect()
+    }
+
     /// `"patchmatch_lines"` in the config builds the line-guided candidate beside the others.
     #[test]
     fn the_line_guided_candidate_is_built_from_its_config_name() {
         let (_, built, image, mask) =
             candidates_from_config("[\"patchmatch\", \"patchmatch_lines\"]", 12);
-        built.inpainter.inpaint(&image, &mask).unwrap();
-        let choices = built.chosen.expect("the rule is recorded").choices();
-        let labels: Vec<&str> = choices[0]
-            .ring_errors
-            .iter()
-            .map(|(l, _)| l.as_str())
-            .collect();
-        assert_eq!(labels, ["patchmatch", "patchmatch_lines"]);
+        assert_eq!(
+            first_choice_labels(built, &image, &mask),
+            ["patchmatch", "patchmatch_lines"]
+        );
     }
 
     /// `"offsets"` and `"method_offsets"` build the offset fills, harmonic-guided and guided by
@@ -634,12 +644,10 @@ mod tests {
     fn the_offset_candidates_are_built_from_their_config_names() {
         let (config, built, image, mask) =
             candidates_from_config("[\"offsets\", \"method_offsets\"]", 16);
-        built.inpainter.inpaint(&image, &mask).unwrap();
-        let choices = built.chosen.expect("the rule is recorded").choices();
-        let labels: Vec<&str> = (choices[0].ring_errors.iter())
-            .map(|(l, _)| l.as_str())
-            .collect();
-        assert_eq!(labels, ["offsets", "offsets after patchmatch"]);
+        assert_eq!(
+            first_choice_labels(built, &image, &mask),
+            ["offsets", "offsets after patchmatch"]
+        );
         let (_, alone, _, _) = candidates_from_config("[\"method_offsets\"]", 16);
         let direct = OffsetInpainter::guided_by(
             config.inpaint.offsets.clone(),
